@@ -1,0 +1,3 @@
+from carlatune.cli import main
+
+main()

@@ -1,0 +1,64 @@
+"""The command line: a thin click layer over the core (as black's ``main`` over its library).
+
+Click parses; each command module in :mod:`carlatune.commands` calls into the core with
+plain values; errors become one line on stderr and an exit code here, at one boundary
+(codes in :mod:`carlatune.errors`). ``--debug`` shows the traceback as well.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import traceback
+from typing import Any
+
+import click
+
+from carlatune import __version__
+from carlatune.errors import EXIT_INTERRUPTED, CarlatuneError
+
+
+class Boundary(click.Group):
+    """A click group that turns carlatune's errors into one line and a documented exit code."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except CarlatuneError as err:
+            if ctx.obj and ctx.obj.get("debug"):
+                traceback.print_exc()
+            click.echo(f"carlatune: error: {err}", err=True)
+            ctx.exit(err.exit_code)
+        except KeyboardInterrupt:
+            click.echo("carlatune: interrupted", err=True)
+            ctx.exit(EXIT_INTERRUPTED)
+
+
+@click.group(cls=Boundary, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="carlatune")
+@click.option("--debug", is_flag=True, help="Show tracebacks and debug logging.")
+@click.pass_context
+def main(ctx: click.Context, debug: bool) -> None:
+    """Tune PID gains and set-points online with learning automata (CARLA, ESCARLA).
+
+    \b
+    Exit codes: 0 ok, 1 internal error, 2 bad input, 3 not built yet,
+    4 driver/communication error, 5 safety stop, 6 run directory locked,
+    130 interrupted.
+    """
+    ctx.ensure_object(dict)
+    ctx.obj["debug"] = debug
+    logging.basicConfig(level=logging.DEBUG if debug else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    # pymodbus logs every retry at WARNING; its errors reach the user as DriverError lines.
+    logging.getLogger("pymodbus").setLevel(logging.DEBUG if debug else logging.CRITICAL)
+
+
+def _register() -> None:
+    from carlatune.commands import COMMANDS
+
+    for command in COMMANDS:
+        main.add_command(command)
+
+
+_register()

@@ -1,0 +1,9 @@
+"""One module per subcommand; each holds only click glue over the core."""
+
+from __future__ import annotations
+
+import click
+
+from carlatune.commands.placeholders import PLACEHOLDERS
+
+COMMANDS: list[click.Command] = [*PLACEHOLDERS]

@@ -1,0 +1,34 @@
+"""Commands that are part of the interface but not built yet: each says so and exits 3.
+
+A command moves out of this list into a module of its own when it is built.
+"""
+
+from __future__ import annotations
+
+import click
+
+from carlatune.errors import NotBuiltError
+
+_PENDING = {
+    "dry-run": "Tune a profile against its simulated plant, in simulated time.",
+    "run": "Tune a profile against the real machine (Modbus or CAN).",
+    "resume": "Continue an interrupted run from its run directory.",
+    "export": "Write the tuned-gains file of a run (yaml, json, csv, st).",
+    "report": "Plots and an HTML page of a run.",
+    "profiles": "List, show and validate machine profiles.",
+    "serve": "Serve a simulated machine over Modbus or CAN.",
+    "bench": "Benchmarks that print measured numbers.",
+}
+
+
+def _placeholder(name: str, help_text: str) -> click.Command:
+    @click.command(name, help=f"{help_text} [not built yet]",
+                   context_settings={"ignore_unknown_options": True})
+    @click.argument("args", nargs=-1, type=click.UNPROCESSED)
+    def command(args: tuple[str, ...]) -> None:
+        raise NotBuiltError(f"'carlatune {name}' is not built yet")
+
+    return command
+
+
+PLACEHOLDERS: list[click.Command] = [_placeholder(n, h) for n, h in _PENDING.items()]

@@ -1,0 +1,90 @@
+"""The exception tree of carlatune and the exit code each branch ends a command with.
+
+::
+
+    CarlatuneError                 exit 1  (anything not listed below)
+     +-- UsageError                exit 2  bad input: profile, option, file, run directory
+     |    +-- ProfileError         exit 2  a profile that does not load or validate
+     +-- NotBuiltError             exit 3  a command or option that is not built yet
+     +-- DriverError               exit 4  the medium failed: connection, timeout, protocol
+     |    +-- DriverTimeout        exit 4  no answer within the configured timeout
+     +-- SafetyStop                exit 5  an envelope, watchdog or limit ended the run
+     +-- RunLocked                 exit 6  another process holds the run directory
+
+    Ctrl-C / SIGTERM               exit 130
+
+The CLI turns these into one line on stderr at a single boundary (``carlatune.cli``);
+``--debug`` shows the traceback as well. The core raises them and never calls ``sys.exit``.
+"""
+
+from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_INTERRUPTED = 130
+
+
+class CarlatuneError(Exception):
+    """Base of every error carlatune raises on purpose."""
+
+    exit_code = 1
+
+
+class UsageError(CarlatuneError, ValueError):
+    """Bad input from the user: an option, a file, a run directory."""
+
+    exit_code = 2
+
+
+class ProfileError(UsageError):
+    """A profile that does not load or validate. The message names the file, line and key."""
+
+    def __init__(self, message: str, *, path: str | None = None, line: int | None = None,
+                 key: str | None = None) -> None:
+        self.path = path
+        self.line = line
+        self.key = key
+        where = ""
+        if path is not None:
+            where = path + (f":{line}" if line is not None else "") + ": "
+        what = f"{key}: " if key else ""
+        super().__init__(f"{where}{what}{message}")
+
+
+class NotBuiltError(CarlatuneError):
+    """A command or feature that exists in the interface but is not built yet."""
+
+    exit_code = 3
+
+
+class DriverError(CarlatuneError):
+    """The medium failed. The message names the register, frame or signal involved."""
+
+    exit_code = 4
+
+
+class DriverTimeout(DriverError):
+    """No answer within the configured timeout and retries."""
+
+
+class SafetyStop(CarlatuneError):
+    """A safety envelope, watchdog or limit ended the run."""
+
+    exit_code = 5
+
+
+class RunLocked(CarlatuneError):
+    """Another process holds the lock on the run directory."""
+
+    exit_code = 6
+
+
+EXIT_CODES: dict[str, int] = {
+    "ok": EXIT_OK,
+    "error": CarlatuneError.exit_code,
+    "bad input": UsageError.exit_code,
+    "not built": NotBuiltError.exit_code,
+    "driver": DriverError.exit_code,
+    "safety stop": SafetyStop.exit_code,
+    "run locked": RunLocked.exit_code,
+    "interrupted": EXIT_INTERRUPTED,
+}

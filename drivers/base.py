@@ -1,0 +1,163 @@
+"""The driver interface: open/close, write named inputs, read named outputs, a clock.
+
+Modelled on python-can's ``BusABC``: the base class does the checks every medium needs
+(known channel names, finite values, idempotent open/close, logging), and each backend
+implements four small private methods (``_open``, ``_close``, ``_write``, ``_read``).
+
+Channel names are the machine's own: a simulated plant's inputs and outputs, the entries of
+a Modbus register map, the signals of a CAN DBC file. A profile maps its tuned parameters
+and recorded signals onto them.
+"""
+
+from __future__ import annotations
+
+import difflib
+import logging
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Protocol
+
+from carlatune.errors import DriverError, UsageError
+
+log = logging.getLogger("carlatune.drivers")
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One named input or output of a machine, in engineering units."""
+
+    name: str
+    unit: str = ""
+    low: float = -math.inf
+    high: float = math.inf
+    description: str = ""
+
+    def contains(self, value: float) -> bool:
+        return self.low <= value <= self.high
+
+
+class Clock(Protocol):
+    """Time as the loop sees it (as simple-pid's injected ``time_fn``): tests never sleep."""
+
+    def now(self) -> float:
+        """Seconds on a monotonic clock."""
+        ...
+
+    def sleep(self, seconds: float) -> None:
+        """Let ``seconds`` pass (a simulated plant advances; a real machine waits)."""
+        ...
+
+
+class WallClock:
+    """The real clock, for real machines and served simulations."""
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def sleep(self, seconds: float) -> None:
+        if seconds > 0:
+            time.sleep(seconds)
+
+
+def suggest(name: str, choices: Iterable[str]) -> str:
+    """A ' (did you mean X?)' suffix for a misspelled name, or ''."""
+    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+class Driver(ABC):
+    """Base class of every driver. Use as a context manager; open and close are idempotent."""
+
+    #: registry name (``driver: {sim: ...}`` -> "sim")
+    kind: str = ""
+
+    def __init__(self, inputs: Mapping[str, Channel], outputs: Mapping[str, Channel],
+                 clock: Clock | None = None) -> None:
+        self.inputs: dict[str, Channel] = dict(inputs)
+        self.outputs: dict[str, Channel] = dict(outputs)
+        self.clock: Clock = clock if clock is not None else WallClock()
+        self._is_open = False
+
+    # -- lifecycle -----------------------------------------------------------------------
+    @property
+    def is_open(self) -> bool:
+        return self._is_open
+
+    def open(self) -> None:
+        if not self._is_open:
+            self._open()
+            self._is_open = True
+            log.debug("%s driver opened", self.kind)
+
+    def close(self) -> None:
+        if self._is_open:
+            try:
+                self._close()
+            finally:
+                self._is_open = False
+                log.debug("%s driver closed", self.kind)
+
+    def __enter__(self) -> Driver:
+        self.open()
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    # -- I/O -----------------------------------------------------------------------------
+    def write(self, values: Mapping[str, float]) -> None:
+        """Write named inputs. Unknown names, non-finite or out-of-range values are refused
+        before anything is sent."""
+        self._require_open()
+        checked: dict[str, float] = {}
+        for name, value in values.items():
+            channel = self.inputs.get(name)
+            if channel is None:
+                raise UsageError(f"unknown input {name!r}{suggest(name, self.inputs)}")
+            v = float(value)
+            if not math.isfinite(v):
+                raise UsageError(f"input {name!r}: refusing to write non-finite value {v}")
+            if not channel.contains(v):
+                raise UsageError(
+                    f"input {name!r}: {v:g} is outside [{channel.low:g}, {channel.high:g}]")
+            checked[name] = v
+        if checked:
+            log.debug("write %s", checked)
+            self._write(checked)
+
+    def read(self, names: Sequence[str] | None = None) -> dict[str, float]:
+        """Read named outputs (all when ``names`` is None). A non-finite reading is an error
+        that names the channel."""
+        self._require_open()
+        wanted = list(self.outputs) if names is None else list(names)
+        for name in wanted:
+            if name not in self.outputs:
+                raise UsageError(f"unknown output {name!r}{suggest(name, self.outputs)}")
+        values = self._read(wanted)
+        for name in wanted:
+            v = values.get(name)
+            if v is None or not math.isfinite(v):
+                raise DriverError(f"output {name!r}: non-finite or missing reading {v!r}")
+        return {name: float(values[name]) for name in wanted}
+
+    def _require_open(self) -> None:
+        if not self._is_open:
+            raise DriverError(f"{self.kind or type(self).__name__} driver is not open")
+
+    # -- backend hooks ---------------------------------------------------------------------
+    @abstractmethod
+    def _open(self) -> None: ...
+
+    @abstractmethod
+    def _close(self) -> None: ...
+
+    @abstractmethod
+    def _write(self, values: Mapping[str, float]) -> None: ...
+
+    @abstractmethod
+    def _read(self, names: Sequence[str]) -> Mapping[str, float]: ...

@@ -1,0 +1,1 @@
+"""Simulated plants of the dissertation's machines, and the driver that adapts them."""

@@ -1,0 +1,64 @@
+"""``SimDriver``: a simulated plant behind the driver interface, in virtual time.
+
+The loop never knows it is talking to a simulation: it writes inputs, reads outputs and
+sleeps on the driver's clock. Here sleeping advances the plant, so a trial of minutes of
+machine time runs in milliseconds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from carlatune.drivers.base import Driver
+from carlatune.drivers.sim.plant import Plant
+
+
+class VirtualClock:
+    """Simulated time: ``sleep`` steps the plant in whole ``dt`` steps (remainders carry over)."""
+
+    def __init__(self, driver: SimDriver) -> None:
+        self._driver = driver
+        self._t = 0.0
+        self._debt = 0.0
+
+    def now(self) -> float:
+        return self._t
+
+    def sleep(self, seconds: float) -> None:
+        if seconds <= 0:
+            return
+        dt = self._driver.plant.dt
+        self._debt += seconds
+        # a small tolerance so that sleep(0.1) with dt=0.01 is 10 steps, not 9
+        n = int(self._debt / dt + 1e-9)
+        for _ in range(n):
+            self._driver._advance()
+        self._debt -= n * dt
+        self._t += n * dt
+
+
+class SimDriver(Driver):
+    kind = "sim"
+
+    def __init__(self, plant: Plant, *, seed: int | None = None) -> None:
+        self.plant = plant
+        self.seed = seed
+        super().__init__(plant.inputs, plant.outputs, clock=None)
+        self.clock = VirtualClock(self)
+        self._latched: dict[str, float] = plant.defaults()
+        self._last: dict[str, float] = {}
+
+    def _open(self) -> None:
+        self._last = self.plant.reset(seed=self.seed)
+
+    def _close(self) -> None:
+        pass
+
+    def _write(self, values: Mapping[str, float]) -> None:
+        self._latched.update(values)
+
+    def _read(self, names: Sequence[str]) -> Mapping[str, float]:
+        return {name: self._last[name] for name in names}
+
+    def _advance(self) -> None:
+        self._last = self.plant.step(self._latched)

@@ -1,0 +1,1 @@
+"""Built-in machine profiles (YAML), installed as package data of ``carlatune.profiles``."""

@@ -1,0 +1,37 @@
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+from click.testing import CliRunner
+
+from carlatune import __version__
+from carlatune.cli import main
+from carlatune.commands.placeholders import PLACEHOLDERS
+
+
+def test_version() -> None:
+    result = CliRunner().invoke(main, ["--version"])
+    assert result.exit_code == 0
+    assert __version__ in result.output
+
+
+def test_help_lists_every_subcommand() -> None:
+    result = CliRunner().invoke(main, ["--help"])
+    assert result.exit_code == 0
+    for name in ["dry-run", "run", "resume", "export", "report", "profiles", "serve", "bench"]:
+        assert name in result.output
+
+
+@pytest.mark.parametrize("command", [c.name for c in PLACEHOLDERS])
+def test_unbuilt_commands_say_so_and_exit_3(command: str) -> None:
+    result = CliRunner().invoke(main, [command, "x"])
+    assert result.exit_code == 3
+    assert "not built yet" in result.output
+
+
+def test_console_entry_in_subprocess() -> None:
+    out = subprocess.run([sys.executable, "-m", "carlatune", "--help"], capture_output=True,
+                         text=True, check=True)
+    assert "carlatune" in out.stdout

@@ -1,0 +1,50 @@
+"""The wheel installs carlatune.drivers and carlatune.profiles, never a bare top-level package."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import venv
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("wheel")
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+                    "-q", "-w", str(out), str(ROOT)], check=True)
+    (found,) = out.glob("carlatune-*.whl")
+    return found
+
+
+def test_wheel_has_no_bare_top_level_packages(wheel: Path) -> None:
+    names = zipfile.ZipFile(wheel).namelist()
+    tops = {n.split("/", 1)[0] for n in names}
+    assert {t for t in tops if not t.startswith("carlatune")} == set()
+    assert "carlatune/drivers/base.py" in names
+    assert "carlatune/profiles/__init__.py" in names
+
+
+@pytest.mark.slow
+def test_fresh_venv_from_wheel(wheel: Path, tmp_path: Path) -> None:
+    """pip install of the wheel into a new venv: --help works, profiles are found, no
+    top-level ``drivers``."""
+    env_dir = tmp_path / "venv"
+    venv.create(env_dir, with_pip=True)
+    py = env_dir / "bin" / "python"
+    subprocess.run([str(py), "-m", "pip", "install", "-q", str(wheel)], check=True)
+    clean = {k: v for k, v in os.environ.items() if k not in {"PYTHONPATH"}}
+    run = lambda *a: subprocess.run([str(py), *a], cwd=tmp_path, env=clean,  # noqa: E731
+                                    capture_output=True, text=True)
+    assert run("-m", "carlatune", "--help").returncode == 0
+    assert (env_dir / "bin" / "carlatune").exists()
+    assert run("-c", "import drivers").returncode != 0
+    found = run("-c", "from importlib.resources import files; "
+                      "print(sorted(p.name for p in files('carlatune.profiles').iterdir()))")
+    assert found.returncode == 0 and "__init__.py" in found.stdout, found.stderr
