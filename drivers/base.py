@@ -18,8 +18,9 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from types import TracebackType
-from typing import Protocol
+from typing import Any, Protocol
 
 from carlatune.errors import DriverError, UsageError
 
@@ -81,6 +82,17 @@ class Driver(ABC):
         self.outputs: dict[str, Channel] = dict(outputs)
         self.clock: Clock = clock if clock is not None else WallClock()
         self._is_open = False
+
+    @classmethod
+    def from_config(cls, config: Mapping[str, Any], *, base_dir: Path,
+                    seed: int | None = None) -> Driver:
+        """Build the driver from its profile section (``driver: {<kind>: <config>}``).
+
+        Each backend validates its own section and raises :class:`ProfileError`-style
+        :class:`UsageError` naming the key; ``base_dir`` resolves relative file names (a DBC
+        file, a register map) against the profile's folder. Nothing is opened here.
+        """
+        raise UsageError(f"driver {cls.kind!r} cannot be configured from a profile")
 
     # -- lifecycle -----------------------------------------------------------------------
     @property

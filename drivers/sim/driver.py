@@ -8,9 +8,12 @@ machine time runs in milliseconds.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
 
-from carlatune.drivers.base import Driver
-from carlatune.drivers.sim.plant import Plant
+from carlatune.drivers.base import Driver, suggest
+from carlatune.drivers.sim.plant import Plant, make_plant
+from carlatune.errors import UsageError
 
 
 class VirtualClock:
@@ -47,6 +50,21 @@ class SimDriver(Driver):
         self.clock = VirtualClock(self)
         self._latched: dict[str, float] = plant.defaults()
         self._last: dict[str, float] = {}
+
+    @classmethod
+    def from_config(cls, config: Mapping[str, Any], *, base_dir: Path,
+                    seed: int | None = None) -> SimDriver:
+        """``driver: {sim: {plant: NAME, options: {...}}}``."""
+        unknown = set(config) - {"plant", "options"}
+        for key in sorted(unknown):
+            raise UsageError(f"driver.sim: unknown key {key!r}{suggest(key, ['plant', 'options'])}")
+        plant = config.get("plant")
+        if not isinstance(plant, str):
+            raise UsageError("driver.sim.plant: a plant name is required")
+        options = config.get("options") or {}
+        if not isinstance(options, Mapping):
+            raise UsageError("driver.sim.options: must be a mapping")
+        return cls(make_plant(plant, **dict(options)), seed=seed)
 
     def _open(self) -> None:
         self._last = self.plant.reset(seed=self.seed)
