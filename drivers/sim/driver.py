@@ -13,6 +13,7 @@ from typing import Any
 
 from carlatune.drivers.base import Driver, suggest
 from carlatune.drivers.sim.plant import Plant, make_plant
+
 from carlatune.errors import UsageError
 
 
