@@ -35,3 +35,21 @@ def test_console_entry_in_subprocess() -> None:
     out = subprocess.run([sys.executable, "-m", "carlatune", "--help"], capture_output=True,
                          text=True, check=True)
     assert "carlatune" in out.stdout
+
+
+def test_unbuilt_benchmark_says_so_and_exits_3() -> None:
+    from carlatune.bench import BENCHES
+
+    for name, (module, _) in BENCHES.items():
+        try:
+            __import__(module)
+        except ModuleNotFoundError:
+            result = CliRunner().invoke(main, ["bench", name])
+            assert result.exit_code == 3, result.output
+            assert "not built yet" in result.output
+
+
+def test_unknown_benchmark_is_bad_input() -> None:
+    result = CliRunner().invoke(main, ["bench", "learner"])
+    assert result.exit_code == 2
+    assert "did you mean 'learners'" in result.output

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from carlatune.commands.bench import bench
 from carlatune.commands.placeholders import PLACEHOLDERS
 
-COMMANDS: list[click.Command] = [*PLACEHOLDERS]
+COMMANDS: list[click.Command] = [bench, *PLACEHOLDERS]

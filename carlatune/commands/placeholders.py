@@ -17,7 +17,6 @@ _PENDING = {
     "report": "Plots and an HTML page of a run.",
     "profiles": "List, show and validate machine profiles.",
     "serve": "Serve a simulated machine over Modbus or CAN.",
-    "bench": "Benchmarks that print measured numbers.",
 }
 
 

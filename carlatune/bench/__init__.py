@@ -1,0 +1,16 @@
+"""Benchmarks: each prints tables of measured numbers (and ``--json``), seeds fixed.
+
+Each benchmark is a click command in a module of its own, found by name in ``BENCHES`` and
+imported only when run. Claims about convergence and speed in the docs come from these.
+"""
+
+from __future__ import annotations
+
+# name -> (module, one-line description)
+BENCHES: dict[str, tuple[str, str]] = {
+    "learners": ("carlatune.bench.learners", "CARLA variants, ESCARLA and baselines on the "
+                 "thesis test functions; speed of the mixture form"),
+    "machines": ("carlatune.bench.machines", "dry runs of every simulated machine over seeds"),
+    "io": ("carlatune.bench.io", "sampling rate and jitter over Modbus TCP on loopback"),
+    "peers": ("carlatune.bench.peers", "the default learner against Optuna and CMA-ES"),
+}

@@ -1,0 +1,52 @@
+"""``carlatune bench NAME``: runs one benchmark module from :data:`carlatune.bench.BENCHES`."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import click
+
+from carlatune.bench import BENCHES
+from carlatune.drivers.base import suggest
+from carlatune.errors import NotBuiltError, UsageError
+
+
+class BenchGroup(click.Group):
+    """Subcommands imported lazily, so one benchmark's heavy imports never slow another."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(BENCHES)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in BENCHES:
+            return None
+        module_name, help_text = BENCHES[name]
+        try:
+            module: Any = importlib.import_module(module_name)
+        except ModuleNotFoundError as err:
+            if err.name != module_name:
+                raise
+
+            @click.command(name, help=f"{help_text} [not built yet]",
+                           context_settings={"ignore_unknown_options": True})
+            @click.argument("args", nargs=-1, type=click.UNPROCESSED)
+            def pending(args: tuple[str, ...]) -> None:
+                raise NotBuiltError(f"'carlatune bench {name}' is not built yet") from None
+
+            return pending
+        command = module.command
+        assert isinstance(command, click.Command)
+        return command
+
+    def resolve_command(self, ctx: click.Context,
+                        args: list[str]) -> tuple[str | None, click.Command | None, list[str]]:
+        if args and args[0] not in BENCHES and not args[0].startswith("-"):
+            raise UsageError(f"unknown benchmark {args[0]!r}{suggest(args[0], BENCHES)}; "
+                             f"known: {', '.join(sorted(BENCHES))}")
+        return super().resolve_command(ctx, args)
+
+
+@click.group("bench", cls=BenchGroup)
+def bench() -> None:
+    """Benchmarks that print tables of measured numbers (seeds fixed)."""
