@@ -1,0 +1,157 @@
+"""Finding, parsing and validating profiles: built-in names or files on disk."""
+
+from __future__ import annotations
+
+import hashlib
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from carlatune.drivers.base import suggest
+from carlatune.errors import ProfileError, UsageError
+from carlatune.metrics import METRICS
+from carlatune.profile.model import (
+    Derived,
+    EndCondition,
+    Excitation,
+    LearnerSpec,
+    Parameter,
+    Profile,
+    Reward,
+    Signal,
+    Stop,
+    Term,
+    Trial,
+)
+from carlatune.profile.schema import PROFILE, Validator
+from carlatune.profile.yamlpos import load_with_lines
+
+
+def builtin_dir() -> Path:
+    """The folder of the built-in profiles (inside the installed package)."""
+    return Path(str(files("carlatune.profiles")))
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in profiles (register maps and the like in maps/ excluded)."""
+    return sorted(p.stem for p in builtin_dir().glob("*.yaml"))
+
+
+def resolve(name_or_path: str | Path) -> Path:
+    """A profile file from a path, or from a built-in name such as ``linear-motor``."""
+    candidate = Path(name_or_path)
+    if candidate.suffix in (".yaml", ".yml") or candidate.exists() or "/" in str(name_or_path):
+        if not candidate.is_file():
+            raise UsageError(f"{candidate}: no such profile file")
+        return candidate
+    builtin = builtin_dir() / f"{name_or_path}.yaml"
+    if builtin.is_file():
+        return builtin
+    names = builtin_names()
+    raise UsageError(f"unknown profile {str(name_or_path)!r}{suggest(str(name_or_path), names)}"
+                     f"; built-in: {', '.join(names) or 'none'}; or give a path to a file")
+
+
+def load_profile(name_or_path: str | Path) -> Profile:
+    path = resolve(name_or_path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise UsageError(f"{path}: cannot read: {err}") from err
+    return parse_profile(text, source=path)
+
+
+def parse_profile(text: str, *, source: Path) -> Profile:
+    shown = str(source)
+    try:
+        data, lines = load_with_lines(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ProfileError(f"malformed YAML: {problem}", path=shown,
+                           line=mark.line + 1 if mark is not None else None) from None
+    if not isinstance(data, dict):
+        raise ProfileError("a profile must be a mapping of keys", path=shown, line=1)
+    v = Validator(lines, shown)
+    doc: dict[str, Any] = v.check(data, PROFILE, ())
+    return _build(doc, v, source, text)
+
+
+def profile_hash(profile: Profile) -> str:
+    return hashlib.sha256(profile.text.encode()).hexdigest()[:16]
+
+
+def _build(doc: dict[str, Any], v: Validator, source: Path, text: str) -> Profile:
+    drivers = doc["driver"]
+    if len(drivers) != 1:
+        raise v.fail(("driver",), f"exactly one driver, got {', '.join(drivers)}")
+    ((kind, config),) = drivers.items()
+
+    params: dict[str, Parameter] = {}
+    for name, p in doc["parameters"].items():
+        where = ("parameters", name)
+        if not p["low"] < p["high"]:
+            raise v.fail((*where, "high"), f"high ({p['high']:g}) must be above low "
+                                           f"({p['low']:g})")
+        if not p["low"] <= p["baseline"] <= p["high"]:
+            raise v.fail((*where, "baseline"), f"{p['baseline']:g} is outside "
+                                               f"[{p['low']:g}, {p['high']:g}]")
+        write = name if p["write"] == "" else p["write"]
+        params[name] = Parameter(name, p["low"], p["high"], p["baseline"], p["unit"], write,
+                                 p["max_step"], p["doc"])
+
+    derived = {n: Derived(n, d["using"], dict(d["options"]), dict(d["writes"]))
+               for n, d in doc["derived"].items()}
+
+    signals: dict[str, Signal] = {}
+    for name, s in doc["signals"].items():
+        if s["low"] is not None and s["high"] is not None and not s["low"] < s["high"]:
+            raise v.fail(("signals", name, "high"), "high must be above low")
+        signals[name] = Signal(name, s["read"] or name, s["unit"], s["low"], s["high"])
+
+    t = doc["trial"]
+    ends = []
+    for i, e in enumerate(t["end_when"]):
+        _known_signal(v, ("trial", "end_when", i, "signal"), e["signal"], signals)
+        if e["above"] is None and e["below"] is None:
+            raise v.fail(("trial", "end_when", i), "needs 'above' or 'below'")
+        ends.append(EndCondition(e["signal"], e["above"], e["below"], e["after"]))
+    for i, x in enumerate(t["excitation"]):
+        if x["at"] > t["duration"]:
+            raise v.fail(("trial", "excitation", i, "at"),
+                         f"{x['at']:g} s is after the trial's duration ({t['duration']:g} s)")
+    trial = Trial(t["settle"], t["duration"], t["sample_rate"], t["start"],
+                  tuple(Excitation(x["at"], dict(x["write"])) for x in t["excitation"]),
+                  tuple(ends), t["rest"])
+
+    terms = []
+    for i, term in enumerate(doc["reward"]["terms"]):
+        at: tuple[str | int, ...] = ("reward", "terms", i)
+        metric = METRICS.get(term["metric"])
+        if metric is None:
+            raise v.fail((*at, "metric"), f"unknown metric {term['metric']!r}"
+                                             f"{suggest(term['metric'], METRICS)}")
+        _known_signal(v, (*at, "signal"), term["signal"], signals)
+        if term["reference"] is not None:
+            _known_signal(v, (*at, "reference"), term["reference"], signals)
+        if metric.needs_reference and term["setpoint"] is None and term["reference"] is None:
+            raise v.fail(at, f"metric {term['metric']!r} needs 'setpoint' or 'reference'")
+        if metric.needs_threshold and term["threshold"] is None:
+            raise v.fail(at, f"metric {term['metric']!r} needs 'threshold'")
+        terms.append(Term(**term))
+    reward = Reward(tuple(terms), doc["reward"]["failed"])
+
+    learner = LearnerSpec(doc["learner"]["type"], dict(doc["learner"]["options"]))
+    stop = Stop(doc["stop"]["trials"], doc["stop"]["convergence"], doc["stop"]["verify"])
+    return Profile(doc["name"], doc["description"], doc["machine"], doc["seed"], kind,
+                   config, params, derived, signals, trial, reward, learner, stop,
+                   source, text)
+
+
+def _known_signal(v: Validator, path: tuple[str | int, ...], name: str,
+                  signals: dict[str, Signal]) -> None:
+    if name not in signals:
+        raise v.fail(path, f"unknown signal {name!r}{suggest(name, signals)}; "
+                           f"recorded: {', '.join(signals)}")

@@ -1,0 +1,131 @@
+"""The validated profile as frozen dataclasses: what the rest of carlatune consumes."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Parameter:
+    name: str
+    low: float
+    high: float
+    baseline: float
+    unit: str
+    write: str | None
+    max_step: float | None
+    doc: str
+
+
+@dataclass(frozen=True)
+class Derived:
+    name: str
+    using: str
+    options: Mapping[str, float]
+    writes: Mapping[str, str]
+
+
+@dataclass(frozen=True)
+class Signal:
+    name: str
+    read: str
+    unit: str
+    low: float | None
+    high: float | None
+
+
+@dataclass(frozen=True)
+class Excitation:
+    at: float
+    write: Mapping[str, float]
+
+
+@dataclass(frozen=True)
+class EndCondition:
+    signal: str
+    above: float | None
+    below: float | None
+    after: float
+
+    def holds(self, t: float, value: float) -> bool:
+        if t < self.after:
+            return False
+        return (self.above is not None and value >= self.above) or (
+            self.below is not None and value <= self.below)
+
+
+@dataclass(frozen=True)
+class Trial:
+    settle: float
+    duration: float
+    sample_rate: float
+    start: str | None
+    excitation: tuple[Excitation, ...]
+    end_when: tuple[EndCondition, ...]
+    rest: float
+
+
+@dataclass(frozen=True)
+class Term:
+    metric: str
+    signal: str
+    weight: float
+    setpoint: float | None
+    reference: str | None
+    threshold: float | None
+    band: float
+    after: float
+    transform: str
+    target: float
+    c: float
+
+
+@dataclass(frozen=True)
+class Reward:
+    terms: tuple[Term, ...]
+    failed: float | None
+
+
+@dataclass(frozen=True)
+class LearnerSpec:
+    type: str
+    options: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class Stop:
+    trials: int
+    convergence: float | None
+    verify: bool
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    description: str
+    machine: str
+    seed: int
+    driver_kind: str
+    driver_config: Mapping[str, Any]
+    parameters: Mapping[str, Parameter]
+    derived: Mapping[str, Derived]
+    signals: Mapping[str, Signal]
+    trial: Trial
+    reward: Reward
+    learner: LearnerSpec
+    stop: Stop
+    #: the file it came from (built-ins: inside the installed package)
+    source: Path
+    #: the exact text loaded, kept for the run directory's copy and the hash
+    text: str
+
+    @property
+    def bounds(self) -> dict[str, tuple[float, float]]:
+        return {p.name: (p.low, p.high) for p in self.parameters.values()}
+
+    @property
+    def baseline(self) -> dict[str, float]:
+        return {p.name: p.baseline for p in self.parameters.values()}

@@ -1,0 +1,144 @@
+"""The run directory: one folder per tuning run, written so that a crash loses nothing.
+
+::
+
+    RUN_DIR/
+      profile.yaml      exact copy of the profile text the run uses
+      meta.json         mode, seed, trial budget, profile hash, tool version, times
+      journal.jsonl     one line per trial, appended, flushed and fsynced
+      checkpoint.json   the learner's state after the last told trial (atomic replace)
+      signals/NNNN.npz  the recorded signals of each trial
+      gains.yaml        the export, written at the end
+      lock              held (flock) by the process working on the run
+
+Every whole-file write goes to a temporary file in the same folder, is fsynced, and is
+renamed over the target, so a reader sees the old file or the new one, never half of one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from carlatune.errors import RunLocked, UsageError
+
+
+def atomic_write(path: Path, data: str | bytes) -> None:
+    """Write then rename: the target is either its old content or all of ``data``."""
+    mode = "wb" if isinstance(data, bytes) else "w"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class RunDir:
+    """A run directory, locked for the lifetime of the object's ``with`` block."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._lock: IO[str] | None = None
+
+    # -- creation and locking -------------------------------------------------------------
+    @classmethod
+    def create(cls, path: Path, profile_text: str, meta: dict[str, Any]) -> RunDir:
+        if path.exists() and any(path.iterdir()):
+            raise UsageError(f"{path}: run directory exists and is not empty "
+                             "(use 'carlatune resume' to continue it)")
+        path.mkdir(parents=True, exist_ok=True)
+        (path / "signals").mkdir(exist_ok=True)
+        run = cls(path)
+        atomic_write(path / "profile.yaml", profile_text)
+        run.write_json("meta.json", meta)
+        return run
+
+    @classmethod
+    def existing(cls, path: Path) -> RunDir:
+        for name in ("profile.yaml", "meta.json"):
+            if not (path / name).is_file():
+                raise UsageError(f"{path}: not a run directory (no {name})")
+        return cls(path)
+
+    def __enter__(self) -> RunDir:
+        fh = open(self.path / "lock", "a+")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.close()
+            raise RunLocked(f"{self.path}: another carlatune process is working on this "
+                            "run") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"{os.getpid()}\n")
+        fh.flush()
+        self._lock = fh
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._lock is not None:
+            fcntl.flock(self._lock, fcntl.LOCK_UN)
+            self._lock.close()
+            self._lock = None
+
+    # -- files ------------------------------------------------------------------------------
+    @property
+    def journal_path(self) -> Path:
+        return self.path / "journal.jsonl"
+
+    def write_json(self, name: str, data: Any) -> None:
+        atomic_write(self.path / name, json.dumps(data, indent=1, sort_keys=True) + "\n")
+
+    def read_json(self, name: str) -> Any:
+        target = self.path / name
+        try:
+            return json.loads(target.read_text())
+        except FileNotFoundError:
+            return None
+        except json.JSONDecodeError as err:
+            raise UsageError(f"{target}: corrupt JSON: {err}") from err
+
+    def meta(self) -> dict[str, Any]:
+        meta = self.read_json("meta.json")
+        if not isinstance(meta, dict):
+            raise UsageError(f"{self.path}/meta.json: not a run's metadata")
+        return meta
+
+    def profile_text(self) -> str:
+        return (self.path / "profile.yaml").read_text()
+
+    def save_signals(self, trial: int, signals: dict[str, np.ndarray]) -> None:
+        import io
+
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **signals)  # type: ignore[arg-type]
+        atomic_write(self.path / "signals" / f"{trial:04d}.npz", buf.getvalue())
+
+    def load_signals(self, trial: int) -> dict[str, np.ndarray] | None:
+        target = self.path / "signals" / f"{trial:04d}.npz"
+        if not target.is_file():
+            return None
+        with np.load(target) as data:
+            return {k: data[k] for k in data.files}

@@ -1,0 +1,159 @@
+"""One trial: write the candidate, excite, record, score. Pure logic over a driver.
+
+The trial never sleeps on the wall clock itself: it asks the driver's clock, which is
+virtual for a simulated plant and real for a machine. Sample times are kept on a fixed
+grid from the trial's start (``k / sample_rate``), so a slow read does not drift the grid.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from carlatune.derived import derivation
+from carlatune.drivers.base import Driver
+from carlatune.errors import DriverError, SafetyStop
+from carlatune.metrics import METRICS, Sample, gaussian
+from carlatune.profile.model import Profile, Term
+
+OK, FAILED, ABORTED = "ok", "failed", "aborted"
+
+
+@dataclass
+class TrialResult:
+    status: str
+    reward: float | None
+    metrics: dict[str, float] = field(default_factory=dict)
+    error: str | None = None
+    duration: float = 0.0
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def written_values(profile: Profile, candidate: Mapping[str, float]) -> dict[str, float]:
+    """The channel values a candidate writes: its parameters and any derived values."""
+    out = {p.write: float(candidate[p.name]) for p in profile.parameters.values()
+           if p.write is not None}
+    for d in profile.derived.values():
+        produced = derivation(d.using)(candidate, d.options)
+        for output, channel in d.writes.items():
+            if output not in produced:
+                raise DriverError(f"derivation {d.using!r} gave no output {output!r}")
+            out[channel] = float(produced[output])
+    return out
+
+
+def term_key(term: Term) -> str:
+    return f"{term.metric}({term.signal})"
+
+
+def score(profile: Profile, signals: Mapping[str, np.ndarray]) -> tuple[float, dict[str, float]]:
+    """The reward and each term's metric value. Raises ValueError for a non-finite reward."""
+    t = signals["t"]
+    total = 0.0
+    metrics: dict[str, float] = {}
+    for term in profile.reward.terms:
+        mask = t >= term.after
+        y = signals[term.signal][mask]
+        ref = None
+        if term.reference is not None:
+            ref = signals[term.reference][mask]
+        elif term.setpoint is not None:
+            ref = np.full_like(y, term.setpoint)
+        if len(y) == 0:
+            raise ValueError(f"{term_key(term)}: no samples after {term.after:g} s")
+        value = METRICS[term.metric].function(
+            Sample(t[mask] - t[mask][0] if term.after else t[mask], y, ref, term.threshold,
+                   term.band))
+        metrics[term_key(term)] = value
+        if term.transform == "gaussian":
+            value = gaussian(value, term.target, term.c)
+        contribution = term.weight * value
+        if not math.isfinite(contribution):
+            raise ValueError(f"{term_key(term)} is {value} (never happened or never settled)")
+        total += contribution
+    return total, metrics
+
+
+def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float]) -> TrialResult:
+    """Run one trial with the given channel values. Driver errors make a failed trial,
+    envelope violations an aborted one; :class:`SafetyStop` and interrupts propagate."""
+    trial = profile.trial
+    clock = driver.clock
+    names = list(profile.signals)
+    channels = [profile.signals[n].read for n in names]
+    rows: list[list[float]] = []
+    times: list[float] = []
+    status, error = OK, None
+    started = False
+    t0 = clock.now()
+    try:
+        driver.write(values)
+        clock.sleep(trial.settle)
+        pending = sorted(trial.excitation, key=lambda x: x.at)
+        if trial.start is not None:
+            driver.write({trial.start: 1.0})
+            started = True
+        t0 = clock.now()
+        period = 1.0 / trial.sample_rate
+        n_max = math.floor(trial.duration * trial.sample_rate + 1e-9) + 1
+        for k in range(n_max):
+            t = k * period
+            while pending and pending[0].at <= t + 1e-12:
+                driver.write(pending.pop(0).write)
+            reading = driver.read(channels)
+            row = [reading[c] for c in channels]
+            times.append(t)
+            rows.append(row)
+            out = _outside_envelope(profile, names, row)
+            if out is not None:
+                status, error = ABORTED, out
+                break
+            # the first sample shows the machine at the start edge, before it could respond
+            # (a `done` flag may still be set from the previous trial): never end on it
+            if k > 0 and any(e.holds(t, row[names.index(e.signal)]) for e in trial.end_when):
+                break
+            if k + 1 < n_max:
+                clock.sleep(t0 + (k + 1) * period - clock.now())
+    except DriverError as err:
+        status, error = FAILED, str(err)
+    finally:
+        if started and trial.start is not None:
+            try:
+                driver.write({trial.start: 0.0})
+                # hold the low level for a sample period, so that the next trial's rising
+                # edge is seen even by a machine that polls its inputs (as a PLC scans)
+                clock.sleep(1.0 / trial.sample_rate)
+            except DriverError as err:
+                if status == OK:
+                    status, error = FAILED, str(err)
+    duration = clock.now() - t0
+    signals = {"t": np.asarray(times, dtype=float)}
+    data = np.asarray(rows, dtype=float).reshape(len(rows), len(names))
+    for i, name in enumerate(names):
+        signals[name] = data[:, i]
+    result = TrialResult(status, None, error=error, duration=duration, signals=signals)
+    if status == OK:
+        try:
+            result.reward, result.metrics = score(profile, signals)
+        except ValueError as err:
+            result.status, result.error = FAILED, f"reward: {err}"
+    if trial.rest:
+        clock.sleep(trial.rest)
+    return result
+
+
+def _outside_envelope(profile: Profile, names: list[str], row: list[float]) -> str | None:
+    for name, value in zip(names, row, strict=True):
+        s = profile.signals[name]
+        if s.low is not None and value < s.low:
+            return f"signal {name!r} = {value:g} fell below its envelope {s.low:g}"
+        if s.high is not None and value > s.high:
+            return f"signal {name!r} = {value:g} rose above its envelope {s.high:g}"
+    return None
+
+
+__all__ = ["ABORTED", "FAILED", "OK", "SafetyStop", "TrialResult", "run_trial", "score",
+           "written_values"]

@@ -1,0 +1,214 @@
+"""The tuning loop: baseline trial, learning trials, a verification trial, restore.
+
+As optuna's study loop, a failed trial (a driver timeout, a NaN reading, a reward that
+cannot be computed) does not end the run: it is journaled as failed with its parameters,
+the learner is told the profile's penalty reward, and the loop goes on. Only a safety stop,
+repeated failures, the trial budget or the user end a run. On every way out the baseline
+(known-good) values are written back.
+
+Resume is exact: the learner is rebuilt from its checkpoint, any journaled trial the
+checkpoint had not yet seen is re-told (checking that the learner proposes the very same
+candidate), and a simulated plant is brought to the same state by replaying the journaled
+writes, so the continued run is the run that would have happened without the crash.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from carlatune.drivers.base import Driver
+from carlatune.errors import DriverError, SafetyStop, UsageError
+from carlatune.journal import append, read_journal
+from carlatune.learners.base import Learner
+from carlatune.profile.model import Profile
+from carlatune.rundir import RunDir
+from carlatune.trial import OK, TrialResult, run_trial, written_values
+
+log = logging.getLogger("carlatune.tuner")
+
+BASELINE, LEARN, VERIFY, RESTORE = "baseline", "learn", "verify", "restore"
+#: this many failed trials in a row end the run: the machine, not the candidate, is wrong
+MAX_CONSECUTIVE_FAILURES = 3
+
+
+@dataclass
+class Summary:
+    run_dir: str
+    trials: int
+    best: dict[str, float]
+    best_reward: float | None
+    baseline_reward: float | None
+    failed: int
+    stopped_by: str
+    restored: bool
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"run_dir": self.run_dir, "trials": self.trials, "best": self.best,
+                "best_reward": self.best_reward, "baseline_reward": self.baseline_reward,
+                "failed": self.failed, "stopped_by": self.stopped_by,
+                "restored": self.restored}
+
+
+ProgressFn = Callable[[dict[str, Any], "Tuner"], None]
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds")
+
+
+class Tuner:
+    def __init__(self, profile: Profile, driver: Driver, learner: Learner, run: RunDir, *,
+                 trials: int, progress: ProgressFn | None = None,
+                 learner_factory: Callable[[], Learner] | None = None) -> None:
+        self.profile = profile
+        self.driver = driver
+        self.learner = learner
+        self.run = run
+        self.trials = trials
+        self.progress = progress
+        self.records: list[dict[str, Any]] = []
+        self.best_seen: float | None = None
+        self._fresh = learner_factory
+
+    # -- bookkeeping -------------------------------------------------------------------------
+    def learn_records(self) -> list[dict[str, Any]]:
+        return [r for r in self.records if r["kind"] == LEARN]
+
+    def _record(self, kind: str, number: int, candidate: dict[str, float],
+                written: dict[str, float], result: TrialResult, told: float | None,
+                started: str) -> dict[str, Any]:
+        rec = {"index": len(self.records), "kind": kind, "trial": number,
+               "candidate": candidate, "written": written, "status": result.status,
+               "measured_reward": result.reward, "reward": told, "metrics": result.metrics,
+               "error": result.error, "duration": result.duration, "started": started,
+               "ended": _now()}
+        self.run.save_signals(len(self.records), result.signals)
+        append(self.run.journal_path, rec)
+        self.records.append(rec)
+        return rec
+
+    def penalty(self) -> float:
+        if self.profile.reward.failed is not None:
+            return self.profile.reward.failed
+        measured = [r["measured_reward"] for r in self.records
+                    if r["measured_reward"] is not None]
+        return min(measured) if measured else 0.0
+
+    def checkpoint(self) -> None:
+        self.run.write_json("checkpoint.json", {"told": len(self.learn_records()),
+                                                "learner": self.learner.state_dict()})
+
+    # -- resume --------------------------------------------------------------------------------
+    def load_previous(self) -> None:
+        """Read the journal and bring learner (and a simulated plant) up to date."""
+        self.records = read_journal(self.run.journal_path, repair=True)
+        self.records = [r for r in self.records if r["kind"] != RESTORE]
+        ckpt = self.run.read_json("checkpoint.json")
+        told = 0
+        if ckpt is not None:
+            self.learner = type(self.learner).from_state(ckpt["learner"])
+            told = int(ckpt["told"])
+        for rec in self.learn_records()[told:]:
+            cand = self.learner.ask()
+            if cand != rec["candidate"]:
+                raise UsageError(f"{self.run.path}: journal trial {rec['trial']} does not "
+                                 "match the learner's checkpoint (was the run edited?)")
+            self.learner.tell(cand, float(rec["reward"]))
+        if self.driver.kind == "sim":
+            self._replay()
+        measured = [r["measured_reward"] for r in self.learn_records()
+                    if r["measured_reward"] is not None]
+        self.best_seen = max(measured) if measured else None
+
+    def _replay(self) -> None:
+        """A simulated plant continues from the state the journaled trials left it in."""
+        for rec in self.records:
+            result = run_trial(self.driver, self.profile, rec["written"])
+            if result.reward != rec["measured_reward"]:
+                log.warning("replay of trial %s gave reward %s, journal says %s: the plant "
+                            "is not deterministic for this seed", rec["index"], result.reward,
+                            rec["measured_reward"])
+
+    # -- the loop ------------------------------------------------------------------------------
+    def _one(self, kind: str, number: int, candidate: dict[str, float]) -> dict[str, Any]:
+        started = _now()
+        written = written_values(self.profile, candidate)
+        result = run_trial(self.driver, self.profile, written)
+        told = result.reward if result.status == OK else self.penalty()
+        rec = self._record(kind, number, candidate, written, result, told, started)
+        if kind == LEARN:
+            assert told is not None and math.isfinite(told)
+            self.learner.tell(candidate, told)
+            self.checkpoint()
+            if result.reward is not None:
+                self.best_seen = (result.reward if self.best_seen is None
+                                  else max(self.best_seen, result.reward))
+        if result.status != OK:
+            log.warning("trial %s %s: %s", number, result.status, result.error)
+        if self.progress is not None:
+            self.progress(rec, self)
+        return rec
+
+    def tune(self) -> Summary:
+        """Run (or continue) the tuning; the driver must be open."""
+        stopped_by = "budget"
+        restored = False
+        try:
+            if not any(r["kind"] == BASELINE for r in self.records):
+                rec = self._one(BASELINE, 0, self.profile.baseline)
+                if rec["status"] != OK:
+                    raise SafetyStop(f"the baseline trial {rec['status']}: {rec['error']}; "
+                                     "not tuning a machine whose known-good settings do not "
+                                     "complete a trial")
+            consecutive = 0
+            stop = self.profile.stop
+            while len(self.learn_records()) < self.trials:
+                if stop.convergence is not None and \
+                        self.learner.convergence() >= stop.convergence:
+                    stopped_by = "convergence"
+                    break
+                rec = self._one(LEARN, len(self.learn_records()) + 1, self.learner.ask())
+                consecutive = consecutive + 1 if rec["status"] != OK else 0
+                if consecutive >= MAX_CONSECUTIVE_FAILURES:
+                    raise DriverError(f"{consecutive} trials in a row failed; last: "
+                                      f"{rec['error']}")
+            if stop.verify and not any(r["kind"] == VERIFY for r in self.records):
+                self._one(VERIFY, len(self.learn_records()), self.learner.recommend())
+        finally:
+            restored = self.restore()
+        return self.summary(stopped_by, restored)
+
+    def restore(self) -> bool:
+        """Write the baseline values back; journal the outcome. Never raises."""
+        values = written_values(self.profile, self.profile.baseline)
+        ok, error = True, None
+        try:
+            if self.driver.is_open:
+                self.driver.write(values)
+            else:
+                ok, error = False, "driver was not open"
+        except Exception as err:
+            ok, error = False, str(err)
+        append(self.run.journal_path, {"kind": RESTORE, "written": values,
+                                       "status": OK if ok else "failed", "error": error,
+                                       "ended": _now()})
+        if not ok:
+            log.error("could not restore the baseline values %s: %s", values, error)
+        return ok
+
+    def summary(self, stopped_by: str, restored: bool) -> Summary:
+        verify = [r for r in self.records if r["kind"] == VERIFY]
+        base = [r for r in self.records if r["kind"] == BASELINE]
+        return Summary(
+            run_dir=str(self.run.path), trials=len(self.learn_records()),
+            best=self.learner.recommend(),
+            best_reward=verify[-1]["measured_reward"] if verify else self.best_seen,
+            baseline_reward=base[0]["measured_reward"] if base else None,
+            failed=sum(1 for r in self.learn_records() if r["status"] != OK),
+            stopped_by=stopped_by, restored=restored)

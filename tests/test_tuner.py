@@ -1,0 +1,119 @@
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+from carlatune.drivers.sim.driver import SimDriver
+
+from carlatune.errors import DriverError, RunLocked, SafetyStop
+from carlatune.journal import read_journal
+from carlatune.profile import parse_profile
+from carlatune.profile.model import Profile
+from carlatune.rundir import RunDir
+from carlatune.trial import run_trial, written_values
+from carlatune.tuner import Tuner
+from tests.toys import LAG_PROFILE, LagPlant, RandomSearch
+
+
+def profile(text: str = LAG_PROFILE) -> Profile:
+    return parse_profile(text, source=Path("lag.yaml"))
+
+
+def tune(run_path: Path, *, trials: int = 10, plant: LagPlant | None = None,
+         text: str = LAG_PROFILE, resume: bool = False) -> Tuner:
+    prof = profile(text)
+    driver = SimDriver(plant or LagPlant(noise=0.01), seed=5)
+    run = RunDir.existing(run_path) if resume else RunDir.create(run_path, prof.text, {})
+    with run, driver:
+        tuner = Tuner(prof, driver, RandomSearch(prof.bounds, seed=1), run, trials=trials)
+        if resume:
+            tuner.load_previous()
+        tuner.summary_result = tuner.tune()  # type: ignore[attr-defined]
+    return tuner
+
+
+def test_trial_records_and_scores_a_step() -> None:
+    prof = profile()
+    with SimDriver(LagPlant(), seed=0) as d:
+        res = run_trial(d, prof, written_values(prof, {"kp": 4.0}))
+    assert res.status == "ok"
+    # ends on done (t >= 2 s) rather than at 3 s
+    assert res.signals["t"][-1] == pytest.approx(2.0, abs=0.021)
+    # steady state kp/(1+kp) = 0.8: the error settles at 0.2
+    assert res.signals["y"][-1] == pytest.approx(0.8, abs=0.01)
+    assert res.reward == pytest.approx(-res.metrics["iae(y)"])
+    assert res.metrics["iae(y)"] == pytest.approx(0.2 * 2.0 + 0.1, abs=0.05)
+
+
+def test_a_run_journals_baseline_learning_verify_and_restore(tmp_path: Path) -> None:
+    tuner = tune(tmp_path / "run", trials=10)
+    lines = [json.loads(x) for x in (tmp_path / "run/journal.jsonl").read_text().splitlines()]
+    kinds = [r["kind"] for r in lines]
+    assert kinds == ["baseline"] + ["learn"] * 10 + ["verify", "restore"]
+    assert lines[0]["candidate"] == {"kp": 1.0}
+    assert lines[-1]["written"] == {"kp": 1.0} and lines[-1]["status"] == "ok"
+    assert all(r["status"] == "ok" for r in lines)
+    ckpt = json.loads((tmp_path / "run/checkpoint.json").read_text())
+    assert ckpt["told"] == 10
+    assert tuner.learner.recommend() == lines[-2]["candidate"]
+    assert len(list((tmp_path / "run/signals").glob("*.npz"))) == 12
+    s = tuner.summary_result  # type: ignore[attr-defined]
+    assert s.trials == 10 and s.restored and s.baseline_reward == lines[0]["measured_reward"]
+
+
+def test_failed_trials_are_journaled_and_the_loop_goes_on(tmp_path: Path) -> None:
+    # readings above 0.95 are NaN: high gains fail, low gains succeed
+    tuner = tune(tmp_path / "run", trials=15, plant=LagPlant(fail_above=0.95))
+    learn = tuner.learn_records()
+    failed = [r for r in learn if r["status"] == "failed"]
+    assert failed and len(failed) < len(learn)
+    assert all("non-finite" in r["error"] for r in failed)
+    for rec in failed:  # told the worst reward measured before it
+        before = [r["measured_reward"] for r in tuner.records[: rec["index"]]
+                  if r["measured_reward"] is not None]
+        assert math.isfinite(rec["reward"]) and rec["reward"] == min(before)
+
+
+def test_repeated_failures_end_the_run_and_restore(tmp_path: Path) -> None:
+    text = LAG_PROFILE.replace("baseline: 1.0", "baseline: 0.2")
+    with pytest.raises(DriverError, match="3 trials in a row failed"):
+        tune(tmp_path / "run", trials=30, plant=LagPlant(fail_above=0.2), text=text)
+    lines = read_journal(tmp_path / "run/journal.jsonl")
+    assert lines[-1]["kind"] == "restore" and lines[-1]["status"] == "ok"
+
+
+def test_a_failing_baseline_is_a_safety_stop(tmp_path: Path) -> None:
+    with pytest.raises(SafetyStop, match="baseline trial failed"):
+        tune(tmp_path / "run", plant=LagPlant(fail_above=0.1))
+
+
+def _journal(path: Path) -> list[dict[str, object]]:
+    drop = {"started", "ended"}
+    return [{k: v for k, v in r.items() if k not in drop}
+            for r in read_journal(path / "journal.jsonl")]
+
+
+@pytest.mark.parametrize("cut", [1, 4, 7])
+def test_resume_after_a_crash_gives_the_unbroken_journal(tmp_path: Path, cut: int) -> None:
+    tune(tmp_path / "whole", trials=8)
+    tune(tmp_path / "broken", trials=8)
+    # a crash after `cut` learning trials: later lines gone, the checkpoint one trial behind
+    path = tmp_path / "broken/journal.jsonl"
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(lines[: cut + 1]) + lines[cut + 1][:17])  # torn last line
+    ckpt = json.loads((tmp_path / "broken/checkpoint.json").read_text())
+    replay = RandomSearch(profile().bounds, seed=1)
+    for rec in read_journal(path)[1:cut]:
+        replay.tell(replay.ask(), float(rec["reward"]))
+    ckpt.update(told=cut - 1, learner=replay.state_dict())
+    (tmp_path / "broken/checkpoint.json").write_text(json.dumps(ckpt))
+    tune(tmp_path / "broken", trials=8, resume=True)
+    assert _journal(tmp_path / "broken") == _journal(tmp_path / "whole")
+
+
+def test_a_second_process_is_refused(tmp_path: Path) -> None:
+    run = RunDir.create(tmp_path / "run", "x", {})
+    with run, pytest.raises(RunLocked), RunDir.existing(tmp_path / "run"):
+        pass
