@@ -1,5 +1,22 @@
-"""The learners of the dissertation, behind one ask/tell protocol (:mod:`.base`)."""
+"""The learners of the dissertation, behind one ask/tell protocol (:mod:`.base`).
+
+``CARLA`` (a team of independent automata, one per parameter; Howell's original and the
+thesis's variants as options), ``ESCARLA`` (exploring phases with exclusions), and the
+baselines ``CALA`` and ``HOO``. ``make_learner(kind, bounds, seed=..., **options)`` builds
+one by the name a profile uses. See docs/algorithms.md.
+"""
 
 from carlatune.learners.base import Bounds, Candidate, Learner
+from carlatune.learners.cala import CALA
+from carlatune.learners.carla import CARLA
+from carlatune.learners.escarla import ESCARLA
+from carlatune.learners.hoo import HOO
+from carlatune.learners.registry import (
+    LEARNERS,
+    learner_class,
+    learner_from_state,
+    make_learner,
+)
 
-__all__ = ["Bounds", "Candidate", "Learner"]
+__all__ = ["CALA", "CARLA", "ESCARLA", "HOO", "LEARNERS", "Bounds", "Candidate", "Learner",
+           "learner_class", "learner_from_state", "make_learner"]

@@ -1,0 +1,100 @@
+"""CARLA: one automaton per parameter, all told the same reward (thesis 2.3.3, 5.1-5.4).
+
+With one parameter this is the single-agent CARLA; with several it is the team of
+independent learners of the game setting (5.4, 6.1.2). Options are those of
+:data:`carlatune.learners.automaton.CARLA_OPTIONS`; the defaults are the thesis's CARLA+
+(alpha 0.1, lambda 0.2, adaptive spreading rate and standardized rewards).
+``adaptive_spread=False, standardize=False`` is Howell's original.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+from carlatune.errors import UsageError
+from carlatune.learners.automaton import CARLA_OPTIONS, Automaton
+from carlatune.learners.base import Bounds, Candidate, Learner
+from carlatune.learners.options import Option, resolve
+from carlatune.learners.pending import check_reward, check_told
+from carlatune.learners.rngstate import make_rng, rng_from_json, rng_to_json
+from carlatune.learners.space import Space
+
+STATE_VERSION = 1
+
+
+class CARLA(Learner):
+    """A team of independent CARLAs, one per parameter, sharing the reward."""
+
+    kind: ClassVar[str] = "carla"
+    OPTIONS: ClassVar[dict[str, Option]] = CARLA_OPTIONS
+
+    def __init__(self, bounds: Bounds, *, seed: int | None = None, **options: Any) -> None:
+        self.space = Space(bounds)
+        self.options = resolve(self.kind, self.OPTIONS, options)
+        self.rng = make_rng(seed)
+        self.agents = [Automaton(self.options) for _ in self.space.names]
+        self.pending: Candidate | None = None
+        self.pending_unit: list[float] | None = None
+        self.trials = 0
+
+    # -- protocol --------------------------------------------------------------------------
+
+    def ask(self) -> Candidate:
+        if self.pending is None:
+            unit = [agent.sample(self.rng) for agent in self.agents]
+            self.pending_unit = unit
+            self.pending = {n: self.space.from_unit(i, x)
+                            for i, (n, x) in enumerate(zip(self.space.names, unit, strict=True))}
+        return dict(self.pending)
+
+    def tell(self, candidate: Mapping[str, float], reward: float) -> None:
+        value = check_reward(self.kind, reward)
+        check_told(self.kind, self.pending, candidate)
+        assert self.pending_unit is not None
+        for agent, x in zip(self.agents, self.pending_unit, strict=True):
+            agent.update(x, value)
+        self.pending = None
+        self.pending_unit = None
+        self.trials += 1
+
+    def recommend(self) -> Candidate:
+        """The mode of each parameter's policy (the midpoint before anything is learnt)."""
+        return {n: self.space.from_unit(i, agent.mix.mode())
+                for i, (n, agent) in enumerate(zip(self.space.names, self.agents, strict=True))}
+
+    def convergence(self) -> float:
+        """The least converged parameter's conv_k (eq 5.23)."""
+        return min(agent.convergence() for agent in self.agents)
+
+    def spreads(self) -> dict[str, float]:
+        """Current spreading rate per parameter, as a fraction of its range."""
+        return {n: a.spread_now() for n, a in zip(self.space.names, self.agents, strict=True)}
+
+    # -- state -----------------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "version": STATE_VERSION, "bounds": self.space.as_dict(),
+                "options": dict(self.options), "rng": rng_to_json(self.rng),
+                "agents": [a.state_dict() for a in self.agents], "pending": self.pending,
+                "pending_unit": self.pending_unit, "trials": self.trials}
+
+    @classmethod
+    def from_state(cls, state: Mapping[str, Any]) -> CARLA:
+        check_state(cls.kind, state)
+        learner = cls(state["bounds"], seed=0, **state["options"])
+        learner.rng = rng_from_json(state["rng"])
+        learner.agents = [Automaton.from_state(learner.options, a) for a in state["agents"]]
+        learner.pending = None if state["pending"] is None else dict(state["pending"])
+        learner.pending_unit = state["pending_unit"]
+        learner.trials = int(state["trials"])
+        return learner
+
+
+def check_state(kind: str, state: Mapping[str, Any]) -> None:
+    if not isinstance(state, Mapping) or state.get("kind") != kind:
+        got = state.get("kind") if isinstance(state, Mapping) else type(state).__name__
+        raise UsageError(f"learner state: expected a {kind!r} state, got {got!r}")
+    if state.get("version") != STATE_VERSION:
+        raise UsageError(f"learner state: version {state.get('version')!r} of {kind!r} is not "
+                         f"supported (expected {STATE_VERSION})")
