@@ -101,8 +101,12 @@ class Tuner:
         return min(measured) if measured else 0.0
 
     def checkpoint(self) -> None:
+        # the recommendation rides along so that export needs no learner to read a run
         self.run.write_json("checkpoint.json", {"told": len(self.learn_records()),
-                                                "learner": self.learner.state_dict()})
+                                                "learner": self.learner.state_dict(),
+                                                "kind": self.learner.kind,
+                                                "recommended": self.learner.recommend(),
+                                                "convergence": self.learner.convergence()})
 
     # -- resume --------------------------------------------------------------------------------
     def load_previous(self) -> None:

@@ -10,3 +10,20 @@ ROOT = Path(__file__).resolve().parent.parent
 @pytest.fixture
 def root() -> Path:
     return ROOT
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _toy_plants() -> None:
+    """The test doubles of tests/toys.py, reachable by name like the thesis's plants."""
+    from carlatune.drivers.sim.plant import register_plant
+
+    register_plant("toy-lag", "tests.toys:LagPlant")
+
+
+@pytest.fixture
+def lag_profile(tmp_path: Path) -> Path:
+    from tests.toys import LAG_PROFILE
+
+    path = tmp_path / "lag.yaml"
+    path.write_text(LAG_PROFILE)
+    return path

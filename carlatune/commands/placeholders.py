@@ -10,12 +10,7 @@ import click
 from carlatune.errors import NotBuiltError
 
 _PENDING = {
-    "dry-run": "Tune a profile against its simulated plant, in simulated time.",
-    "run": "Tune a profile against the real machine (Modbus or CAN).",
-    "resume": "Continue an interrupted run from its run directory.",
-    "export": "Write the tuned-gains file of a run (yaml, json, csv, st).",
     "report": "Plots and an HTML page of a run.",
-    "profiles": "List, show and validate machine profiles.",
     "serve": "Serve a simulated machine over Modbus or CAN.",
 }
 

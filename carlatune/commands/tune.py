@@ -1,0 +1,162 @@
+"""``dry-run``, ``run`` and ``resume``: click glue over :mod:`carlatune.session`."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import click
+
+from carlatune import session
+from carlatune.progress import Progress
+from carlatune.tuner import Summary
+
+
+@contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM unwinds like Ctrl-C, so the loop's restore of the baseline runs."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _options(f: Callable[..., Any]) -> Callable[..., Any]:
+    for option in reversed([
+        click.option("--trials", type=click.IntRange(min=1), default=None,
+                     help="Learning trials (default: the profile's stop.trials)."),
+        click.option("--seed", type=click.IntRange(min=0), default=None,
+                     help="Seed of the learner and plant (default: the profile's)."),
+        click.option("--out", type=click.Path(path_type=Path), default=None,
+                     help="Run directory (default: runs/<profile>-<time>)."),
+        click.option("--baseline", "baseline_file", type=click.Path(path_type=Path,
+                     dir_okay=False), default=None,
+                     help="Start from the values of a gains file (a yaml export)."),
+        click.option("--json", "as_json", is_flag=True,
+                     help="Print a final JSON object on stdout."),
+        click.option("--quiet", "-q", is_flag=True, help="No progress line."),
+    ]):
+        f = option(f)
+    return f
+
+
+def _baseline_from(path: Path | None) -> Callable[[Any], Any] | None:
+    if path is None:
+        return None
+    from carlatune.export import read_baseline
+
+    return lambda profile: read_baseline(path, profile)
+
+
+def _finish(summary: Summary, plan: session.Plan, as_json: bool) -> None:
+    if as_json:
+        click.echo(json.dumps(summary.as_dict()))
+        return
+    p = plan.profile
+    where = "dry run on a simulated plant" if plan.mode == session.DRY_RUN else "on the machine"
+    click.echo(f"tuned {p.name} in {summary.trials} trials ({summary.failed} failed), "
+               f"{where}; stopped by {summary.stopped_by}")
+    for name, value in summary.best.items():
+        param = p.parameters[name]
+        click.echo(f"  {name} = {value:.6g} {param.unit}".rstrip()
+                   + f"   (baseline {param.baseline:.6g})")
+
+    def fmt(x: float | None) -> str:
+        return "n/a" if x is None else f"{x:.6g}"
+
+    click.echo(f"reward: tuned {fmt(summary.best_reward)}, baseline {fmt(summary.baseline_reward)}")
+    click.echo(f"baseline values restored: {'yes' if summary.restored else 'NO'}")
+    click.echo(f"gains file: {Path(summary.run_dir) / 'gains.yaml'}")
+
+
+def _run(plan: session.Plan, quiet: bool, as_json: bool, resume: bool = False) -> None:
+    progress = Progress(plan.trials, enabled=False if quiet else None)
+    try:
+        with sigterm_as_interrupt():
+            if resume:
+                summary = session.execute_resume(plan, progress)
+            else:
+                summary = session.execute(plan, progress)
+    finally:
+        progress.close()
+    _finish(summary, plan, as_json)
+
+
+@click.command("dry-run")
+@click.argument("profile")
+@_options
+def dry_run(profile: str, trials: int | None, seed: int | None, out: Path | None,
+            baseline_file: Path | None, as_json: bool, quiet: bool) -> None:
+    """Tune PROFILE (a built-in name or a file) against its simulated plant, in simulated
+    time. Never opens a real bus."""
+    plan = session.plan(profile, mode=session.DRY_RUN, trials=trials, seed=seed, out=out,
+                        baseline_from=_baseline_from(baseline_file))
+    _run(plan, quiet, as_json)
+
+
+@click.command("run")
+@click.argument("profile")
+@_options
+@click.option("--yes", "-y", is_flag=True, help="Do not ask before the first write.")
+def run(profile: str, trials: int | None, seed: int | None, out: Path | None,
+        baseline_file: Path | None, as_json: bool, quiet: bool, yes: bool) -> None:
+    """Tune PROFILE on the real machine. Shows what will be written where and asks first."""
+    plan = session.plan(profile, mode=session.RUN, trials=trials, seed=seed, out=out,
+                        baseline_from=_baseline_from(baseline_file))
+    _confirm(plan, yes)
+    _run(plan, quiet, as_json)
+
+
+def _confirm(plan: session.Plan, yes: bool) -> None:
+    p = plan.profile
+    err = sys.stderr
+    click.echo(f"profile {p.name}: {plan.trials} trials through the {p.driver_kind} driver "
+               f"({_where(p.driver_config)})", file=err)
+    click.echo("writes, within these limits (baseline first, restored at the end):", file=err)
+    for param in p.parameters.values():
+        target = param.write or "(derived only)"
+        click.echo(f"  {param.name} -> {target}: {param.low:g}..{param.high:g} {param.unit}"
+                   f" (baseline {param.baseline:g})", file=err)
+    for d in p.derived.values():
+        click.echo(f"  {d.name} ({d.using}) -> {', '.join(d.writes.values())}", file=err)
+    if p.trial.start is not None:
+        click.echo(f"  trial start edge -> {p.trial.start}", file=err)
+    if yes:
+        return
+    if not sys.stdin.isatty():
+        raise click.UsageError("refusing to write to a machine without confirmation: "
+                               "run in a terminal or pass --yes")
+    if not click.confirm("write to the machine and start tuning?", default=False, err=True):
+        raise click.Abort
+
+
+def _where(config: Any) -> str:
+    if isinstance(config, dict):
+        for key in ("url", "channel", "plant"):
+            if key in config:
+                return f"{key} {config[key]}"
+    return "as configured"
+
+
+@click.command("resume")
+@click.argument("run_dir", type=click.Path(path_type=Path, file_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="Print a final JSON object on stdout.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress line.")
+@click.option("--yes", "-y", is_flag=True, help="Do not ask before writing (real machines).")
+def resume(run_dir: Path, as_json: bool, quiet: bool, yes: bool) -> None:
+    """Continue an interrupted run exactly where it stopped."""
+    plan = session.plan_resume(run_dir)
+    if plan.mode == session.RUN:
+        _confirm(plan, yes)
+    _run(plan, quiet, as_json, resume=True)

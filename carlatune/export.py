@@ -1,0 +1,170 @@
+"""The tuned-gains file of a run, in yaml, json, csv or IEC 61131-3 Structured Text.
+
+Everything comes from the run directory (profile copy, meta, journal, checkpoint), so a
+run can be exported at any time, also after a crash. The recommended values are those of
+the verification trial when the run got that far, else the learner's last recommendation.
+The yaml form can be fed back as ``--baseline`` of a later run.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from carlatune import __version__
+from carlatune.errors import UsageError
+from carlatune.journal import read_journal
+from carlatune.profile import Profile, parse_profile, profile_hash
+from carlatune.rundir import RunDir
+
+FORMATS = ("yaml", "json", "csv", "st")
+FORMAT_VERSION = 1
+
+
+def run_profile(run: RunDir) -> Profile:
+    return parse_profile(run.profile_text(), source=run.path / "profile.yaml")
+
+
+def gains(run: RunDir) -> dict[str, Any]:
+    """The export as plain data."""
+    profile = run_profile(run)
+    meta = run.meta()
+    records = read_journal(run.journal_path)
+    by_kind: dict[str, list[dict[str, Any]]] = {}
+    for r in records:
+        by_kind.setdefault(r["kind"], []).append(r)
+    learn = by_kind.get("learn", [])
+    ckpt = run.read_json("checkpoint.json") or {}
+    verify = by_kind.get("verify", [])
+    if verify:
+        recommended = verify[-1]["candidate"]
+    elif "recommended" in ckpt:
+        recommended = ckpt["recommended"]
+    else:
+        raise UsageError(f"{run.path}: no trial completed yet, nothing to export")
+    baseline = meta.get("baseline") or profile.baseline
+    measured = [r for r in learn if r["measured_reward"] is not None]
+    best = max(measured, key=lambda r: r["measured_reward"]) if measured else None
+
+    def trial_summary(r: dict[str, Any] | None) -> dict[str, Any] | None:
+        if r is None:
+            return None
+        return {"trial": r["trial"], "reward": r["measured_reward"], "status": r["status"],
+                "values": r["candidate"], "metrics": r["metrics"]}
+
+    base_rec = by_kind.get("baseline", [None])[0]
+    restore = by_kind.get("restore", [])
+    return {
+        "carlatune_gains": FORMAT_VERSION,
+        "profile": {"name": profile.name, "machine": profile.machine,
+                    "hash": profile_hash(profile), "source": meta.get("profile_source", "")},
+        "tool": {"name": "carlatune", "version": __version__},
+        "date": records[-1].get("ended", "") if records else "",
+        "run": {"dir": str(run.path), "mode": meta.get("mode", ""), "seed": meta.get("seed"),
+                "trials": len(learn), "failed": sum(1 for r in learn if r["status"] != "ok"),
+                "learner": profile.learner.type,
+                "convergence": ckpt.get("convergence"),
+                "finished": bool(verify) or (bool(restore) and len(learn) >= meta.get(
+                    "trials", 0)),
+                "restored": bool(restore) and restore[-1]["status"] == "ok"},
+        "parameters": {
+            name: {"value": float(recommended[name]), "unit": p.unit,
+                   "baseline": float(baseline[name]), "low": p.low, "high": p.high}
+            for name, p in profile.parameters.items()},
+        "measured": {"recommended": trial_summary(verify[-1] if verify else None),
+                     "best_trial": trial_summary(best),
+                     "baseline": trial_summary(base_rec)},
+    }
+
+
+def render(data: Mapping[str, Any], fmt: str) -> str:
+    if fmt == "yaml":
+        return "# carlatune tuned gains; feed back with --baseline\n" + yaml.safe_dump(
+            dict(data), sort_keys=False, default_flow_style=False)
+    if fmt == "json":
+        return json.dumps(data, indent=2) + "\n"
+    if fmt == "csv":
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["parameter", "value", "unit", "baseline", "low", "high"])
+        for name, p in data["parameters"].items():
+            w.writerow([name, repr(p["value"]), p["unit"], repr(p["baseline"]), p["low"],
+                        p["high"]])
+        return buf.getvalue()
+    if fmt == "st":
+        return _structured_text(data)
+    raise UsageError(f"unknown format {fmt!r}; one of {', '.join(FORMATS)}")
+
+
+def st_identifier(*parts: str) -> str:
+    """An IEC 61131-3 identifier: letters, digits, single underscores, no leading digit."""
+    name = re.sub(r"[^A-Za-z0-9]+", "_", "_".join(parts)).strip("_").upper()
+    name = re.sub(r"_+", "_", name)
+    return name if name and not name[0].isdigit() else f"P_{name}"
+
+
+def _st_real(value: float) -> str:
+    text = repr(float(value))
+    return text if ("." in text or "e" in text) else text + ".0"
+
+
+def _st_comment(text: str) -> str:
+    return text.replace("(*", "( *").replace("*)", "* )")
+
+
+def _structured_text(data: Mapping[str, Any]) -> str:
+    prof, run = data["profile"], data["run"]
+    lines = [f"(* {_st_comment('carlatune ' + data['tool']['version'])}: tuned gains of "
+             f"profile {_st_comment(prof['name'])} (hash {prof['hash']}), "
+             f"{run['trials']} trials, {_st_comment(str(data['date']))} *)",
+             "VAR_GLOBAL CONSTANT"]
+    for name, p in data["parameters"].items():
+        ident = st_identifier(prof["name"], name)
+        note = f"{p['unit']}; " if p["unit"] else ""
+        lines.append(f"    {ident} : LREAL := {_st_real(p['value'])}; "
+                     f"(* {_st_comment(note)}baseline {_st_real(p['baseline'])}, "
+                     f"range {_st_real(p['low'])}..{_st_real(p['high'])} *)")
+    lines.append("END_VAR")
+    return "\n".join(lines) + "\n"
+
+
+def export(run_path: Path, fmt: str = "yaml", out: Path | None = None) -> tuple[str, Path | None]:
+    """Render the export; write it to ``out`` when given. Returns (text, path)."""
+    if fmt not in FORMATS:
+        raise UsageError(f"unknown format {fmt!r}; one of {', '.join(FORMATS)}")
+    text = render(gains(RunDir.existing(run_path)), fmt)
+    if out is not None:
+        from carlatune.rundir import atomic_write
+
+        atomic_write(out, text)
+    return text, out
+
+
+def read_baseline(path: Path, profile: Profile) -> dict[str, float]:
+    """Baseline values from a gains file (the yaml export); every parameter must be there
+    and inside its bounds."""
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise UsageError(f"{path}: cannot read gains file: {err}") from err
+    params = data.get("parameters") if isinstance(data, dict) else None
+    if not isinstance(params, dict):
+        raise UsageError(f"{path}: not a carlatune gains file (no 'parameters')")
+    out: dict[str, float] = {}
+    for name, p in profile.parameters.items():
+        entry = params.get(name)
+        value = entry.get("value") if isinstance(entry, dict) else None
+        if not isinstance(value, int | float) or isinstance(value, bool):
+            raise UsageError(f"{path}: parameters.{name}.value: missing or not a number")
+        if not p.low <= value <= p.high:
+            raise UsageError(f"{path}: parameters.{name}.value: {value:g} is outside the "
+                             f"profile's bounds [{p.low:g}, {p.high:g}]")
+        out[name] = float(value)
+    return out

@@ -1,0 +1,181 @@
+"""Putting a run together: profile -> driver, learner, run directory -> tuner.
+
+This is the core the CLI calls (as black's ``format_file_contents`` under its ``main``):
+plain arguments in, a :class:`~carlatune.tuner.Summary` out, errors as exceptions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from carlatune import __version__
+from carlatune.drivers.base import Driver
+from carlatune.drivers.registry import driver_class
+from carlatune.errors import UsageError
+from carlatune.learners import make_learner
+from carlatune.learners.base import Learner
+from carlatune.profile import Profile, load_profile, parse_profile, profile_hash
+from carlatune.rundir import RunDir
+from carlatune.trial import written_values
+from carlatune.tuner import ProgressFn, Summary, Tuner
+
+DRY_RUN, RUN = "dry-run", "run"
+
+
+def plant_seed(seed: int) -> int:
+    """The simulated plant's seed: derived from the run's seed, independent of the learner's
+    stream (so changing one never shifts the other)."""
+    return int(np.random.SeedSequence([seed, 1]).generate_state(1)[0])
+
+
+def with_baseline(profile: Profile, baseline: Mapping[str, float] | None) -> Profile:
+    if not baseline:
+        return profile
+    params = {n: dataclasses.replace(p, baseline=float(baseline[n]))
+              for n, p in profile.parameters.items()}
+    return dataclasses.replace(profile, parameters=params)
+
+
+def build_driver(profile: Profile, mode: str, seed: int) -> Driver:
+    """The driver a run uses. A dry run always gets a simulated plant: the profile's own
+    (``driver: {sim: ...}``) or, for a field-bus profile, the plant its ``machine`` names.
+    A dry run never opens a real bus."""
+    from carlatune.drivers.sim.driver import SimDriver
+    from carlatune.drivers.sim.plant import PLANTS
+
+    kind, config = profile.driver_kind, profile.driver_config
+    if mode == DRY_RUN and kind != "sim":
+        if profile.machine not in PLANTS:
+            raise UsageError(f"{profile.source}: profile {profile.name!r} drives a real "
+                             f"machine ({kind}) and its 'machine' ({profile.machine!r}) is "
+                             "not a simulated plant: nothing to dry-run against")
+        kind, config = "sim", {"plant": profile.machine}
+    cls = SimDriver if kind == "sim" else driver_class(kind)
+    try:
+        return cls.from_config(config, base_dir=profile.source.parent,
+                               seed=plant_seed(seed))
+    except UsageError as err:
+        raise UsageError(f"{profile.source}: {err}") from err
+
+
+def build_learner(profile: Profile, seed: int) -> Learner:
+    try:
+        return make_learner(profile.learner.type, profile.bounds, seed=seed,
+                            **dict(profile.learner.options))
+    except (UsageError, ValueError, TypeError) as err:
+        raise UsageError(f"{profile.source}: learner: {err}") from err
+
+
+def check_channels(profile: Profile, driver: Driver) -> None:
+    """Every written and read channel exists on the machine, before anything is written."""
+    wanted_in = set(written_values(profile, profile.baseline))
+    if profile.trial.start is not None:
+        wanted_in.add(profile.trial.start)
+    for x in profile.trial.excitation:
+        wanted_in.update(x.write)
+    for name in sorted(wanted_in - set(driver.inputs)):
+        raise UsageError(f"{profile.source}: the machine has no input {name!r}; inputs: "
+                         f"{', '.join(sorted(driver.inputs))}")
+    for s in profile.signals.values():
+        if s.read not in driver.outputs:
+            raise UsageError(f"{profile.source}: signals.{s.name}: the machine has no output "
+                             f"{s.read!r}; outputs: {', '.join(sorted(driver.outputs))}")
+    for name, value in written_values(profile, profile.baseline).items():
+        ch = driver.inputs[name]
+        if not ch.contains(value):
+            raise UsageError(f"{profile.source}: baseline value {value:g} of {name!r} is "
+                             f"outside the machine's limits [{ch.low:g}, {ch.high:g}]")
+
+
+def default_run_dir(profile: Profile) -> Path:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path("runs") / f"{profile.name}-{stamp}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
+
+
+@dataclasses.dataclass
+class Plan:
+    """Everything a run needs, built and checked, with nothing opened or written yet."""
+
+    profile: Profile
+    mode: str
+    seed: int
+    trials: int
+    driver: Driver
+    learner: Learner
+    run_path: Path
+    meta: dict[str, Any]
+
+    def writes(self) -> dict[str, float]:
+        return written_values(self.profile, self.profile.baseline)
+
+
+def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
+         seed: int | None = None, out: Path | None = None,
+         baseline: Mapping[str, float] | None = None,
+         baseline_from: Callable[[Profile], Mapping[str, float]] | None = None) -> Plan:
+    profile = load_profile(profile_ref)
+    if baseline_from is not None:
+        baseline = baseline_from(profile)
+    profile = with_baseline(profile, baseline)
+    seed = profile.seed if seed is None else seed
+    trials = profile.stop.trials if trials is None else trials
+    if trials < 1:
+        raise UsageError(f"--trials must be at least 1, got {trials}")
+    driver = build_driver(profile, mode, seed)
+    check_channels(profile, driver)
+    learner = build_learner(profile, seed)
+    run_path = out if out is not None else default_run_dir(profile)
+    meta = {"mode": mode, "seed": seed, "plant_seed": plant_seed(seed), "trials": trials,
+            "profile_name": profile.name, "profile_source": str(profile.source),
+            "profile_hash": profile_hash(profile), "version": __version__,
+            "baseline": profile.baseline if baseline else None,
+            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
+    return Plan(profile, mode, seed, trials, driver, learner, run_path, meta)
+
+
+def execute(p: Plan, progress: ProgressFn | None = None) -> Summary:
+    run = RunDir.create(p.run_path, p.profile.text, p.meta)
+    with run, p.driver:
+        tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials, progress=progress)
+        summary = tuner.tune()
+    _write_gains(run)
+    return summary
+
+
+def plan_resume(run_path: Path) -> Plan:
+    run = RunDir.existing(run_path)
+    meta = run.meta()
+    profile = with_baseline(parse_profile(run.profile_text(), source=run.path / "profile.yaml"),
+                            meta.get("baseline"))
+    seed, mode = int(meta["seed"]), str(meta["mode"])
+    driver = build_driver(profile, mode, seed)
+    check_channels(profile, driver)
+    return Plan(profile, mode, seed, int(meta["trials"]), driver, build_learner(profile, seed),
+                run_path, meta)
+
+
+def execute_resume(p: Plan, progress: ProgressFn | None = None) -> Summary:
+    run = RunDir.existing(p.run_path)
+    with run, p.driver:
+        tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials, progress=progress)
+        tuner.load_previous()
+        summary = tuner.tune()
+    _write_gains(run)
+    return summary
+
+
+def _write_gains(run: RunDir) -> None:
+    from carlatune.export import export
+
+    export(run.path, "yaml", run.path / "gains.yaml")

@@ -1,0 +1,166 @@
+from __future__ import annotations
+
+import json
+import signal
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from carlatune.cli import main
+from carlatune.journal import read_journal
+from tests.clihelp import carlatune, popen
+
+
+def invoke(*args: str) -> tuple[int, str, str]:
+    r = CliRunner().invoke(main, list(args))
+    return r.exit_code, r.stdout, r.stderr
+
+
+def test_dry_run_json_summary(lag_profile: Path, tmp_path: Path) -> None:
+    code, out, err = invoke("dry-run", str(lag_profile), "--trials", "30", "--seed", "2",
+                            "--out", str(tmp_path / "run"), "--json")
+    assert code == 0, err
+    summary = json.loads(out)
+    assert set(summary) >= {"run_dir", "trials", "best", "best_reward", "baseline_reward"}
+    assert summary["trials"] == 30 and summary["run_dir"] == str(tmp_path / "run")
+    assert 0.1 <= summary["best"]["kp"] <= 20.0
+    # a P controller with larger gain tracks better: tuning beats kp = 1
+    assert summary["best_reward"] > summary["baseline_reward"]
+    assert (tmp_path / "run" / "gains.yaml").is_file()
+    meta = json.loads((tmp_path / "run" / "meta.json").read_text())
+    assert meta["seed"] == 2 and meta["mode"] == "dry-run"
+
+
+def test_human_summary_names_the_gains_file(lag_profile: Path, tmp_path: Path) -> None:
+    code, out, _ = invoke("dry-run", str(lag_profile), "--trials", "5", "--out",
+                          str(tmp_path / "r"))
+    assert code == 0
+    assert "kp = " in out and f"gains file: {tmp_path / 'r' / 'gains.yaml'}" in out
+
+
+def test_same_seed_same_journal(lag_profile: Path, tmp_path: Path) -> None:
+    for name in ("a", "b"):
+        assert invoke("dry-run", str(lag_profile), "--trials", "12", "--out",
+                      str(tmp_path / name), "--quiet")[0] == 0
+    strip = lambda rs: [{k: v for k, v in r.items() if k not in ("started", "ended")}  # noqa: E731
+                        for r in rs]
+    a = strip(read_journal(tmp_path / "a" / "journal.jsonl"))
+    assert a == strip(read_journal(tmp_path / "b" / "journal.jsonl"))
+
+
+def test_broken_profile_is_one_line_and_exit_2(lag_profile: Path, tmp_path: Path) -> None:
+    lag_profile.write_text(lag_profile.read_text().replace("sample_rate:", "sample_rat:"))
+    r = carlatune("dry-run", str(lag_profile), "--out", str(tmp_path / "run"))
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert "sample_rat: unknown key (did you mean 'sample_rate'?)" in r.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_unknown_builtin_profile_suggests(tmp_path: Path) -> None:
+    code, _, err = invoke("dry-run", "no-such-machine")
+    assert code == 2 and "unknown profile 'no-such-machine'" in err
+
+
+def test_run_refuses_without_confirmation(lag_profile: Path, tmp_path: Path) -> None:
+    code, _, err = invoke("run", str(lag_profile), "--out", str(tmp_path / "run"))
+    assert code == 2 and "without confirmation" in err
+    assert not (tmp_path / "run").exists()
+
+
+def test_run_shows_what_it_writes_then_tunes(lag_profile: Path, tmp_path: Path) -> None:
+    code, out, err = invoke("run", str(lag_profile), "--yes", "--trials", "4", "--out",
+                            str(tmp_path / "run"), "--json")
+    assert code == 0, err
+    assert "kp -> kp: 0.1..20" in err and "trial start edge -> start" in err
+    assert json.loads(out)["trials"] == 4
+
+
+def test_export_formats_and_baseline_round_trip(lag_profile: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert invoke("dry-run", str(lag_profile), "--trials", "10", "--out", str(run), "-q")[0] == 0
+    code, text, _ = invoke("export", str(run))
+    assert code == 0
+    data = yaml.safe_load(text)
+    kp = data["parameters"]["kp"]["value"]
+    assert data["run"]["trials"] == 10 and data["profile"]["name"] == "toy-lag"
+    assert data["measured"]["baseline"]["values"] == {"kp": 1.0}
+    assert data["measured"]["recommended"]["values"] == {"kp": kp}
+    code, j, _ = invoke("export", str(run), "--format", "json")
+    assert json.loads(j)["parameters"]["kp"]["value"] == kp
+    code, c, _ = invoke("export", str(run), "--format", "csv")
+    assert c.splitlines()[1].startswith(f"kp,{kp!r},")
+    code, st, _ = invoke("export", str(run), "--format", "st")
+    assert f"TOY_LAG_KP : LREAL := {kp!r};" in st and st.rstrip().endswith("END_VAR")
+    out = tmp_path / "gains.yaml"
+    assert invoke("export", str(run), "-o", str(out))[0] == 0
+    code, _, _ = invoke("dry-run", str(lag_profile), "--trials", "3", "--out",
+                         str(tmp_path / "again"), "--baseline", str(out), "--json")
+    assert code == 0
+    first = read_journal(tmp_path / "again" / "journal.jsonl")[0]
+    assert first["kind"] == "baseline" and first["candidate"] == {"kp": kp}
+
+
+def test_export_refuses_a_bad_format_and_a_missing_run(tmp_path: Path) -> None:
+    assert invoke("export", str(tmp_path / "nope"))[0] == 2
+    code, _, err = invoke("export", str(tmp_path), "--format", "xml")
+    assert code == 2 and "'xml' is not one of" in err
+
+
+def test_profiles_validate_reports_ok_or_the_culprit(lag_profile: Path) -> None:
+    code, out, _ = invoke("profiles", "validate", str(lag_profile))
+    assert code == 0 and "ok" in out
+    lag_profile.write_text(lag_profile.read_text().replace("plant: toy-lag", "plant: toy-lga"))
+    code, _, err = invoke("profiles", "validate", str(lag_profile))
+    assert code == 2 and "did you mean 'toy-lag'" in err
+
+
+def _strip(path: Path) -> list[dict[str, object]]:
+    return [{k: v for k, v in r.items() if k not in ("started", "ended")}
+            for r in read_journal(path / "journal.jsonl")]
+
+
+def _wait_for_lines(journal: Path, n: int, proc: object, limit: float = 60.0) -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < limit:
+        if journal.exists() and journal.read_text().count("\n") >= n:
+            return
+        time.sleep(0.005)
+    raise AssertionError(f"{journal} never reached {n} lines")
+
+
+@pytest.mark.parametrize("after", [2, 9, 23])
+def test_kill_9_then_resume_equals_an_unbroken_run(lag_profile: Path, tmp_path: Path,
+                                                   after: int) -> None:
+    # many samples per trial: slow enough (a few seconds) to be killed midway
+    slow = tmp_path / "slow.yaml"
+    slow.write_text(lag_profile.read_text().replace("sample_rate: 50", "sample_rate: 100"))
+    args = ("--trials", "40", "--seed", "4", "--quiet")
+    assert carlatune("dry-run", str(slow), *args, "--out", str(tmp_path / "whole")
+                     ).returncode == 0
+    proc = popen("dry-run", str(slow), *args, "--out", str(tmp_path / "cut"))
+    _wait_for_lines(tmp_path / "cut" / "journal.jsonl", after, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    assert len(read_journal(tmp_path / "cut" / "journal.jsonl")) < 42, "killed too late"
+    r = carlatune("resume", str(tmp_path / "cut"), "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["trials"] == 40
+    assert _strip(tmp_path / "cut") == _strip(tmp_path / "whole")
+
+
+def test_sigterm_restores_the_baseline_and_exits_130(lag_profile: Path, tmp_path: Path) -> None:
+    proc = popen("dry-run", str(lag_profile), "--trials", "100000", "--quiet", "--out",
+                 str(tmp_path / "run"))
+    _wait_for_lines(tmp_path / "run" / "journal.jsonl", 3, proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    last = read_journal(tmp_path / "run" / "journal.jsonl")[-1]
+    assert last["kind"] == "restore" and last["status"] == "ok"
+    assert last["written"] == {"kp": 1.0}
