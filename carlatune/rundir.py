@@ -7,6 +7,8 @@
       meta.json         mode, seed, trial budget, profile hash, tool version, times
       journal.jsonl     one line per trial, appended, flushed and fsynced
       checkpoint.json   the learner's state after the last told trial (atomic replace)
+      policy.jsonl      the policy's mean, std and convergence after each learning trial
+                        (for reports; after a resume the last line of an index counts)
       signals/NNNN.npz  the recorded signals of each trial
       gains.yaml        the export, written at the end
       lock              held (flock) by the process working on the run

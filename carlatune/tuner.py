@@ -150,6 +150,12 @@ class Tuner:
             assert told is not None and math.isfinite(told)
             self.learner.tell(candidate, told)
             self.checkpoint()
+            # the policy after each trial, for reports (thesis Fig 6.9); journaled apart
+            # from the trial line so that a trial is never held up by its statistics
+            append(self.run.path / "policy.jsonl",
+                   {"index": rec["index"], "trial": number,
+                    "convergence": self.learner.convergence(),
+                    "policy": self.learner.policy()})
             if result.reward is not None:
                 self.best_seen = (result.reward if self.best_seen is None
                                   else max(self.best_seen, result.reward))
