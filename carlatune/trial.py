@@ -77,11 +77,41 @@ def score(profile: Profile, signals: Mapping[str, np.ndarray]) -> tuple[float, d
     return total, metrics
 
 
-def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float]) -> TrialResult:
-    """Run one trial with the given channel values. Driver errors make a failed trial,
-    envelope violations an aborted one; :class:`SafetyStop` and interrupts propagate."""
+def ramp(driver: Driver, profile: Profile, values: Mapping[str, float],
+         previous: Mapping[str, float] | None) -> None:
+    """Write ``values``; a channel with a ``max_step`` moves there from ``previous`` in
+    steps no larger than it, one sample period apart (bumpless)."""
+    steps = profile.max_steps
+    if previous is not None and steps:
+        moves = {c: (previous[c], v) for c, v in values.items()
+                 if c in steps and c in previous}
+        n = max([math.ceil(abs(b - a) / steps[c] - 1e-9) for c, (a, b) in moves.items()],
+                default=0)
+        for i in range(1, n):
+            driver.write({c: a + (b - a) * i / n for c, (a, b) in moves.items()})
+            driver.clock.sleep(1.0 / profile.trial.sample_rate)
+    driver.write(values)
+
+
+def _timed_read(driver: Driver, channels: list[str], watchdog: float | None
+                ) -> dict[str, float]:
+    before = driver.clock.now()
+    reading = driver.read(channels)
+    took = driver.clock.now() - before
+    if watchdog is not None and took > watchdog:
+        raise SafetyStop(f"watchdog: a reading took {took:.3g} s, longer than the "
+                         f"{watchdog:g} s the profile allows")
+    return reading
+
+
+def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
+              previous: Mapping[str, float] | None = None) -> TrialResult:
+    """Run one trial with the given channel values (``previous``: the values the machine
+    holds now, for ramps). Driver errors make a failed trial, envelope violations an
+    aborted one; :class:`SafetyStop` and interrupts propagate."""
     trial = profile.trial
     clock = driver.clock
+    watchdog = profile.safety.watchdog
     names = list(profile.signals)
     channels = [profile.signals[n].read for n in names]
     rows: list[list[float]] = []
@@ -90,7 +120,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float]) -> 
     started = False
     t0 = clock.now()
     try:
-        driver.write(values)
+        ramp(driver, profile, values, previous)
         clock.sleep(trial.settle)
         pending = sorted(trial.excitation, key=lambda x: x.at)
         if trial.start is not None:
@@ -103,7 +133,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float]) -> 
             t = k * period
             while pending and pending[0].at <= t + 1e-12:
                 driver.write(pending.pop(0).write)
-            reading = driver.read(channels)
+            reading = _timed_read(driver, channels, watchdog)
             row = [reading[c] for c in channels]
             times.append(t)
             rows.append(row)
@@ -129,6 +159,11 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float]) -> 
             except DriverError as err:
                 if status == OK:
                     status, error = FAILED, str(err)
+    if status == ABORTED and profile.safety.abort_writes:
+        try:
+            driver.write(profile.safety.abort_writes)
+        except DriverError as err:
+            error = f"{error}; then the abort writes failed: {err}"
     duration = clock.now() - t0
     signals = {"t": np.asarray(times, dtype=float)}
     data = np.asarray(rows, dtype=float).reshape(len(rows), len(names))

@@ -27,13 +27,11 @@ from carlatune.journal import append, read_journal
 from carlatune.learners.base import Learner
 from carlatune.profile.model import Profile
 from carlatune.rundir import RunDir
-from carlatune.trial import OK, TrialResult, run_trial, written_values
+from carlatune.trial import ABORTED, FAILED, OK, TrialResult, ramp, run_trial, written_values
 
 log = logging.getLogger("carlatune.tuner")
 
 BASELINE, LEARN, VERIFY, RESTORE = "baseline", "learn", "verify", "restore"
-#: this many failed trials in a row end the run: the machine, not the candidate, is wrong
-MAX_CONSECUTIVE_FAILURES = 3
 
 
 @dataclass
@@ -74,6 +72,8 @@ class Tuner:
         self.progress = progress
         self.records: list[dict[str, Any]] = []
         self.best_seen: float | None = None
+        #: the channel values the machine holds now (None: its own, before the first write)
+        self.holding: dict[str, float] | None = None
         self._fresh = learner_factory
 
     # -- bookkeeping -------------------------------------------------------------------------
@@ -111,8 +111,8 @@ class Tuner:
     # -- resume --------------------------------------------------------------------------------
     def load_previous(self) -> None:
         """Read the journal and bring learner (and a simulated plant) up to date."""
-        self.records = read_journal(self.run.journal_path, repair=True)
-        self.records = [r for r in self.records if r["kind"] != RESTORE]
+        everything = read_journal(self.run.journal_path, repair=True)
+        self.records = [r for r in everything if r["kind"] != RESTORE]
         ckpt = self.run.read_json("checkpoint.json")
         told = 0
         if ckpt is not None:
@@ -125,15 +125,23 @@ class Tuner:
                                  "match the learner's checkpoint (was the run edited?)")
             self.learner.tell(cand, float(rec["reward"]))
         if self.driver.kind == "sim":
-            self._replay()
+            self._replay(everything)
+        if everything:
+            self.holding = everything[-1]["written"]
         measured = [r["measured_reward"] for r in self.learn_records()
                     if r["measured_reward"] is not None]
         self.best_seen = max(measured) if measured else None
 
-    def _replay(self) -> None:
+    def _replay(self, everything: list[dict[str, Any]]) -> None:
         """A simulated plant continues from the state the journaled trials left it in."""
-        for rec in self.records:
-            result = run_trial(self.driver, self.profile, rec["written"])
+        previous = None
+        for rec in everything:
+            if rec["kind"] == RESTORE:
+                self.driver.write(rec["written"])
+                previous = rec["written"]
+                continue
+            result = run_trial(self.driver, self.profile, rec["written"], previous)
+            previous = rec["written"]
             if result.reward != rec["measured_reward"]:
                 log.warning("replay of trial %s gave reward %s, journal says %s: the plant "
                             "is not deterministic for this seed", rec["index"], result.reward,
@@ -143,7 +151,8 @@ class Tuner:
     def _one(self, kind: str, number: int, candidate: dict[str, float]) -> dict[str, Any]:
         started = _now()
         written = written_values(self.profile, candidate)
-        result = run_trial(self.driver, self.profile, written)
+        result = run_trial(self.driver, self.profile, written, self.holding)
+        self.holding = written
         told = result.reward if result.status == OK else self.penalty()
         rec = self._record(kind, number, candidate, written, result, told, started)
         if kind == LEARN:
@@ -184,8 +193,11 @@ class Tuner:
                     stopped_by = "convergence"
                     break
                 rec = self._one(LEARN, len(self.learn_records()) + 1, self.learner.ask())
-                consecutive = consecutive + 1 if rec["status"] != OK else 0
-                if consecutive >= MAX_CONSECUTIVE_FAILURES:
+                if rec["status"] == ABORTED and self.profile.safety.on_abort == "stop":
+                    raise SafetyStop(f"trial {rec['trial']} aborted: {rec['error']}")
+                # an aborted trial is a bad candidate; a failed one a machine in trouble
+                consecutive = consecutive + 1 if rec["status"] == FAILED else 0
+                if consecutive >= self.profile.safety.max_failures:
                     raise DriverError(f"{consecutive} trials in a row failed; last: "
                                       f"{rec['error']}")
             if stop.verify and not any(r["kind"] == VERIFY for r in self.records):
@@ -195,19 +207,30 @@ class Tuner:
         return self.summary(stopped_by, restored)
 
     def restore(self) -> bool:
-        """Write the baseline values back; journal the outcome. Never raises."""
+        """Write the baseline values back, read them back where the medium can, and
+        journal the outcome. Never raises: it runs on every way out."""
         values = written_values(self.profile, self.profile.baseline)
-        ok, error = True, None
+        ok, error, verified = True, None, None
         try:
             if self.driver.is_open:
-                self.driver.write(values)
+                ramp(self.driver, self.profile, values, self.holding)
+                self.holding = values
+                back = self.driver.read_back(list(values))
+                if back is not None:
+                    wrong = {c: v for c, v in back.items()
+                             if not math.isclose(v, values[c], rel_tol=1e-6, abs_tol=1e-9)}
+                    verified = not wrong
+                    if wrong:
+                        ok = False
+                        error = "read back " + ", ".join(
+                            f"{c} = {v:g} (wrote {values[c]:g})" for c, v in wrong.items())
             else:
                 ok, error = False, "driver was not open"
-        except Exception as err:
+        except Exception as err:  # the outcome is journaled and reported, never raised
             ok, error = False, str(err)
         append(self.run.journal_path, {"kind": RESTORE, "written": values,
                                        "status": OK if ok else "failed", "error": error,
-                                       "ended": _now()})
+                                       "verified": verified, "ended": _now()})
         if not ok:
             log.error("could not restore the baseline values %s: %s", values, error)
         return ok

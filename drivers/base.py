@@ -157,6 +157,19 @@ class Driver(ABC):
                 raise DriverError(f"output {name!r}: non-finite or missing reading {v!r}")
         return {name: float(values[name]) for name in wanted}
 
+    def read_back(self, names: Sequence[str]) -> dict[str, float] | None:
+        """The values the machine holds for inputs ``names`` (to verify a write), or None
+        when the medium cannot tell (a CAN command frame has no read-back)."""
+        self._require_open()
+        for name in names:
+            if name not in self.inputs:
+                raise UsageError(f"unknown input {name!r}{suggest(name, self.inputs)}")
+        values = self._read_back(list(names))
+        return None if values is None else {n: float(values[n]) for n in names}
+
+    def _read_back(self, names: Sequence[str]) -> Mapping[str, float] | None:
+        return None
+
     def _require_open(self) -> None:
         if not self._is_open:
             raise DriverError(f"{self.kind or type(self).__name__} driver is not open")

@@ -14,6 +14,7 @@ from typing import Any
 import click
 
 from carlatune import session
+from carlatune.errors import SafetyStop
 from carlatune.progress import Progress
 from carlatune.tuner import Summary
 
@@ -91,6 +92,10 @@ def _run(plan: session.Plan, quiet: bool, as_json: bool, resume: bool = False) -
     finally:
         progress.close()
     _finish(summary, plan, as_json)
+    if not summary.restored:
+        raise SafetyStop("the baseline values could not be written back (or did not read "
+                         "back): check the machine's settings now; see the journal's "
+                         "last line")
 
 
 @click.command("dry-run")

@@ -20,6 +20,7 @@ from carlatune.profile.model import (
     Parameter,
     Profile,
     Reward,
+    Safety,
     Signal,
     Stop,
     Term,
@@ -145,8 +146,11 @@ def _build(doc: dict[str, Any], v: Validator, source: Path, text: str) -> Profil
 
     learner = LearnerSpec(doc["learner"]["type"], dict(doc["learner"]["options"]))
     stop = Stop(doc["stop"]["trials"], doc["stop"]["convergence"], doc["stop"]["verify"])
+    sd = doc["safety"]
+    safety = Safety(sd["watchdog"], sd["max_failures"], sd["on_abort"],
+                    dict(sd["abort_writes"]))
     return Profile(doc["name"], doc["description"], doc["machine"], doc["seed"], kind,
-                   config, params, derived, signals, trial, reward, learner, stop,
+                   config, params, derived, signals, trial, reward, learner, stop, safety,
                    source, text)
 
 

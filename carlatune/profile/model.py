@@ -96,6 +96,14 @@ class LearnerSpec:
 
 
 @dataclass(frozen=True)
+class Safety:
+    watchdog: float | None
+    max_failures: int
+    on_abort: str
+    abort_writes: Mapping[str, float]
+
+
+@dataclass(frozen=True)
 class Stop:
     trials: int
     convergence: float | None
@@ -117,6 +125,7 @@ class Profile:
     reward: Reward
     learner: LearnerSpec
     stop: Stop
+    safety: Safety
     #: the file it came from (built-ins: inside the installed package)
     source: Path
     #: the exact text loaded, kept for the run directory's copy and the hash
@@ -125,6 +134,12 @@ class Profile:
     @property
     def bounds(self) -> dict[str, tuple[float, float]]:
         return {p.name: (p.low, p.high) for p in self.parameters.values()}
+
+    @property
+    def max_steps(self) -> dict[str, float]:
+        """Channel -> largest change of one write, for parameters that have one."""
+        return {p.write: p.max_step for p in self.parameters.values()
+                if p.write is not None and p.max_step is not None}
 
     @property
     def baseline(self) -> dict[str, float]:

@@ -100,7 +100,9 @@ PROFILE = Field("object", "A tuning job on one machine.", fields={
         "write": _str("Driver input channel the value is written to (default: the "
                       "parameter's name; `null` when only a derivation uses it).",
                       nullable=True, default=""),
-        "max_step": _num("Largest change allowed from one trial to the next (safety).",
+        "max_step": _num("Largest change of the written value in one write (safety): a "
+                         "larger move between trials is made as a ramp of such steps, one "
+                         "sample period apart, so the machine never sees a bump.",
                          nullable=True, default=None, exclusive_minimum=0.0),
         "doc": _str("What the parameter is.", default=""),
     })),
@@ -162,6 +164,19 @@ PROFILE = Field("object", "A tuning job on one machine.", fields={
         "type": _str("carla, escarla, cala, hoo (docs/algorithms.md).", default="carla"),
         "options": Field("map", "Options of the learner, as keywords.", default={},
                          values=Field("any", "an option value")),
+    }),
+    "safety": Field("object", "What ends a trial or the run (docs/safety.md).", default={},
+                    fields={
+        "watchdog": _num("Longest a reading may take, seconds; a slower one (a stale or "
+                         "silent machine) ends the run with a safety stop.", nullable=True,
+                         default=None, exclusive_minimum=0.0),
+        "max_failures": Field("integer", "Failed trials in a row that end the run.",
+                              default=3, minimum=1),
+        "on_abort": _str("After a trial aborted by a signal envelope: `continue` tuning, or "
+                         "`stop` the run.", default="continue", choices=("continue", "stop")),
+        "abort_writes": Field("map", "Channel -> value written right after an aborted "
+                              "trial (e.g. a restart command).", default={},
+                              values=_num("value")),
     }),
     "stop": Field("object", "When the run ends.", default={}, fields={
         "trials": Field("integer", "Number of learning trials.", default=100, minimum=1),

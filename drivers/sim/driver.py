@@ -79,5 +79,8 @@ class SimDriver(Driver):
     def _read(self, names: Sequence[str]) -> Mapping[str, float]:
         return {name: self._last[name] for name in names}
 
+    def _read_back(self, names: Sequence[str]) -> Mapping[str, float]:
+        return {name: self._latched[name] for name in names}
+
     def _advance(self) -> None:
         self._last = self.plant.step(self._latched)
