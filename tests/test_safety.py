@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -53,7 +54,7 @@ def test_max_step_turns_a_big_move_into_a_ramp(tmp_path: Path) -> None:
     d = Recording()
     tuner = run(tmp_path, text, d)
     kp = [w["kp"] for w in d.writes if "kp" in w]
-    assert max(abs(b - a) for a, b in zip(kp, kp[1:], strict=False)) <= 0.5 + 1e-9
+    assert max(abs(b - a) for a, b in itertools.pairwise(kp)) <= 0.5 + 1e-9
     # every trial still ran its own candidate
     assert [r["written"]["kp"] for r in tuner.records] == [
         r["candidate"]["kp"] for r in tuner.records]
@@ -82,7 +83,7 @@ def test_on_abort_stop_ends_the_run_and_restores(tmp_path: Path) -> None:
 
 def test_watchdog_stops_a_run_whose_readings_are_too_slow(tmp_path: Path) -> None:
     text = LAG_PROFILE.replace("stop:", "safety:\n  watchdog: 0.05\nstop:")
-    with pytest.raises(SafetyStop, match="watchdog: a reading took 0.1 s"):
+    with pytest.raises(SafetyStop, match=r"watchdog: a reading took 0\.1 s"):
         run(tmp_path, text, Recording(read_takes=0.1))
     assert read_journal(tmp_path / "run" / "journal.jsonl")[-1]["kind"] == "restore"
 
