@@ -1,0 +1,1 @@
+"""Modbus TCP and RTU driver (pymodbus): register maps, codecs and the driver itself."""
