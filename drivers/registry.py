@@ -16,6 +16,8 @@ from carlatune.errors import UsageError
 
 BUILTIN: dict[str, str] = {
     "sim": "carlatune.drivers.sim.driver:SimDriver",
+    "modbus": "carlatune.drivers.modbus.driver:ModbusDriver",
+    "can": "carlatune.drivers.can.driver:CanDriver",
 }
 
 ENTRY_POINT_GROUP = "carlatune.drivers"

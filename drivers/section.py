@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from carlatune.drivers.base import suggest
+
 from carlatune.errors import ProfileError
 
 
@@ -45,6 +46,8 @@ class Section:
 
     def string(self, name: str, default: str | None = None) -> str:
         value = self.raw(name, default)
+        if value is None:
+            raise self.error(name, "required")
         if not isinstance(value, str) or not value:
             raise self.error(name, f"expected a non-empty string, got {value!r}")
         return value

@@ -76,3 +76,65 @@ if __name__ == "__main__":
     from carlatune.cli import main
 
     main(prog_name="carlatune")
+
+
+# -- helpers for the field-bus tests ---------------------------------------------------------
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+class ServedModbus:
+    """The toy plant served over Modbus in a thread (its own event loop), for one test."""
+
+    def __init__(self, url: str, plant: Plant | None = None, time_scale: float = 1.0) -> None:
+        import asyncio
+        import threading
+
+        import yaml
+        from carlatune.drivers.modbus.mapfile import parse_modbus_map
+        from carlatune.drivers.modbus.url import parse_url
+        from carlatune.drivers.serve.maps import modbus_map_text
+        from carlatune.drivers.serve.modbus import ModbusPlantDevice
+
+        self.plant = plant if plant is not None else ToyLag()
+        self.map_text = modbus_map_text(NAME, self.plant)
+        mmap = parse_modbus_map(yaml.safe_load(self.map_text), "toy map")
+        self.url = parse_url(url)
+        self.device = ModbusPlantDevice(self.plant, mmap, time_scale=time_scale)
+        self._ready = threading.Event()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._stop: asyncio.Event | None = None
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self.error: BaseException | None = None
+
+    def _run(self) -> None:
+        import asyncio
+
+        from carlatune.drivers.serve.modbus import serve_modbus
+
+        async def main() -> None:
+            self._loop = asyncio.get_running_loop()
+            self._stop = asyncio.Event()
+            await serve_modbus(self.device, self.url, self._stop, self._ready.set)
+
+        try:
+            asyncio.run(main())
+        except BaseException as err:
+            self.error = err
+            self._ready.set()
+
+    def __enter__(self) -> ServedModbus:
+        self._thread.start()
+        if not self._ready.wait(10) or self.error is not None:
+            raise RuntimeError(f"the toy server did not start: {self.error!r}")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._loop is not None and self._stop is not None:
+            self._loop.call_soon_threadsafe(self._stop.set)
+        self._thread.join(10)

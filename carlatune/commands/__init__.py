@@ -6,5 +6,6 @@ import click
 
 from carlatune.commands.bench import bench
 from carlatune.commands.placeholders import PLACEHOLDERS
+from carlatune.commands.serve import serve
 
-COMMANDS: list[click.Command] = [bench, *PLACEHOLDERS]
+COMMANDS: list[click.Command] = [bench, serve, *PLACEHOLDERS]

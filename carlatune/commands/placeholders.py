@@ -16,7 +16,6 @@ _PENDING = {
     "export": "Write the tuned-gains file of a run (yaml, json, csv, st).",
     "report": "Plots and an HTML page of a run.",
     "profiles": "List, show and validate machine profiles.",
-    "serve": "Serve a simulated machine over Modbus or CAN.",
 }
 
 

@@ -14,6 +14,7 @@ become one ``DriverError`` naming the register and the code's meaning.
 
 from __future__ import annotations
 
+import functools
 import logging
 import socket
 import time
@@ -21,17 +22,17 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from pymodbus.client import ModbusSerialClient, ModbusTcpClient
-from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
-from pymodbus.framer import FramerType
-from pymodbus.pdu import ModbusPDU
-
 from carlatune.drivers.base import Clock, Driver
 from carlatune.drivers.modbus.mapfile import ModbusMap, load_modbus_map
 from carlatune.drivers.modbus.registers import Block, Register, parse_map, plan_reads
 from carlatune.drivers.modbus.url import ModbusUrl, parse_url
 from carlatune.drivers.section import Section
 from carlatune.drivers.serve.clock import ScaledClock
+from pymodbus.client import ModbusSerialClient, ModbusTcpClient
+from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
+from pymodbus.framer import FramerType
+from pymodbus.pdu import ModbusPDU
+
 from carlatune.errors import DriverError, DriverTimeout, ProfileError, UsageError
 
 log = logging.getLogger("carlatune.drivers.modbus")
@@ -225,17 +226,17 @@ class ModbusDriver(Driver):
             reg = self.registers[name]
             words = reg.encode(value)
             what = f"writing {value:g} to {reg.where()}"
-            if reg.table == "coil":
-                self._checked(what, lambda r=reg, w=words: client.write_coil(
-                    r.address, bool(w[0]), device_id=self.device_id))
-            elif len(words) == 1:
-                self._checked(what, lambda r=reg, w=words: client.write_register(
-                    r.address, w[0], device_id=self.device_id))
-            else:
-                self._checked(what, lambda r=reg, w=words: client.write_registers(
-                    r.address, w, device_id=self.device_id))
+            self._checked(what, functools.partial(self._send_write, client, reg, words))
             if self.verify_writes:
                 self._verify(reg, value, words)
+
+    def _send_write(self, client: ModbusTcpClient | ModbusSerialClient, reg: Register,
+                    words: list[int]) -> ModbusPDU:
+        if reg.table == "coil":
+            return client.write_coil(reg.address, bool(words[0]), device_id=self.device_id)
+        if len(words) == 1:  # function 6: what every device with writable registers has
+            return client.write_register(reg.address, words[0], device_id=self.device_id)
+        return client.write_registers(reg.address, words, device_id=self.device_id)
 
     def _verify(self, reg: Register, value: float, words: list[int]) -> None:
         back = self._read_block(Block(reg.table, reg.address, reg.size, (reg,)))

@@ -13,9 +13,9 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-
 from carlatune.drivers.modbus.registers import Register, parse_map
 from carlatune.drivers.section import Section
+
 from carlatune.errors import ProfileError
 
 MAP_KEYS = ("url", "device_id", "channels", "machine")

@@ -9,14 +9,16 @@ entry that overlaps another, or limits that do not fit the register, are one cle
 
 from __future__ import annotations
 
+import itertools
 import math
 import struct
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from carlatune.drivers.base import Channel
 from carlatune.drivers.section import Section
+
 from carlatune.errors import DriverError, ProfileError
 
 TABLES = ("holding", "input", "coil", "discrete")
@@ -50,8 +52,8 @@ class Register:
     type: str = "float32"
     scale: float = 1.0
     offset: float = 0.0
-    word_order: str = "big"
-    byte_order: str = "big"
+    word_order: Literal["big", "little"] = "big"
+    byte_order: Literal["big", "little"] = "big"
     unit: str = ""
     low: float = -math.inf
     high: float = math.inf
@@ -75,6 +77,16 @@ class Register:
         """How errors name the register: ``'kp' (holding 0, float32)``."""
         return f"{self.name!r} ({self.table} {self.address}, {self.type})"
 
+    def admits(self, value: float) -> bool:
+        """Within the limits, as the register can hold them: a float32 limit of 0.1 is
+        stored as 0.10000000149, and a written 0.1 must still be accepted."""
+        if not math.isfinite(value):
+            return False
+        low, high = self.low, self.high
+        if self.type == "float32":
+            low, high = (_f32(x) for x in (low, high))
+        return low <= value <= high
+
     def channel(self) -> Channel:
         return Channel(self.name, unit=self.unit, low=self.low, high=self.high,
                        description=self.description)
@@ -83,7 +95,7 @@ class Register:
     def to_raw(self, value: float) -> float | int:
         """Engineering value -> the number stored (before packing); refuses what won't fit."""
         raw = (value - self.offset) / self.scale
-        code, _, low, high = TYPES[self.type]
+        _, _, low, high = TYPES[self.type]
         if self.type not in FLOAT_TYPES:
             raw = round(raw)
         if not low <= raw <= high:
@@ -116,6 +128,16 @@ class Register:
         return self.from_raw(float(raw))
 
 
+def _order(text: str) -> Literal["big", "little"]:
+    return "little" if text == "little" else "big"
+
+
+def _f32(x: float) -> float:
+    if not math.isfinite(x) or abs(x) > TYPES["float32"][3]:
+        return x
+    return float(struct.unpack(">f", struct.pack(">f", x))[0])
+
+
 def _engineering_range(reg: Register) -> tuple[float, float]:
     _, _, low, high = TYPES[reg.type]
     a, b = reg.from_raw(low), reg.from_raw(high)
@@ -138,15 +160,15 @@ def parse_entry(name: str, data: Any, path: str) -> Register:
         raise s.error("access", f"a {table} table cannot be written (only holding and coil)")
     reg = Register(name=name, table=table, address=s.integer("address", low=0, high=65535),
                    type=type_, scale=scale, offset=s.number("offset", 0.0),
-                   word_order=s.choice("word_order", ORDERS, "big"),
-                   byte_order=s.choice("byte_order", ORDERS, "big"),
+                   word_order=_order(s.choice("word_order", ORDERS, "big")),
+                   byte_order=_order(s.choice("byte_order", ORDERS, "big")),
                    unit=str(s.raw("unit", "")), access=access,
                    description=str(s.raw("description", "")))
     if reg.address + reg.size > 65536:
         raise s.error("address", f"{reg.address} + {reg.size} registers runs past 65535")
     fit_low, fit_high = _engineering_range(reg)
-    low = s.number("low", fit_low)
-    high = s.number("high", fit_high)
+    low = s.number("low") if s.has("low") else fit_low
+    high = s.number("high") if s.has("high") else fit_high
     if low > high:
         raise s.error("low", f"low {low:g} is above high {high:g}")
     for key, value in (("low", low), ("high", high)):
@@ -164,7 +186,7 @@ def check_overlaps(registers: Iterable[Register], path: str) -> None:
         by_table.setdefault(reg.table, []).append(reg)
     for table, regs in by_table.items():
         regs.sort(key=lambda r: r.address)
-        for a, b in zip(regs, regs[1:], strict=False):
+        for a, b in itertools.pairwise(regs):
             if b.address < a.address + a.size:
                 raise ProfileError(
                     f"{b.where()} overlaps {a.where()}, which takes {table} "

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from urllib.parse import parse_qsl, urlsplit
 
 from carlatune.drivers.base import suggest
+
 from carlatune.errors import UsageError
 
 SERIAL_OPTIONS = {"baudrate": 19200, "bytesize": 8, "parity": "N", "stopbits": 1}
@@ -50,7 +51,7 @@ def parse_url(text: str, what: str = "url") -> ModbusUrl:
         device = parts.netloc + parts.path if parts.netloc else parts.path
         if not device:
             raise UsageError(f"{what}: no serial device in {text!r} (expected rtu:/dev/ttyX)")
-        options: dict[str, str | int] = dict(SERIAL_OPTIONS)
+        options: dict[str, object] = dict(SERIAL_OPTIONS)
         for key, value in parse_qsl(parts.query, keep_blank_values=True):
             if key not in SERIAL_OPTIONS:
                 raise UsageError(f"{what}: unknown serial option {key!r}"
@@ -65,8 +66,8 @@ def parse_url(text: str, what: str = "url") -> ModbusUrl:
                     options[key] = int(value)
                 except ValueError:
                     raise UsageError(f"{what}: {key} must be an integer, got {value!r}") from None
-        return ModbusUrl("rtu", device=device, baudrate=int(options["baudrate"]),
-                         bytesize=int(options["bytesize"]), parity=str(options["parity"]),
-                         stopbits=int(options["stopbits"]))
+        return ModbusUrl("rtu", device=device, baudrate=int(str(options["baudrate"])),
+                         bytesize=int(str(options["bytesize"])), parity=str(options["parity"]),
+                         stopbits=int(str(options["stopbits"])))
     raise UsageError(f"{what}: unknown scheme in {text!r}: use tcp://host:port or "
                      f"rtu:/dev/ttyX?baudrate=19200")

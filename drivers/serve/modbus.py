@@ -11,19 +11,20 @@ refuses an out-of-range parameter.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
-
-from pymodbus.constants import ExcCodes
-from pymodbus.server import ModbusBaseServer, ModbusSerialServer, ModbusTcpServer
-from pymodbus.simulator import DataType, SimData, SimDevice
 
 from carlatune.drivers.modbus.mapfile import ModbusMap
 from carlatune.drivers.modbus.registers import BIT_TABLES, TABLES, Register
 from carlatune.drivers.modbus.url import ModbusUrl
 from carlatune.drivers.serve.clock import Stepper
 from carlatune.drivers.sim.plant import Plant
+from pymodbus.constants import ExcCodes
+from pymodbus.server import ModbusBaseServer, ModbusSerialServer, ModbusTcpServer
+from pymodbus.simulator import DataType, SimData, SimDevice
+
 from carlatune.errors import DriverError, UsageError
 
 log = logging.getLogger("carlatune.serve")
@@ -100,7 +101,7 @@ class ModbusPlantDevice:
                 continue
             i = reg.address - start_address
             value = reg.decode(proposed[i:i + reg.size])
-            if not (math.isfinite(value) and reg.low <= value <= reg.high):
+            if not reg.admits(value):
                 log.info("refused write of %g to %s", value, reg.where())
                 return ExcCodes.ILLEGAL_VALUE
         return None
@@ -124,8 +125,8 @@ class ModbusPlantDevice:
             reg = self.registers[name]
             value = reg.decode(await self._get(reg))
             # a half-written value (one word of two) or a bad one keeps the last good value
-            if math.isfinite(value) and reg.low <= value <= reg.high:
-                self.latched[name] = value
+            if reg.admits(value):
+                self.latched[name] = min(max(value, reg.low), reg.high)
 
     async def _store_outputs(self) -> None:
         for name, value in self.outputs.items():
@@ -149,10 +150,8 @@ class ModbusPlantDevice:
                 self.steps += n
                 await self._store_outputs()
             delay = max(stepper.next_time() - now(), 0.0)
-            try:
+            with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(stop.wait(), timeout=delay)
-            except TimeoutError:
-                pass
 
 
 def make_server(device: ModbusPlantDevice, url: ModbusUrl) -> ModbusBaseServer:

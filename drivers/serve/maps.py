@@ -1,0 +1,180 @@
+"""Register maps and DBC files of the served machines, generated from the plants' channels.
+
+The files in ``profiles/maps/`` are what ``carlatune serve`` exposes and what the machines'
+profiles read, so they are generated here and a test checks the shipped files against this
+generator for every registered plant. Regenerate after changing a plant::
+
+    python -m carlatune.drivers.serve.maps          # write profiles/maps/
+    python -m carlatune.drivers.serve.maps --check  # exit 1 if a file is out of date
+
+Layout: inputs are holding registers and outputs input registers, float32 with big word
+and byte order, in channel order from address 0 (two registers each). On CAN, inputs go
+two float32 signals per frame into ``Command<k>`` frames (ids 0x100 + k, sent by the
+tuner), outputs into ``Status<k>`` frames (ids 0x200 + k, sent by the plant every step).
+Every served machine listens at the same default address (one machine served at a time),
+written into its map files so that ``serve`` and the profile read it from one place.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+from cantools.database.can import Database, Message, Node, Signal
+from cantools.database.conversion import BaseConversion
+from carlatune.drivers.base import Channel
+from carlatune.drivers.sim.plant import PLANTS, Plant, make_plant
+
+DEFAULT_MODBUS_URL = "tcp://127.0.0.1:5020"
+DEFAULT_DEVICE_ID = 1
+DEFAULT_CAN_INTERFACE = "udp_multicast"
+DEFAULT_CAN_GROUP = "239.74.163.2"
+DEFAULT_CAN_PORT = 43113
+DEFAULT_STALE_AFTER = 0.5
+COMMAND_BASE_ID = 0x100
+STATUS_BASE_ID = 0x200
+SIGNALS_PER_FRAME = 2
+
+MAPS_DIR = Path(__file__).resolve().parents[2] / "profiles" / "maps"
+
+
+def header(machine: str) -> str:
+    return (f"# {machine}: generated from the plant's channels by carlatune.drivers.serve.maps;\n"
+            f"# regenerate with `python -m carlatune.drivers.serve.maps`, do not edit.\n")
+
+
+def _limits(ch: Channel) -> dict[str, float]:
+    out: dict[str, float] = {}
+    if math.isfinite(ch.low):
+        out["low"] = float(ch.low)
+    if math.isfinite(ch.high):
+        out["high"] = float(ch.high)
+    return out
+
+
+def modbus_map_data(machine: str, plant: Plant) -> dict[str, Any]:
+    channels: dict[str, Any] = {}
+    for table, group, access in (("holding", plant.inputs, "rw"),
+                                 ("input", plant.outputs, "r")):
+        for i, ch in enumerate(group.values()):
+            entry: dict[str, Any] = {"table": table, "address": 2 * i, "type": "float32",
+                                     "word_order": "big", "byte_order": "big",
+                                     "scale": 1.0, "offset": 0.0, "unit": ch.unit,
+                                     "access": access, **_limits(ch)}
+            if ch.description:
+                entry["description"] = ch.description
+            channels[ch.name] = entry
+    return {"machine": machine, "url": DEFAULT_MODBUS_URL, "device_id": DEFAULT_DEVICE_ID,
+            "channels": channels}
+
+
+def modbus_map_text(machine: str, plant: Plant) -> str:
+    return header(machine) + yaml.safe_dump(modbus_map_data(machine, plant), sort_keys=False)
+
+
+def _chunks(channels: Iterable[Channel]) -> list[list[Channel]]:
+    items = list(channels)
+    return [items[i:i + SIGNALS_PER_FRAME] for i in range(0, len(items), SIGNALS_PER_FRAME)]
+
+
+def _signal(ch: Channel, start: int) -> Signal:
+    return Signal(ch.name, start, 32,
+                  conversion=BaseConversion.factory(scale=1, offset=0, is_float=True),
+                  minimum=ch.low if math.isfinite(ch.low) else None,
+                  maximum=ch.high if math.isfinite(ch.high) else None,
+                  unit=ch.unit or None, comment=ch.description or None)
+
+
+def _frames(prefix: str, base: int, channels: Iterable[Channel], sender: str,
+            cycle_ms: int | None) -> list[Message]:
+    return [Message(base + k, f"{prefix}{k + 1}", 8,
+                    [_signal(ch, 32 * j) for j, ch in enumerate(chunk)],
+                    senders=[sender], cycle_time=cycle_ms)
+            for k, chunk in enumerate(_chunks(channels))]
+
+
+def command_frames(plant: Plant) -> list[str]:
+    return [f"Command{k + 1}" for k in range(len(_chunks(plant.inputs.values())))]
+
+
+def dbc_text(machine: str, plant: Plant) -> str:
+    cycle = max(1, round(plant.dt * 1000))
+    messages = (_frames("Command", COMMAND_BASE_ID, plant.inputs.values(), "Tuner", None)
+                + _frames("Status", STATUS_BASE_ID, plant.outputs.values(), "Plant", cycle))
+    db = Database(messages, nodes=[Node("Tuner"), Node("Plant")])
+    return str(db.as_dbc_string())
+
+
+def can_map_data(machine: str, plant: Plant) -> dict[str, Any]:
+    return {"machine": machine, "interface": DEFAULT_CAN_INTERFACE,
+            "channel": DEFAULT_CAN_GROUP, "bus_options": {"port": DEFAULT_CAN_PORT},
+            "dbc": f"{machine}.dbc",
+            "commands": {name: {} for name in command_frames(plant)},
+            "stale_after": DEFAULT_STALE_AFTER}
+
+
+def can_map_text(machine: str, plant: Plant) -> str:
+    return header(machine) + yaml.safe_dump(can_map_data(machine, plant), sort_keys=False)
+
+
+def generated_files(machine: str, plant: Plant | None = None) -> dict[str, str]:
+    """File name -> content of every map file of one machine."""
+    p = plant if plant is not None else make_plant(machine)
+    return {f"{machine}.modbus.yaml": modbus_map_text(machine, p),
+            f"{machine}.can.yaml": can_map_text(machine, p),
+            f"{machine}.dbc": dbc_text(machine, p)}
+
+
+def stale_files(directory: Path, machines: Sequence[str]) -> list[str]:
+    """Files that differ from the generator, are missing, or belong to no machine."""
+    expected: dict[str, str] = {}
+    for machine in machines:
+        expected.update(generated_files(machine))
+    problems = []
+    for name, text in sorted(expected.items()):
+        path = directory / name
+        if not path.is_file():
+            problems.append(f"{name}: missing")
+        elif path.read_text(encoding="utf-8") != text:
+            problems.append(f"{name}: differs from the generator")
+    for path in sorted(directory.glob("*")):
+        if path.suffix in (".yaml", ".dbc") and path.name not in expected:
+            problems.append(f"{path.name}: no registered plant generates it")
+    return problems
+
+
+def write_files(directory: Path, machines: Sequence[str]) -> list[Path]:
+    directory.mkdir(parents=True, exist_ok=True)
+    written = []
+    for machine in machines:
+        for name, text in generated_files(machine).items():
+            path = directory / name
+            path.write_text(text, encoding="utf-8")
+            written.append(path)
+    return written
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m carlatune.drivers.serve.maps",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--check", action="store_true", help="only report stale files")
+    parser.add_argument("--dir", type=Path, default=MAPS_DIR)
+    args = parser.parse_args(argv)
+    machines = sorted(PLANTS)
+    if args.check:
+        problems = stale_files(args.dir, machines)
+        for line in problems:
+            print(line, file=sys.stderr)
+        return 1 if problems else 0
+    for path in write_files(args.dir, machines):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
