@@ -98,7 +98,7 @@ def test_urls() -> None:
     assert parse_url("tcp://plc").port == 502
     rtu = parse_url("rtu:/dev/ttyUSB0?baudrate=9600&parity=e")
     assert (rtu.device, rtu.baudrate, rtu.parity) == ("/dev/ttyUSB0", 9600, "E")
-    with pytest.raises(UsageError, match="unknown serial option 'baud'.*did you mean"):
+    with pytest.raises(UsageError, match=r"unknown serial option 'baud'.*did you mean"):
         parse_url("rtu:/dev/ttyS0?baud=9600")
     with pytest.raises(UsageError, match="unknown scheme"):
         parse_url("udp://x:1")

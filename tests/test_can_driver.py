@@ -1,0 +1,183 @@
+"""CanDriver on python-can's ``virtual`` bus (one process): the toy plant served in a thread."""
+
+from __future__ import annotations
+
+import itertools
+import statistics
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import can
+import pytest
+from carlatune.drivers.can.bus import BusConfig
+from carlatune.drivers.can.dbc import CanLayout
+from carlatune.drivers.can.driver import CanDriver
+from carlatune.drivers.registry import driver_class
+from carlatune.drivers.serve.can import CanPlantServer
+from carlatune.drivers.serve.maps import generated_files
+from carlatune.drivers.serve.run import machine_can_files
+from toy_plant import NAME, ToyLag
+
+from carlatune.errors import DriverError, DriverTimeout, ProfileError
+
+_channels = itertools.count()
+
+
+@pytest.fixture
+def maps_dir(tmp_path: Path) -> Path:
+    for name, text in generated_files(NAME, ToyLag()).items():
+        (tmp_path / name).write_text(text)
+    return tmp_path
+
+
+@pytest.fixture
+def channel() -> str:
+    return f"carlatune-test-{next(_channels)}-{time.monotonic_ns()}"
+
+
+def make_driver(maps_dir: Path, channel: str, **keys: object) -> CanDriver:
+    config = {"map": f"{NAME}.can.yaml", "interface": "virtual", "channel": channel,
+              "bus_options": {}, "timeout": 1.0, **keys}
+    driver = driver_class("can").from_config(config, base_dir=maps_dir)
+    assert isinstance(driver, CanDriver)
+    return driver
+
+
+@pytest.fixture
+def served(channel: str) -> Iterator[CanPlantServer]:
+    plant = ToyLag()
+    section, db = machine_can_files(NAME, plant)
+    layout = CanLayout.build(db, list(section.mapping("commands")), "commands")
+    server = CanPlantServer(plant, layout, BusConfig("virtual", channel))
+    ready = threading.Event()
+    thread = threading.Thread(target=server.serve, args=(ready.set,), daemon=True)
+    thread.start()
+    assert ready.wait(5)
+    yield server
+    server.stop.set()
+    thread.join(5)
+
+
+@pytest.mark.timeout(20)
+def test_commands_reach_the_plant_and_signals_come_back(served: CanPlantServer,
+                                                        maps_dir: Path, channel: str) -> None:
+    with make_driver(maps_dir, channel) as d:
+        assert set(d.inputs) == {"u", "gain", "start"}
+        assert set(d.outputs) == {"y", "done", "cost"}
+        assert d.inputs["u"].unit == "V" and d.inputs["gain"].high == 5.0
+        d.write({"u": 1.0, "gain": 2.0})
+        d.write({"start": 1.0})  # Command1 keeps u and gain
+        deadline = time.monotonic() + 5
+        while d.read(["y"])["y"] < 1.9 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert 1.9 < d.read(["y"])["y"] <= 2.0
+        assert served.latched == {"u": 1.0, "gain": 2.0, "start": 1.0}
+
+
+@pytest.mark.timeout(20)
+def test_an_undecodable_frame_is_named(maps_dir: Path, channel: str) -> None:
+    with make_driver(maps_dir, channel) as d, \
+            can.Bus(interface="virtual", channel=channel, ignore_config=True) as other:
+        other.send(can.Message(arbitration_id=0x200, data=b"\x01\x02\x03",
+                               is_extended_id=False))
+        with pytest.raises(DriverError, match=r"signal 'y' in frame 'Status1' \(0x200\): the "
+                                              r"last frame does not decode: .*3 instead of 8"):
+            d.read(["y"])
+
+
+@pytest.mark.timeout(20)
+def test_no_frame_within_the_timeout(maps_dir: Path, channel: str) -> None:
+    with make_driver(maps_dir, channel, timeout=0.2) as d:
+        t0 = time.monotonic()
+        with pytest.raises(DriverTimeout, match=r"signal 'cost' in frame 'Status2' \(0x201\): "
+                                                r"no frame within 0.2 s"):
+            d.read(["cost"])
+        assert time.monotonic() - t0 < 1.0
+
+
+@pytest.mark.timeout(20)
+def test_stale_signals_are_refused(maps_dir: Path, channel: str) -> None:
+    fake = [100.0]
+    config = {"map": f"{NAME}.can.yaml", "interface": "virtual", "channel": channel,
+              "bus_options": {}, "signals": {"y": {"stale_after": 0.1}}}
+    base = CanDriver.from_config(config, base_dir=maps_dir)
+    d = CanDriver(base.bus_config, base.layout, stale_after={"y": 0.1}, default_stale=5.0,
+                  monotonic=lambda: fake[0])
+    with d, can.Bus(interface="virtual", channel=channel, ignore_config=True) as other:
+        frame = d.layout.db.get_message_by_name("Status1")
+        other.send(can.Message(arbitration_id=0x200, data=frame.encode({"y": 1.5, "done": 0.0}),
+                               is_extended_id=False))
+        assert d.read(["y"]) == {"y": 1.5}
+        fake[0] += 0.05
+        assert d.read(["y", "done"]) == {"y": 1.5, "done": 0.0}
+        fake[0] += 0.1
+        assert d.read(["done"]) == {"done": 0.0}  # its own limit (5 s) is not reached
+        with pytest.raises(DriverTimeout, match=r"signal 'y' in frame 'Status1' \(0x200\): "
+                                                r"stale, last frame 0.15 s ago \(limit 0.1 s\)"):
+            d.read(["y"])
+
+
+@pytest.mark.timeout(20)
+def test_periodic_command_frames(maps_dir: Path, channel: str) -> None:
+    d = make_driver(maps_dir, channel, commands={"Command1": {"period": 0.02}, "Command2": {}})
+    with can.Bus(interface="virtual", channel=channel, ignore_config=True) as other, d:
+        d.write({"u": 3.0})
+        d.write({"start": 1.0})  # Command2 has no period: sent once
+        times: list[float] = []
+        ids: set[int] = set()
+        deadline = time.monotonic() + 3
+        while len(times) < 8 and time.monotonic() < deadline:
+            msg = other.recv(0.5)
+            if msg is None:
+                continue
+            ids.add(msg.arbitration_id)
+            if msg.arbitration_id == 0x100:
+                times.append(msg.timestamp)
+        assert len(times) == 8 and ids == {0x100, 0x101}
+        # the first two frames are the immediate send and the first period
+        gaps = [b - a for a, b in itertools.pairwise(times[1:])]
+        assert 0.01 < statistics.median(gaps) < 0.04
+
+
+@pytest.mark.timeout(20)
+def test_a_bus_error_stops_reception_and_is_reported(maps_dir: Path, channel: str) -> None:
+    d = make_driver(maps_dir, channel)
+    d.open()
+    assert d._bus is not None
+    d._bus.shutdown()  # the adapter goes away under the driver
+    with pytest.raises(DriverError, match=r"signal 'y' in frame 'Status1' \(0x200\): CAN bus "
+                                          r"error on virtual:"):
+        d.read(["y"])
+    d.close()
+    assert not d.is_open
+
+
+def test_config_errors_name_the_key(maps_dir: Path) -> None:
+    base = {"map": f"{NAME}.can.yaml"}
+    with pytest.raises(ProfileError, match=r"driver\.can\.chanel: unknown key \(did you mean "
+                                           r"'channel'\?\)"):
+        CanDriver.from_config({**base, "chanel": "x"}, base_dir=maps_dir)
+    with pytest.raises(ProfileError, match=r"driver\.can\.interface: 'virtul' is not one of "
+                                           r".*did you mean 'virtual'"):
+        CanDriver.from_config({**base, "interface": "virtul"}, base_dir=maps_dir)
+    with pytest.raises(ProfileError, match=r"driver\.can\.commands\.Comand1: the database has "
+                                           r"no frame 'Comand1' \(did you mean 'Command1'\?\)"):
+        CanDriver.from_config({**base, "commands": {"Comand1": {}}}, base_dir=maps_dir)
+    with pytest.raises(ProfileError, match=r"driver\.can\.signals\.yy: the database has no "
+                                           r"signal 'yy' \(did you mean 'y'\?\)"):
+        CanDriver.from_config({**base, "signals": {"yy": {"stale_after": 1}}},
+                              base_dir=maps_dir)
+    with pytest.raises(ProfileError, match=r"driver\.can\.commands\.Command1\.period: -1 is "
+                                           r"not > 0"):
+        CanDriver.from_config({**base, "commands": {"Command1": {"period": -1}}},
+                              base_dir=maps_dir)
+    with pytest.raises(ProfileError, match=r"driver\.can\.channel: required unless "
+                                           r"use_can_conf"):
+        CanDriver.from_config({"interface": "virtual", "dbc": f"{NAME}.dbc"},
+                              base_dir=maps_dir)
+    (maps_dir / "bad.dbc").write_text("BO_ nonsense")
+    with pytest.raises(ProfileError, match=r"driver\.can\.dbc: .*bad\.dbc: not a CAN database"):
+        CanDriver.from_config({"interface": "virtual", "channel": "x", "dbc": "bad.dbc"},
+                              base_dir=maps_dir)

@@ -1,0 +1,195 @@
+"""ModbusDriver against a real pymodbus server (the toy plant served on a free port)."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import yaml
+from carlatune.drivers.modbus.driver import ModbusDriver
+from carlatune.drivers.registry import driver_class
+from toy_plant import ServedModbus, free_port
+
+from carlatune.errors import DriverError, DriverTimeout, ProfileError, UsageError
+
+HERE = Path(__file__).resolve().parent
+
+
+@pytest.fixture
+def served() -> Iterator[ServedModbus]:
+    with ServedModbus(f"tcp://127.0.0.1:{free_port()}") as srv:
+        yield srv
+
+
+def driver_for(srv: ServedModbus, tmp_path: Path, **keys: object) -> ModbusDriver:
+    (tmp_path / "toy.modbus.yaml").write_text(srv.map_text)
+    config = {"map": "toy.modbus.yaml", "url": str(srv.url), "timeout": 0.3, "retries": 1,
+              "backoff": 0.05, **keys}
+    driver = driver_class("modbus").from_config(config, base_dir=tmp_path)
+    assert isinstance(driver, ModbusDriver)
+    return driver
+
+
+@pytest.mark.timeout(20)
+def test_writes_reach_the_plant_and_outputs_come_back(served: ServedModbus,
+                                                      tmp_path: Path) -> None:
+    with driver_for(served, tmp_path, verify_writes=True) as d:
+        assert set(d.inputs) == {"u", "gain", "start"}
+        assert {"y", "done", "cost"} <= set(d.outputs)
+        d.write({"u": 2.0, "gain": 1.5, "start": 1.0})
+        assert d.read(["u", "gain"]) == {"u": 2.0, "gain": 1.5}
+        deadline = time.monotonic() + 5
+        y = 0.0
+        while time.monotonic() < deadline:
+            y = d.read(["y"])["y"]
+            if y > 2.9:
+                break
+            time.sleep(0.02)
+        assert 2.9 < y <= 3.0  # gain * u, approached with tau = 0.1 s
+        assert served.device.latched["gain"] == 1.5
+
+
+@pytest.mark.timeout(20)
+def test_exception_responses_name_register_and_meaning(served: ServedModbus,
+                                                       tmp_path: Path) -> None:
+    data = yaml.safe_load(served.map_text)
+    # a register the device does not have, and limits wider than the device accepts
+    data["channels"]["ghost"] = {"table": "input", "address": 100, "type": "uint16"}
+    data["channels"]["u"]["high"] = 100.0
+    data["url"] = str(served.url)
+    (tmp_path / "wide.yaml").write_text(yaml.safe_dump(data))
+    d = ModbusDriver.from_config({"map": "wide.yaml", "timeout": 0.3}, base_dir=tmp_path)
+    with d:
+        with pytest.raises(DriverError, match=r"reading 'ghost' \(input 100\): Modbus "
+                                              r"exception 2 \(illegal data address"):
+            d.read(["ghost"])
+        with pytest.raises(DriverError, match=r"writing 50 to 'u' \(holding 0, float32\): "
+                                              r"Modbus exception 3 \(illegal data value"):
+            d.write({"u": 50.0})
+        # the connection survives an exception response
+        assert d.read(["u"])["u"] == 0.0
+
+
+@pytest.mark.timeout(20)
+def test_connection_refused_is_a_bounded_driver_error(tmp_path: Path) -> None:
+    port = free_port()
+    d = ModbusDriver.from_config({"url": f"tcp://127.0.0.1:{port}", "retries": 2,
+                                  "backoff": 0.01, "timeout": 0.5,
+                                  "map": {"y": {"table": "input", "address": 0,
+                                                "type": "int16"}}},
+                                 base_dir=tmp_path)
+    t0 = time.monotonic()
+    with pytest.raises(DriverError, match=rf"connecting to tcp://127.0.0.1:{port}: .*"
+                                          r"[Cc]onnection refused \(3 attempts\)"):
+        d.open()
+    assert time.monotonic() - t0 < 3
+    assert not d.is_open
+
+
+@pytest.mark.timeout(20)
+def test_a_stalled_peer_times_out_within_the_bound(tmp_path: Path) -> None:
+    listener = socket.create_server(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+    accepted: list[socket.socket] = []
+    thread = threading.Thread(target=lambda: accepted.append(listener.accept()[0]), daemon=True)
+    thread.start()
+    d = ModbusDriver.from_config({"url": f"tcp://127.0.0.1:{port}", "retries": 1,
+                                  "backoff": 0.0, "timeout": 0.3,
+                                  "map": {"y": {"table": "input", "address": 0,
+                                                "type": "int16"}}},
+                                 base_dir=tmp_path)
+    try:
+        with d:
+            t0 = time.monotonic()
+            with pytest.raises(DriverTimeout, match=r"reading 'y' \(input 0\): no answer "
+                                                    r"within 0.3 s \(2 attempts\)"):
+                d.read()
+            elapsed = time.monotonic() - t0
+        # (retries + 1) * timeout, not pymodbus' default of about 12 s
+        assert 0.5 < elapsed < 2.0
+    finally:
+        for s in accepted:
+            s.close()
+        listener.close()
+
+
+SERVER = """
+import sys; sys.path.insert(0, {here!r})
+import asyncio, logging, yaml, toy_plant
+from carlatune.drivers.modbus.mapfile import parse_modbus_map
+from carlatune.drivers.modbus.url import parse_url
+from carlatune.drivers.serve.modbus import ModbusPlantDevice, serve_modbus
+from carlatune.drivers.serve.maps import modbus_map_text
+logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+p = toy_plant.ToyLag()
+dev = ModbusPlantDevice(p, parse_modbus_map(yaml.safe_load(modbus_map_text("toy-lag", p)), "m"))
+async def main():
+    await serve_modbus(dev, parse_url({url!r}), asyncio.Event(), lambda: print("ready", flush=True))
+asyncio.run(main())
+"""
+
+
+@pytest.mark.timeout(30)
+def test_served_machine_killed_mid_trial(tmp_path: Path) -> None:
+    url = f"tcp://127.0.0.1:{free_port()}"
+    proc = subprocess.Popen([sys.executable, "-c", SERVER.format(here=str(HERE), url=url)],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+        d = ModbusDriver.from_config(
+            {"url": url, "timeout": 0.3, "retries": 2, "backoff": 0.05,
+             "map": {"y": {"table": "input", "address": 0, "type": "float32"}}},
+            base_dir=tmp_path)
+        with d:
+            assert d.read(["y"]) == {"y": 0.0}
+            proc.kill()
+            proc.wait(10)
+            t0 = time.monotonic()
+            with pytest.raises(DriverError, match=r"reading 'y' \(input 0\.\.1\): connection "
+                                                  r"to tcp://.* failed: .*\(3 attempts\)"):
+                d.read(["y"])
+            assert time.monotonic() - t0 < 3
+    finally:
+        proc.kill()
+        proc.wait(10)
+
+
+@pytest.mark.timeout(20)
+def test_reconnects_after_the_server_returns(tmp_path: Path) -> None:
+    url = f"tcp://127.0.0.1:{free_port()}"
+    d = ModbusDriver.from_config(
+        {"url": url, "timeout": 0.3, "retries": 3, "backoff": 0.05,
+         "map": {"y": {"table": "input", "address": 0, "type": "float32"}}},
+        base_dir=tmp_path)
+    with ServedModbus(url):
+        d.open()
+        assert d.read(["y"]) == {"y": 0.0}
+    with ServedModbus(url):  # a new server on the same port: the old socket is dead
+        assert d.read(["y"]) == {"y": 0.0}
+    d.close()
+
+
+def test_config_errors_name_the_key(tmp_path: Path) -> None:
+    base = {"url": "tcp://127.0.0.1:1", "map": {"y": {"table": "input", "address": 0,
+                                                       "type": "int16"}}}
+    with pytest.raises(ProfileError, match=r"driver\.modbus\.timout: unknown key \(did you "
+                                           r"mean 'timeout'\?\)"):
+        ModbusDriver.from_config({**base, "timout": 1}, base_dir=tmp_path)
+    with pytest.raises(ProfileError, match=r"driver\.modbus\.retries: expected an integer"):
+        ModbusDriver.from_config({**base, "retries": "many"}, base_dir=tmp_path)
+    with pytest.raises(ProfileError, match=r"driver\.modbus\.map: no such file: .*nope\.yaml"):
+        ModbusDriver.from_config({**base, "map": "nope.yaml"}, base_dir=tmp_path)
+    with pytest.raises(ProfileError, match=r"driver\.modbus\.map\.y\.address: -1 is not in"):
+        ModbusDriver.from_config({**base, "map": {"y": {"table": "input", "address": -1,
+                                                         "type": "int16"}}},
+                                 base_dir=tmp_path)
+    with pytest.raises(UsageError, match=r"driver\.modbus\.url: unknown scheme"):
+        ModbusDriver.from_config({**base, "url": "http://x"}, base_dir=tmp_path)
+    with pytest.raises(ProfileError, match=r"driver\.modbus\.url: no address"):
+        ModbusDriver.from_config({"map": base["map"]}, base_dir=tmp_path)

@@ -1,0 +1,69 @@
+"""Modbus RTU through a socat pty pair: the toy plant served on one end, the driver on the other."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from carlatune.drivers.modbus.driver import ModbusDriver
+from toy_plant import ServedModbus
+
+from carlatune.errors import DriverTimeout
+
+SOCAT = shutil.which("socat")
+pytestmark = pytest.mark.skipif(SOCAT is None, reason="socat is not installed (.ci/run "
+                                                      "installs it): no pty pair for RTU")
+
+
+@pytest.fixture
+def pty_pair(tmp_path: Path) -> Iterator[tuple[Path, Path]]:
+    a, b = tmp_path / "ttyA", tmp_path / "ttyB"
+    assert SOCAT is not None
+    proc = subprocess.Popen([SOCAT, f"pty,raw,echo=0,link={a}", f"pty,raw,echo=0,link={b}"],
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 5
+        while not (a.exists() and b.exists()):
+            if time.monotonic() > deadline or proc.poll() is not None:
+                pytest.fail("socat made no pty pair")
+            time.sleep(0.01)
+        yield a, b
+    finally:
+        proc.terminate()
+        proc.wait(5)
+
+
+def rtu_driver(tty: Path, tmp_path: Path, text: str, **keys: object) -> ModbusDriver:
+    (tmp_path / "toy.yaml").write_text(text)
+    return ModbusDriver.from_config({"map": "toy.yaml", "url": f"rtu:{tty}?baudrate=115200",
+                                     "timeout": 0.3, "retries": 1, "backoff": 0.0, **keys},
+                                    base_dir=tmp_path)
+
+
+@pytest.mark.timeout(30)
+def test_rtu_round_trip(pty_pair: tuple[Path, Path], tmp_path: Path) -> None:
+    a, b = pty_pair
+    with ServedModbus(f"rtu:{a}?baudrate=115200") as srv, \
+            rtu_driver(b, tmp_path, srv.map_text, verify_writes=True) as d:
+        d.write({"u": 1.0, "gain": 2.0, "start": 1.0})
+        deadline = time.monotonic() + 5
+        while d.read(["y"])["y"] < 1.9 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        values = d.read(["y", "gain"])
+        assert 1.9 < values["y"] <= 2.0 and values["gain"] == 2.0
+
+
+@pytest.mark.timeout(30)
+def test_rtu_silent_line_times_out(pty_pair: tuple[Path, Path], tmp_path: Path) -> None:
+    _, b = pty_pair  # nothing serves the other end
+    text = "channels:\n  y: {table: input, address: 0, type: float32}\n"
+    with rtu_driver(b, tmp_path, text) as d:
+        t0 = time.monotonic()
+        with pytest.raises(DriverTimeout, match=r"reading 'y' \(input 0\.\.1\): no answer "
+                                                r"within 0.3 s \(2 attempts\)"):
+            d.read()
+        assert time.monotonic() - t0 < 2.5
