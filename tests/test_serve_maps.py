@@ -1,0 +1,69 @@
+"""The shipped register maps and DBC files match the generator, for every registered plant."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cantools
+import pytest
+import yaml
+from carlatune.drivers.can.dbc import CanLayout
+from carlatune.drivers.modbus.mapfile import parse_modbus_map
+from carlatune.drivers.serve import maps
+from carlatune.drivers.serve.can import check_coverage as can_coverage
+from carlatune.drivers.serve.clock import Stepper
+from carlatune.drivers.serve.modbus import check_coverage as modbus_coverage
+from carlatune.drivers.serve.run import shipped_maps_dir
+from carlatune.drivers.sim.plant import PLANTS
+from toy_plant import NAME, ToyLag
+
+from carlatune.errors import UsageError
+
+
+def test_shipped_maps_match_the_generator(root: Path) -> None:
+    directory = root / "profiles" / "maps"
+    machines = sorted(m for m in PLANTS if m != NAME)
+    assert maps.stale_files(directory, machines) == []
+    assert shipped_maps_dir().resolve() == directory.resolve()
+
+
+def test_stale_and_orphan_files_are_reported(tmp_path: Path) -> None:
+    maps.write_files(tmp_path, [])
+    (tmp_path / "ghost.dbc").write_text("")
+    assert maps.stale_files(tmp_path, []) == ["ghost.dbc: no registered plant generates it"]
+
+
+def test_generated_maps_cover_the_plant_and_load() -> None:
+    plant = ToyLag()
+    files = maps.generated_files(NAME, plant)
+    assert files == maps.generated_files(NAME, ToyLag())  # deterministic
+    mmap = parse_modbus_map(yaml.safe_load(files[f"{NAME}.modbus.yaml"]), "generated")
+    modbus_coverage(plant, mmap.registers)
+    assert mmap.url == maps.DEFAULT_MODBUS_URL
+    assert [(r.name, r.table, r.address, r.type) for r in mmap.registers.values()] == [
+        ("u", "holding", 0, "float32"), ("gain", "holding", 2, "float32"),
+        ("start", "holding", 4, "float32"), ("y", "input", 0, "float32"),
+        ("done", "input", 2, "float32"), ("cost", "input", 4, "float32")]
+    db = cantools.database.load_string(files[f"{NAME}.dbc"], "dbc")
+    can_map = yaml.safe_load(files[f"{NAME}.can.yaml"])
+    layout = CanLayout.build(db, list(can_map["commands"]), "commands")
+    can_coverage(plant, layout)
+    assert layout.frame_of["y"].frame_id == maps.STATUS_BASE_ID
+    assert layout.frame_of["start"].name == "Command2"
+
+
+def test_a_map_missing_a_plant_channel_is_refused() -> None:
+    plant = ToyLag()
+    data = maps.modbus_map_data(NAME, plant)
+    del data["channels"]["gain"]
+    with pytest.raises(UsageError, match="plant input 'gain' has no writable register"):
+        modbus_coverage(plant, parse_modbus_map(data, "m").registers)
+
+
+def test_stepper_catches_up_and_drops_long_stalls() -> None:
+    s = Stepper(dt=0.01, scale=2.0, start=10.0, max_lag=5)
+    assert s.due(10.0) == 0
+    assert s.due(10.02) == 4  # 0.02 wall s x 2 = 0.04 machine s
+    assert s.due(10.02) == 0
+    assert s.due(11.0) == 5 and s.dropped > 0  # a stall is not replayed in a burst
+    assert s.due(s.next_time()) == 1
