@@ -193,3 +193,57 @@ def test_config_errors_name_the_key(tmp_path: Path) -> None:
         ModbusDriver.from_config({**base, "url": "http://x"}, base_dir=tmp_path)
     with pytest.raises(ProfileError, match=r"driver\.modbus\.url: no address"):
         ModbusDriver.from_config({"map": base["map"]}, base_dir=tmp_path)
+
+
+@pytest.mark.timeout(20)
+def test_coils_discrete_inputs_and_integer_registers(tmp_path: Path) -> None:
+    extra = {"run": {"table": "coil", "address": 5, "type": "bool"},
+             "alarm": {"table": "discrete", "address": 2, "type": "bool"},
+             "setpoint": {"table": "holding", "address": 20, "type": "int32", "scale": 0.01,
+                          "word_order": "little", "low": -100.0, "high": 100.0}}
+    with ServedModbus(f"tcp://127.0.0.1:{free_port()}", extra=extra) as srv, \
+            driver_for(srv, tmp_path, verify_writes=True) as d:
+        assert d.read(["run", "alarm", "setpoint"]) == {"run": 0.0, "alarm": 0.0,
+                                                        "setpoint": 0.0}
+        d.write({"run": 1.0, "setpoint": -12.34})
+        assert d.read(["run", "setpoint"]) == {"run": 1.0, "setpoint": pytest.approx(-12.34)}
+        assert "alarm" not in d.inputs  # a discrete input cannot be written
+
+
+@pytest.mark.timeout(20)
+def test_a_peer_answering_garbage_times_out(tmp_path: Path) -> None:
+    listener = socket.create_server(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+    stop = threading.Event()
+
+    def babble() -> None:
+        conn, _ = listener.accept()
+        conn.settimeout(0.05)
+        with conn:
+            while not stop.is_set():
+                try:
+                    if conn.recv(256):
+                        conn.sendall(bytes(range(7, 90, 3)))  # not a Modbus frame
+                except TimeoutError:
+                    continue
+                except OSError:
+                    return
+
+    thread = threading.Thread(target=babble, daemon=True)
+    thread.start()
+    d = ModbusDriver.from_config({"url": f"tcp://127.0.0.1:{port}", "retries": 0,
+                                  "timeout": 0.3,
+                                  "map": {"y": {"table": "input", "address": 0,
+                                                "type": "int16"}}},
+                                 base_dir=tmp_path)
+    try:
+        with d:
+            t0 = time.monotonic()
+            # pymodbus' framer discards bytes that are no frame: no answer, in bounded time
+            with pytest.raises(DriverTimeout, match=r"reading 'y' \(input 0\): no answer"):
+                d.read()
+            assert time.monotonic() - t0 < 1.5
+    finally:
+        stop.set()
+        listener.close()
+        thread.join(5)

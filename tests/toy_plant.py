@@ -91,7 +91,8 @@ def free_port() -> int:
 class ServedModbus:
     """The toy plant served over Modbus in a thread (its own event loop), for one test."""
 
-    def __init__(self, url: str, plant: Plant | None = None, time_scale: float = 1.0) -> None:
+    def __init__(self, url: str, plant: Plant | None = None, time_scale: float = 1.0,
+                 extra: dict[str, object] | None = None) -> None:
         import asyncio
         import threading
 
@@ -102,8 +103,10 @@ class ServedModbus:
         from carlatune.drivers.serve.modbus import ModbusPlantDevice
 
         self.plant = plant if plant is not None else ToyLag()
-        self.map_text = modbus_map_text(NAME, self.plant)
-        mmap = parse_modbus_map(yaml.safe_load(self.map_text), "toy map")
+        data = yaml.safe_load(modbus_map_text(NAME, self.plant))
+        data["channels"].update(extra or {})
+        self.map_text = yaml.safe_dump(data, sort_keys=False)
+        mmap = parse_modbus_map(data, "toy map")
         self.url = parse_url(url)
         self.device = ModbusPlantDevice(self.plant, mmap, time_scale=time_scale)
         self._ready = threading.Event()

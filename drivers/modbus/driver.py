@@ -125,7 +125,11 @@ class ModbusDriver(Driver):
 
     def _open(self) -> None:
         self._client = self._make_client()
-        self._with_retries(f"connecting to {self.url}", self._connect)
+        try:
+            self._with_retries(f"connecting to {self.url}", self._connect)
+        except DriverError:
+            self._close()
+            raise
 
     def _close(self) -> None:
         if self._client is not None:
