@@ -8,12 +8,14 @@ import cantools
 import pytest
 import yaml
 from carlatune.drivers.can.dbc import CanLayout
+from carlatune.drivers.can.driver import MAP_KEYS
 from carlatune.drivers.modbus.mapfile import parse_modbus_map
+from carlatune.drivers.section import Section
 from carlatune.drivers.serve import maps
 from carlatune.drivers.serve.can import check_coverage as can_coverage
 from carlatune.drivers.serve.clock import Stepper
 from carlatune.drivers.serve.modbus import check_coverage as modbus_coverage
-from carlatune.drivers.serve.run import shipped_maps_dir
+from carlatune.drivers.serve.run import can_bus, modbus_address, shipped_maps_dir
 from carlatune.drivers.sim.plant import PLANTS
 from toy_plant import NAME, ToyLag
 
@@ -67,3 +69,16 @@ def test_stepper_catches_up_and_drops_long_stalls() -> None:
     assert s.due(10.02) == 0
     assert s.due(11.0) == 5 and s.dropped > 0  # a stall is not replayed in a burst
     assert s.due(s.next_time()) == 1
+
+
+def test_serve_listens_where_the_map_points_unless_told() -> None:
+    data = maps.modbus_map_data(NAME, ToyLag())
+    data["url"] = "tcp://127.0.0.1:1502"
+    mmap = parse_modbus_map(data, "m")
+    assert str(modbus_address(mmap, "")) == "tcp://127.0.0.1:1502"
+    assert str(modbus_address(mmap, None)) == "tcp://127.0.0.1:1502"
+    assert str(modbus_address(mmap, "tcp://0.0.0.0:9")) == "tcp://0.0.0.0:9"
+    section = Section(maps.can_map_data(NAME, ToyLag()), "m", MAP_KEYS)
+    assert str(can_bus(section, "")) == (f"udp_multicast:{maps.DEFAULT_CAN_GROUP},"
+                                         f"port={maps.DEFAULT_CAN_PORT}")
+    assert str(can_bus(section, "virtual:x")) == "virtual:x"

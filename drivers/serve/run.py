@@ -24,7 +24,7 @@ from carlatune.drivers.can.bus import BusConfig, parse_bus
 from carlatune.drivers.can.dbc import CanLayout, load_database
 from carlatune.drivers.can.driver import MAP_KEYS
 from carlatune.drivers.modbus.mapfile import ModbusMap, load_modbus_map, parse_modbus_map
-from carlatune.drivers.modbus.url import parse_url
+from carlatune.drivers.modbus.url import ModbusUrl, parse_url
 from carlatune.drivers.section import Section
 from carlatune.drivers.serve import maps
 from carlatune.drivers.serve.can import CanPlantServer
@@ -60,6 +60,11 @@ def machine_can_files(machine: str, plant: Plant) -> tuple[Section, Database]:
     return section, db
 
 
+def modbus_address(mmap: ModbusMap, url_text: str | None) -> ModbusUrl:
+    """The address given, else the map file's (where the machine's profile points)."""
+    return parse_url(url_text or mmap.url or maps.DEFAULT_MODBUS_URL, "--modbus")
+
+
 def _announce(text: str, on_ready: Callable[[str], None] | None) -> Callable[[], None]:
     return lambda: on_ready(text) if on_ready is not None else None
 
@@ -69,7 +74,7 @@ def serve_modbus_machine(machine: str, url_text: str | None, *, time_scale: floa
                          on_ready: Callable[[str], None] | None = None) -> None:
     plant = make_plant(machine)
     mmap = machine_modbus_map(machine, plant)
-    url = parse_url(url_text or mmap.url or maps.DEFAULT_MODBUS_URL, "--modbus")
+    url = modbus_address(mmap, url_text)
     device_id = mmap.device_id if mmap.device_id is not None else maps.DEFAULT_DEVICE_ID
     device = ModbusPlantDevice(plant, mmap, time_scale=time_scale, seed=seed,
                                device_id=device_id)
