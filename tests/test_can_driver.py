@@ -181,3 +181,16 @@ def test_config_errors_name_the_key(maps_dir: Path) -> None:
     with pytest.raises(ProfileError, match=r"driver\.can\.dbc: .*bad\.dbc: not a CAN database"):
         CanDriver.from_config({"interface": "virtual", "channel": "x", "dbc": "bad.dbc"},
                               base_dir=maps_dir)
+
+
+def test_can_conf_is_ignored_unless_asked(maps_dir: Path, channel: str,
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CAN_INTERFACE", "virtual")
+    monkeypatch.setenv("CAN_CHANNEL", channel)
+    with pytest.raises(ProfileError, match=r"driver\.can\.interface: required unless "
+                                           r"use_can_conf"):
+        CanDriver.from_config({"dbc": f"{NAME}.dbc"}, base_dir=maps_dir)
+    d = CanDriver.from_config({"dbc": f"{NAME}.dbc", "use_can_conf": True},
+                              base_dir=maps_dir)
+    with d:
+        assert d._bus is not None and d._bus.channel_info == f"Virtual bus channel {channel}"
