@@ -92,7 +92,7 @@ class ServedModbus:
     """The toy plant served over Modbus in a thread (its own event loop), for one test."""
 
     def __init__(self, url: str, plant: Plant | None = None, time_scale: float = 1.0,
-                 extra: dict[str, object] | None = None) -> None:
+                 extra: Mapping[str, object] | None = None) -> None:
         import asyncio
         import threading
 
