@@ -53,6 +53,8 @@ def test_writes_reach_the_plant_and_outputs_come_back(served: ServedModbus,
             time.sleep(0.02)
         assert 2.9 < y <= 3.0  # gain * u, approached with tau = 0.1 s
         assert served.device.latched["gain"] == 1.5
+        # what the device holds for the inputs (the base class's read_back hook)
+        assert d._read_back(["u", "gain"]) == {"u": 2.0, "gain": 1.5}
 
 
 @pytest.mark.timeout(20)

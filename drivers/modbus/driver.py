@@ -223,6 +223,20 @@ class ModbusDriver(Driver):
                 out[reg.name] = reg.decode(words[i:i + reg.size])
         return out
 
+    def _read_back(self, names: Sequence[str]) -> Mapping[str, float] | None:
+        """What the device holds for written inputs (``Driver.read_back``); None when one of
+        them is write-only in the map, so the medium cannot tell."""
+        regs = [self.registers[n] for n in dict.fromkeys(names)]
+        if not all(r.readable for r in regs):
+            return None
+        out: dict[str, float] = {}
+        for block in plan_reads(regs):
+            words = self._read_block(block)
+            for reg in block.registers:
+                i = reg.address - block.address
+                out[reg.name] = reg.decode(words[i:i + reg.size])
+        return out
+
     def _write(self, values: Mapping[str, float]) -> None:
         client = self._client
         assert client is not None
