@@ -1,0 +1,143 @@
+"""A small plant for the field-bus tests: a first-order lag with the trial convention.
+
+``y`` follows ``gain * u`` with time constant ``tau``; a rising edge of ``start`` begins an
+episode from ``y = 0``; ``done`` becomes 1 after ``episode`` seconds; ``cost`` integrates
+``|gain * u - y|`` over the episode. Run as a script it is the ``carlatune`` command line
+with this plant registered, so tests can serve it in a separate process.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+
+from carlatune.drivers.base import Channel
+from carlatune.drivers.sim.plant import PLANTS, Plant, register_plant
+
+NAME = "toy-lag"
+
+
+class ToyLag(Plant):
+    name = NAME
+    dt = 0.01
+
+    def __init__(self, tau: float = 0.1, episode: float = 1.0) -> None:
+        super().__init__()
+        self.tau = tau
+        self.episode = episode
+        self.inputs = {
+            "u": Channel("u", unit="V", low=-10.0, high=10.0),
+            "gain": Channel("gain", low=0.0, high=5.0),
+            "start": Channel("start", low=0.0, high=1.0),
+        }
+        self.outputs = {
+            "y": Channel("y", unit="V", low=-60.0, high=60.0),
+            "done": Channel("done", low=0.0, high=1.0),
+            "cost": Channel("cost", low=0.0, high=1e6),
+        }
+        self._y = 0.0
+        self._t = 0.0
+        self._cost = 0.0
+        self._start = 0.0
+
+    def reset(self, *, seed: int | None = None) -> dict[str, float]:
+        self._y = self._t = self._cost = self._start = 0.0
+        return self._outputs()
+
+    def step(self, inputs: Mapping[str, float]) -> dict[str, float]:
+        start = inputs.get("start", 0.0)
+        if start >= 0.5 > self._start:
+            self._y = self._t = self._cost = 0.0
+        self._start = start
+        target = inputs.get("gain", 0.0) * inputs.get("u", 0.0)
+        self._y += (target - self._y) * (1.0 - math.exp(-self.dt / self.tau))
+        if self._t < self.episode:
+            self._cost += abs(target - self._y) * self.dt
+        self._t += self.dt
+        return self._outputs()
+
+    def _outputs(self) -> dict[str, float]:
+        return {"y": self._y, "done": 1.0 if self._t >= self.episode else 0.0,
+                "cost": self._cost}
+
+
+def register() -> None:
+    if NAME not in PLANTS:
+        register_plant(NAME, f"{__name__}:ToyLag")
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import toy_plant
+
+    toy_plant.register()
+    from carlatune.cli import main
+
+    main(prog_name="carlatune")
+
+
+# -- helpers for the field-bus tests ---------------------------------------------------------
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+class ServedModbus:
+    """The toy plant served over Modbus in a thread (its own event loop), for one test."""
+
+    def __init__(self, url: str, plant: Plant | None = None, time_scale: float = 1.0,
+                 extra: Mapping[str, object] | None = None) -> None:
+        import asyncio
+        import threading
+
+        import yaml
+        from carlatune.drivers.modbus.mapfile import parse_modbus_map
+        from carlatune.drivers.modbus.url import parse_url
+        from carlatune.drivers.serve.maps import modbus_map_text
+        from carlatune.drivers.serve.modbus import ModbusPlantDevice
+
+        self.plant = plant if plant is not None else ToyLag()
+        data = yaml.safe_load(modbus_map_text(NAME, self.plant))
+        data["channels"].update(extra or {})
+        self.map_text = yaml.safe_dump(data, sort_keys=False)
+        mmap = parse_modbus_map(data, "toy map")
+        self.url = parse_url(url)
+        self.device = ModbusPlantDevice(self.plant, mmap, time_scale=time_scale)
+        self._ready = threading.Event()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._stop: asyncio.Event | None = None
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self.error: BaseException | None = None
+
+    def _run(self) -> None:
+        import asyncio
+
+        from carlatune.drivers.serve.modbus import serve_modbus
+
+        async def main() -> None:
+            self._loop = asyncio.get_running_loop()
+            self._stop = asyncio.Event()
+            await serve_modbus(self.device, self.url, self._stop, self._ready.set)
+
+        try:
+            asyncio.run(main())
+        except BaseException as err:
+            self.error = err
+            self._ready.set()
+
+    def __enter__(self) -> ServedModbus:
+        self._thread.start()
+        if not self._ready.wait(10) or self.error is not None:
+            raise RuntimeError(f"the toy server did not start: {self.error!r}")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._loop is not None and self._stop is not None:
+            self._loop.call_soon_threadsafe(self._stop.set)
+        self._thread.join(10)
