@@ -18,9 +18,9 @@ from carlatune.drivers.registry import driver_class
 from carlatune.drivers.serve.can import CanPlantServer
 from carlatune.drivers.serve.maps import generated_files
 from carlatune.drivers.serve.run import machine_can_files
-from toy_plant import NAME, ToyLag
 
 from carlatune.errors import DriverError, DriverTimeout, ProfileError
+from tests.toy_plant import NAME, ToyLag
 
 _channels = itertools.count()
 

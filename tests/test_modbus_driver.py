@@ -14,9 +14,9 @@ import pytest
 import yaml
 from carlatune.drivers.modbus.driver import ModbusDriver
 from carlatune.drivers.registry import driver_class
-from toy_plant import ServedModbus, free_port
 
 from carlatune.errors import DriverError, DriverTimeout, ProfileError, UsageError
+from tests.toy_plant import ServedModbus, free_port
 
 HERE = Path(__file__).resolve().parent
 
@@ -130,7 +130,8 @@ from carlatune.drivers.serve.modbus import ModbusPlantDevice, serve_modbus
 from carlatune.drivers.serve.maps import modbus_map_text
 logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
 p = toy_plant.ToyLag()
-dev = ModbusPlantDevice(p, parse_modbus_map(yaml.safe_load(modbus_map_text("toy-lag", p)), "m"))
+text = modbus_map_text(toy_plant.NAME, p)
+dev = ModbusPlantDevice(p, parse_modbus_map(yaml.safe_load(text), "m"))
 async def main():
     await serve_modbus(dev, parse_url({url!r}), asyncio.Event(), lambda: print("ready", flush=True))
 asyncio.run(main())

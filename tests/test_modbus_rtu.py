@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 from carlatune.drivers.modbus.driver import ModbusDriver
-from toy_plant import ServedModbus
 
 from carlatune.errors import DriverTimeout
+from tests.toy_plant import ServedModbus
 
 SOCAT = shutil.which("socat")
 pytestmark = pytest.mark.skipif(SOCAT is None, reason="socat is not installed (.ci/run "

@@ -15,10 +15,10 @@ from carlatune.drivers.can.driver import CanDriver
 from carlatune.drivers.modbus.driver import ModbusDriver
 from carlatune.drivers.serve.maps import DEFAULT_CAN_GROUP, generated_files
 from click.testing import CliRunner
-from toy_plant import NAME, ToyLag, free_port
 
 from carlatune.cli import main
 from carlatune.errors import DriverError
+from tests.toy_plant import NAME, ToyLag, free_port
 
 TOY = Path(__file__).resolve().parent / "toy_plant.py"
 

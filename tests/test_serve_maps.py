@@ -16,15 +16,15 @@ from carlatune.drivers.serve.can import check_coverage as can_coverage
 from carlatune.drivers.serve.clock import Stepper
 from carlatune.drivers.serve.modbus import check_coverage as modbus_coverage
 from carlatune.drivers.serve.run import can_bus, modbus_address, shipped_maps_dir
-from carlatune.drivers.sim.plant import PLANTS
-from toy_plant import NAME, ToyLag
+from carlatune.drivers.sim.plant import builtin_plants
 
 from carlatune.errors import UsageError
+from tests.toy_plant import NAME, ToyLag
 
 
 def test_shipped_maps_match_the_generator(root: Path) -> None:
     directory = root / "profiles" / "maps"
-    machines = sorted(m for m in PLANTS if m != NAME)
+    machines = builtin_plants()
     assert maps.stale_files(directory, machines) == []
     assert shipped_maps_dir().resolve() == directory.resolve()
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from carlatune.drivers.base import Channel
 from carlatune.drivers.sim.plant import PLANTS, Plant, register_plant
 
-NAME = "toy-lag"
+NAME = "toy-bus"
 
 
 class ToyLag(Plant):

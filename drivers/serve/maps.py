@@ -28,7 +28,7 @@ import yaml
 from cantools.database.can import Database, Message, Node, Signal
 from cantools.database.conversion import BaseConversion
 from carlatune.drivers.base import Channel
-from carlatune.drivers.sim.plant import PLANTS, Plant, make_plant
+from carlatune.drivers.sim.plant import Plant, builtin_plants, make_plant
 
 DEFAULT_MODBUS_URL = "tcp://127.0.0.1:5020"
 DEFAULT_DEVICE_ID = 1
@@ -165,7 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="only report stale files")
     parser.add_argument("--dir", type=Path, default=MAPS_DIR)
     args = parser.parse_args(argv)
-    machines = sorted(PLANTS)
+    machines = builtin_plants()
     if args.check:
         problems = stale_files(args.dir, machines)
         for line in problems:

@@ -74,3 +74,8 @@ def make_plant(name: str, **options: Any) -> Plant:
         return cls(**options)
     except TypeError as err:
         raise UsageError(f"plant {name!r}: {err}") from err
+
+
+def builtin_plants() -> list[str]:
+    """Names of the plants carlatune ships (not those registered by tests or plugins)."""
+    return sorted(n for n, target in PLANTS.items() if target.startswith("carlatune."))
