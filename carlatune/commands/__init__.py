@@ -8,7 +8,8 @@ from carlatune.commands.bench import bench
 from carlatune.commands.export import export_command
 from carlatune.commands.placeholders import PLACEHOLDERS
 from carlatune.commands.profiles import profiles
+from carlatune.commands.report import report_command
 from carlatune.commands.tune import dry_run, resume, run
 
-COMMANDS: list[click.Command] = [dry_run, run, resume, export_command, profiles, bench,
-                                 *PLACEHOLDERS]
+COMMANDS: list[click.Command] = [dry_run, run, resume, export_command, report_command,
+                                 profiles, bench, *PLACEHOLDERS]

@@ -10,7 +10,6 @@ import click
 from carlatune.errors import NotBuiltError
 
 _PENDING = {
-    "report": "Plots and an HTML page of a run.",
     "serve": "Serve a simulated machine over Modbus or CAN.",
 }
 
