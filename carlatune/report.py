@@ -335,8 +335,14 @@ def response_trials(data: RunData) -> list[tuple[str, dict[str, Any]]]:
     return out
 
 
+def response_signals(data: RunData, traces: list[tuple[str, dict[str, np.ndarray]]]
+                     ) -> list[str]:
+    """The profile's signals that at least one of the compared trials recorded."""
+    return [s for s in data.profile.signals if any(s in sig for _, sig in traces)]
+
+
 def plot_response(data: RunData, traces: list[tuple[str, dict[str, np.ndarray]]]) -> Figure:
-    names = [s for s in data.profile.signals if any(s in sig for _, sig in traces)]
+    names = response_signals(data, traces)
     fig = _new_figure(8.0, 0.8 + 2.0 * len(names))
     axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
     styles = [{"color": "C2", "ls": "--"}, {"color": "C0", "ls": "-"}]
@@ -382,10 +388,11 @@ def _table(header: Iterable[str], rows: Iterable[Iterable[Any]], cls: str = "",
            row_class: Callable[[int], str] | None = None) -> str:
     head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
     body = "".join(
-        f'<tr class="{row_class(i) if row_class else ""}">'
+        (f'<tr class="{row_class(i)}">' if row_class else "<tr>")
         + "".join(f"<td>{_e(c)}</td>" for c in row) + "</tr>"
         for i, row in enumerate(rows))
-    return f'<table class="{cls}"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
+    attr = f' class="{cls}"' if cls else ""
+    return f'<table{attr}><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
 
 
 def _values(values: Mapping[str, Any] | None) -> str:
@@ -459,7 +466,7 @@ def render_html(data: RunData, images: Mapping[str, tuple[str, bytes]]) -> str:
         f"<title>carlatune report: {e(data.profile.name)}</title>",
         f"<style>{_CSS}</style></head><body>",
         f"<h1>carlatune report: {e(data.profile.name)}</h1>",
-        "<h2>Summary</h2>", _table(("", ""), _summary_rows(data)),
+        "<h2>Summary</h2>", _table(("", "value"), _summary_rows(data)),
         "<h2>Parameters</h2>",
         _table(("parameter", "recommended", "baseline", "unit", "low", "high"),
                _parameter_rows(data)),
@@ -523,7 +530,7 @@ def build_report(run_path: Path, out_dir: Path | None = None) -> list[Path]:
     elif ph is not None:
         data.notes.append("ESCARLA has not finished a phase yet: phases.png is not drawn.")
     traces = _traces(data)
-    if traces:
+    if response_signals(data, traces):
         add("response.png", " vs ".join(label for label, _ in traces) + ": recorded signals",
             plot_response(data, traces))
     else:
