@@ -122,7 +122,8 @@ def _rebuild_learner(data: RunData) -> Learner | None:
         return None
     try:
         return learner_class(str(ckpt["kind"])).from_state(ckpt["learner"])
-    except CarlatuneError as err:
+    except (CarlatuneError, KeyError, TypeError, ValueError) as err:
+        # an edited or foreign checkpoint costs the report its policy plots, not the page
         data.notes.append(f"The learner could not be rebuilt from checkpoint.json ({err}): "
                           "the final policy is not shown.")
         return None
@@ -358,7 +359,8 @@ def plot_response(data: RunData, traces: list[tuple[str, dict[str, np.ndarray]]]
     return fig
 
 
-def _traces(data: RunData) -> list[tuple[str, dict[str, np.ndarray]]]:
+def response_traces(data: RunData) -> list[tuple[str, dict[str, np.ndarray]]]:
+    """(label, recorded signals) of each trial of :func:`response_trials` that has them."""
     run = RunDir(data.path)
     out = []
     for label, rec in response_trials(data):
@@ -529,7 +531,7 @@ def build_report(run_path: Path, out_dir: Path | None = None) -> list[Path]:
             "interval excluded per parameter (as thesis Fig 6.6)", plot_phases(data, ph))
     elif ph is not None:
         data.notes.append("ESCARLA has not finished a phase yet: phases.png is not drawn.")
-    traces = _traces(data)
+    traces = response_traces(data)
     if response_signals(data, traces):
         add("response.png", " vs ".join(label for label, _ in traces) + ": recorded signals",
             plot_response(data, traces))

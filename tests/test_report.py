@@ -16,7 +16,14 @@ from carlatune.cli import main
 from carlatune.journal import read_journal
 from carlatune.learners.registry import LEARNERS
 from carlatune.profile import parse_profile
-from carlatune.report import build_report, load_run, phases, plot_reward
+from carlatune.report import (
+    build_report,
+    load_run,
+    phases,
+    plot_response,
+    plot_reward,
+    response_traces,
+)
 from carlatune.rundir import RunDir
 from carlatune.tuner import Tuner
 from tests.clihelp import carlatune
@@ -157,6 +164,31 @@ def test_a_learner_without_a_density_is_said_in_the_page(tmp_path: Path,
     assert "The random-search learner has no policy density" in page
     assert "recorded no policy mean and standard deviation" in page
     assert not (run / "report").exists()
+
+
+def test_a_checkpoint_the_learner_cannot_read_costs_only_the_policy_plots(
+        tmp_path: Path) -> None:
+    run = dry_run(tmp_path, profile_text("carla"), trials=4)
+    ckpt = json.loads((run / "checkpoint.json").read_text())
+    ckpt["learner"] = {"kind": "carla", "agents": "garbled"}
+    (run / "checkpoint.json").write_text(json.dumps(ckpt))
+    code, out, err = invoke("report", str(run))
+    assert code == 0, err
+    assert "density.png" not in out and "report.html" in out
+    page = (run / "report" / "report.html").read_text()
+    assert "The learner could not be rebuilt from checkpoint.json" in page
+
+
+def test_the_response_compares_baseline_and_verification(density_report: tuple[Path, str]
+                                                         ) -> None:
+    data = load_run(density_report[0])
+    traces = response_traces(data)
+    assert [label for label, _ in traces] == ["baseline", "verification (recommended)"]
+    axes = plot_response(data, traces).axes
+    assert [ax.get_ylabel() for ax in axes] == ["y", "done"]
+    assert axes[-1].get_xlabel() == "time [s]"
+    baseline_line = axes[0].get_lines()[0]
+    assert np.allclose(baseline_line.get_ydata(), traces[0][1]["y"])
 
 
 def test_escarla_run_gets_the_phases_plot(tmp_path: Path) -> None:
