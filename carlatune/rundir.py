@@ -32,11 +32,20 @@ import numpy as np
 from carlatune.errors import RunLocked, UsageError
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: Path, data: str | bytes) -> None:
     """Write then rename: the target is either its old content or all of ``data``."""
     mode = "wb" if isinstance(data, bytes) else "w"
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        # mkstemp makes 0600 files; a gains file or report is meant to be shared like any
+        # file the user writes, so give it the permissions of open() under the umask
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, mode) as fh:
             fh.write(data)
             fh.flush()

@@ -117,3 +117,13 @@ def test_a_second_process_is_refused(tmp_path: Path) -> None:
     run = RunDir.create(tmp_path / "run", "x", {})
     with run, pytest.raises(RunLocked), RunDir.existing(tmp_path / "run"):
         pass
+
+
+def test_run_files_get_ordinary_permissions(tmp_path: Path) -> None:
+    import os
+
+    tune(tmp_path / "run", trials=2)
+    mask = os.umask(0)
+    os.umask(mask)
+    for name in ("meta.json", "checkpoint.json", "profile.yaml"):
+        assert (tmp_path / "run" / name).stat().st_mode & 0o777 == 0o666 & ~mask
