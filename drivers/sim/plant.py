@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -26,6 +27,9 @@ class Plant(ABC):
     name: ClassVar[str] = ""
     #: integration step, seconds of simulated time
     dt: float = 0.01
+    #: the longest one trial can last from its start edge, seconds (a profile's ``duration``
+    #: must cover it; the contract checker waits this long for ``done``)
+    trial_time: float = math.inf
 
     def __init__(self) -> None:
         self.inputs: dict[str, Channel] = {}
@@ -46,7 +50,15 @@ class Plant(ABC):
 
 
 # name -> "module:Class", imported only when asked for
-PLANTS: dict[str, str] = {}
+PLANTS: dict[str, str] = {
+    "linear-motor": "carlatune.drivers.sim.linear_motor:LinearMotor",
+    "tractor": "carlatune.drivers.sim.tractor:Tractor",
+    "wire-winder": "carlatune.drivers.sim.wire_winder:WireWinder",
+    "reservoirs": "carlatune.drivers.sim.reservoirs:Reservoirs",
+    "double-integrator": "carlatune.drivers.sim.double_integrator:DoubleIntegrator",
+    "dc-motor": "carlatune.drivers.sim.dc_motor:DCMotor",
+    "fopdt-pid": "carlatune.drivers.sim.fopdt_pid:FopdtPid",
+}
 
 
 def register_plant(name: str, target: str) -> None:
