@@ -1,0 +1,236 @@
+"""The wire winding machine of thesis section 6.2.3: two turning points, a flatness sensor.
+
+The thesis describes the machine in words only; this model follows them. The bobbin's wound
+surface is a height profile along its axis (``numpy`` bins of ``resolution`` mm). Each pass
+of the traverse lays one layer, one wire diameter of height, between the two turning points; where the
+traverse slows down to turn it lays ``dwell`` mm^2 more just inside the turning point; wire
+sent beyond a flange piles up against it (a hill); a turn short of the flange leaves the
+strip beyond it bare (a valley). The wire settles sideways a little every layer (diffusion).
+The sensor rides on the traverse and only sees the surface it passes: the zone of
+``sensor_zone`` mm inside the turning point, so a turn well short of the flange sees nothing
+wrong ("if the traversing system turns too fast, problems close to the flange position will
+not be detected"). It reports ``dp`` = mean height there minus mean height at the centre, in
+mm, with noise: positive is a hill, negative a valley (Fig 6.17). The thesis's reward for
+each side's agent is ``-dp``.
+
+Flat flanges stay at ``flange`` mm from the centre. Round flanges bend outwards as the bobbin
+fills (``bend`` mm over a bobbin, the right flange ``right_bend_ratio`` as much), so the
+best turning points drift. A full bobbin is replaced by an empty one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+from carlatune.drivers.base import Channel
+from carlatune.drivers.sim.plant import Plant
+from carlatune.drivers.sim.trial import DONE, START, StartEdge, channels, make_rng, require
+
+FLANGE_KINDS = ("flat", "round")
+
+
+class WireWinder(Plant):
+    name = "wire-winder"
+    dt = 0.5
+
+    def __init__(self, *, flange: str = "flat", half_width: float = 50.0, wire: float = 0.5,
+                 dwell: float = 0.5, dwell_width: float = 2.0, settling: float = 0.2,
+                 sensor_zone: float = 3.0, sensor_noise: float = 0.05,
+                 tension_noise: float = 0.02, bend: float | None = None,
+                 right_bend_ratio: float = 0.7, layers_per_bobbin: int = 600,
+                 traverse_speed: float = 5.0, resolution: float = 0.25,
+                 action_range: tuple[float, float] = (45.0, 55.0)) -> None:
+        super().__init__()
+        require(flange in FLANGE_KINDS, self.name,
+                f"flange must be one of {', '.join(FLANGE_KINDS)}, got {flange!r}")
+        for key, value in (("half_width", half_width), ("wire", wire), ("sensor_zone", sensor_zone),
+                           ("traverse_speed", traverse_speed), ("resolution", resolution),
+                           ("dwell_width", dwell_width)):
+            require(value > 0, self.name, f"{key} must be > 0, got {value!r}")
+        for key, value in (("dwell", dwell), ("sensor_noise", sensor_noise),
+                           ("tension_noise", tension_noise), ("right_bend_ratio", right_bend_ratio)):
+            require(value >= 0, self.name, f"{key} must be >= 0, got {value!r}")
+        require(0 <= settling <= 0.5, self.name, "settling must be in [0, 0.5] (stability)")
+        require(layers_per_bobbin >= 1, self.name, "layers_per_bobbin must be >= 1")
+        lo, hi = action_range
+        require(0 < lo < half_width < hi, self.name,
+                "action_range must bracket the flange distance half_width")
+        if bend is None:
+            bend = 3.0 if flange == "round" else 0.0
+        require(bend >= 0, self.name, "bend must be >= 0")
+        require(flange == "round" or bend == 0, self.name, "flat flanges do not bend")
+        self.flange_kind, self.half_width, self.wire = flange, half_width, wire
+        self.dwell, self.dwell_width, self.settling = dwell, dwell_width, settling
+        self.sensor_zone, self.sensor_noise, self.tension_noise = (sensor_zone, sensor_noise,
+                                                                   tension_noise)
+        self.bend, self.right_bend_ratio = bend, right_bend_ratio
+        self.layers_per_bobbin, self.traverse_speed = layers_per_bobbin, traverse_speed
+        self.resolution, self.action_range = resolution, (lo, hi)
+        extent = max(hi, half_width + bend) + 2.0
+        self._n = int(math.ceil(2 * extent / resolution))
+        self._x = (np.arange(self._n) + 0.5) * resolution - extent
+        self._center = np.abs(self._x) <= 10.0
+        pass_time = 2 * hi / traverse_speed
+        self.trial_time = 3.0 * pass_time + 4 * self.dt
+        depth = wire * layers_per_bobbin
+        self.inputs = channels(
+            Channel("left_turn", "mm", lo, hi, "distance from the centre to the left turn"),
+            Channel("right_turn", "mm", lo, hi, "distance from the centre to the right turn"),
+            START)
+        self.outputs = channels(
+            Channel("traverse", "mm", -hi, hi, "position of the traverse (left negative)"),
+            Channel("dp_left", "mm", -depth, depth, "sensed flatness at the left turn (Fig 6.17)"),
+            Channel("dp_right", "mm", -depth, depth, "sensed flatness at the right turn"),
+            Channel("edge_left", "mm", -depth, depth,
+                    "true flatness of the last sensor_zone mm at the left flange"),
+            Channel("edge_right", "mm", -depth, depth,
+                    "true flatness of the last sensor_zone mm at the right flange"),
+            Channel("layer", "", 0.0, float(layers_per_bobbin), "layers wound on this bobbin"),
+            Channel("left_flange", "mm", half_width, half_width + bend,
+                    "distance from the centre to the left flange"),
+            Channel("right_flange", "mm", half_width, half_width + bend,
+                    "distance from the centre to the right flange"),
+            DONE)
+        self._edge = StartEdge()
+        self.reset(seed=None)
+
+    def defaults(self) -> dict[str, float]:
+        guess = self.half_width - 2.0
+        return {"left_turn": guess, "right_turn": guess, "start": 0.0}
+
+    # -- geometry ----------------------------------------------------------------------------
+    def flanges(self, layer: float) -> tuple[float, float]:
+        """Distances from the centre to the left and right flange after ``layer`` layers."""
+        fill = min(1.0, layer / self.layers_per_bobbin)
+        out = self.bend * fill
+        return self.half_width + out, self.half_width + self.right_bend_ratio * out
+
+    def optimal_turns(self, layer: float) -> tuple[float, float]:
+        """The turning points that keep the profile flat: one turn's extra wire fills the strip
+        between the turn and the flange that the two passes of a double stroke leave bare
+        (``dwell / (2 wire)`` mm wide)."""
+        gap = self.dwell / (2.0 * self.wire)
+        left, right = self.flanges(layer)
+        return left - gap, right - gap
+
+    # -- the plant interface -----------------------------------------------------------------
+    def reset(self, *, seed: int | None = None) -> dict[str, float]:
+        self._rng = make_rng(seed)
+        self._edge.reset()
+        self._new_bobbin()
+        d = self.defaults()
+        self._turns = (d["left_turn"], d["right_turn"])
+        self._pos = 0.0
+        self._dir = 1.0
+        self._pass_from = -self._turns[0]
+        self._dp = [0.0, 0.0]
+        self._pending: tuple[float, float] | None = None
+        self._need: set[int] = set()
+        self._started = False
+        return self._outputs()
+
+    def _new_bobbin(self) -> None:
+        self._h = np.zeros(self._n)
+        self._layer = 0.0
+        self._flange = self.flanges(0.0)
+
+    def step(self, inputs: Mapping[str, float]) -> dict[str, float]:
+        if self._edge(inputs.get("start", 0.0)):
+            self._pending = (inputs.get("left_turn", self._turns[0]),
+                             inputs.get("right_turn", self._turns[1]))
+            self._turns = self._pending
+            self._need = {0, 1}
+            self._started = True
+        distance = self.traverse_speed * self.dt
+        while distance > 0.0:
+            target = self._turns[1] if self._dir > 0 else -self._turns[0]
+            room = (target - self._pos) * self._dir
+            if room > distance:
+                self._pos += self._dir * distance
+                break
+            distance -= max(0.0, room)
+            self._pos = target
+            self._turn_here()
+        return self._outputs()
+
+    def _turn_here(self) -> None:
+        side = 1 if self._dir > 0 else 0
+        self._lay_pass(self._pass_from, self._pos, side)
+        self._dp[side] = self._sense(side)
+        self._need.discard(side)
+        self._pass_from = self._pos
+        self._dir = -self._dir
+
+    def _lay_pass(self, start: float, end: float, side: int) -> None:
+        left_f, right_f = self._flange
+        lo, hi = min(start, end), max(start, end)
+        thick = self.wire * (1.0 + self.tension_noise * self._rng.gauss(0.0, 1.0))
+        x = self._x
+        inside = (x >= -left_f) & (x <= right_f)
+        covered = (x >= lo) & (x <= hi) & inside
+        self._h[covered] += thick
+        # the slow-down at the turn lays extra wire just inside the turning point
+        sign = 1.0 if side == 1 else -1.0
+        inward = (end - x) * sign
+        bump = (inward >= 0) & (inward <= self.dwell_width) & inside
+        if bump.any():
+            self._h[bump] += self.dwell * (1.0 - inward[bump] / self.dwell_width) * (
+                2.0 / self.dwell_width)
+        # wire sent beyond the flange is pushed back against it
+        flange = right_f if side == 1 else left_f
+        beyond = max(0.0, abs(end) - flange)
+        if beyond > 0.0:
+            volume = thick * beyond + self.dwell * min(1.0, beyond / self.dwell_width)
+            edge = inside & ((flange - np.abs(x)) <= 1.0) & (x * sign > 0)
+            self._h[edge] += volume / max(1, int(edge.sum())) / self.resolution
+        self._settle(inside)
+        # one pass lays one layer of wire side by side
+        self._layer += 1.0
+        if self._layer >= self.layers_per_bobbin:
+            self._new_bobbin()
+        else:
+            self._flange = self.flanges(self._layer)
+
+    def _settle(self, inside: np.ndarray) -> None:
+        h = np.where(inside, self._h, 0.0)
+        # reflecting walls at the flanges: a bin outside takes its inner neighbour's height
+        left = np.roll(h, 1)
+        right = np.roll(h, -1)
+        left = np.where(np.roll(inside, 1), left, h)
+        right = np.where(np.roll(inside, -1), right, h)
+        self._h = np.where(inside, h + self.settling * (left + right - 2.0 * h), 0.0)
+
+    def _zone_mean(self, lo: float, hi: float) -> float:
+        zone = (self._x >= lo) & (self._x <= hi)
+        return float(self._h[zone].mean()) if zone.any() else 0.0
+
+    def _flatness(self, side: int, inner: float, outer: float) -> float:
+        """Mean height between ``inner`` and ``outer`` mm from the centre minus the centre's."""
+        center = float(self._h[self._center].mean())
+        if side == 1:
+            return self._zone_mean(inner, outer) - center
+        return self._zone_mean(-outer, -inner) - center
+
+    def _sense(self, side: int) -> float:
+        flange = self._flange[side]
+        reach = min(self._turns[side], flange)
+        dp = self._flatness(side, reach - self.sensor_zone, reach)
+        return dp + self.sensor_noise * self._rng.gauss(0.0, 1.0)
+
+    def _outputs(self) -> dict[str, float]:
+        depth = self.wire * self.layers_per_bobbin
+        clip = lambda v: min(depth, max(-depth, v))  # noqa: E731
+        left_f, right_f = self._flange
+        return {
+            "traverse": self._pos,
+            "dp_left": clip(self._dp[0]),
+            "dp_right": clip(self._dp[1]),
+            "edge_left": clip(self._flatness(0, left_f - self.sensor_zone, left_f)),
+            "edge_right": clip(self._flatness(1, right_f - self.sensor_zone, right_f)),
+            "layer": self._layer,
+            "left_flange": left_f,
+            "right_flange": right_f,
+            "done": 1.0 if self._started and not self._need else 0.0,
+        }
