@@ -2,7 +2,7 @@
 
 The thesis describes the machine in words only; this model follows them. The bobbin's wound
 surface is a height profile along its axis (``numpy`` bins of ``resolution`` mm). Each pass
-of the traverse lays one layer, one wire diameter of height, between the two turning points; where the
+of the traverse lays one layer, a wire diameter high, between the two turning points; where the
 traverse slows down to turn it lays ``dwell`` mm^2 more just inside the turning point; wire
 sent beyond a flange piles up against it (a hill); a turn short of the flange leaves the
 strip beyond it bare (a valley). The wire settles sideways a little every layer (diffusion).
@@ -50,7 +50,8 @@ class WireWinder(Plant):
                            ("dwell_width", dwell_width)):
             require(value > 0, self.name, f"{key} must be > 0, got {value!r}")
         for key, value in (("dwell", dwell), ("sensor_noise", sensor_noise),
-                           ("tension_noise", tension_noise), ("right_bend_ratio", right_bend_ratio)):
+                           ("tension_noise", tension_noise),
+                           ("right_bend_ratio", right_bend_ratio)):
             require(value >= 0, self.name, f"{key} must be >= 0, got {value!r}")
         require(0 <= settling <= 0.5, self.name, "settling must be in [0, 0.5] (stability)")
         require(layers_per_bobbin >= 1, self.name, "layers_per_bobbin must be >= 1")
@@ -69,7 +70,7 @@ class WireWinder(Plant):
         self.layers_per_bobbin, self.traverse_speed = layers_per_bobbin, traverse_speed
         self.resolution, self.action_range = resolution, (lo, hi)
         extent = max(hi, half_width + bend) + 2.0
-        self._n = int(math.ceil(2 * extent / resolution))
+        self._n = math.ceil(2 * extent / resolution)
         self._x = (np.arange(self._n) + 0.5) * resolution - extent
         self._center = np.abs(self._x) <= 10.0
         pass_time = 2 * hi / traverse_speed
