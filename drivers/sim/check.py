@@ -105,7 +105,8 @@ def check_plant(plant: Plant, *, seed: int = 0, steps: int = 400) -> None:
         raise _fail(plant, "needs a 'done' output")
     defaults = plant.defaults()
     if set(defaults) != set(plant.inputs):
-        raise _fail(plant, f"defaults() gives {sorted(defaults)}, inputs are {sorted(plant.inputs)}")
+        raise _fail(plant, f"defaults() gives {sorted(defaults)}, "
+                           f"inputs are {sorted(plant.inputs)}")
     for name, value in defaults.items():
         if not plant.inputs[name].contains(value):
             raise _fail(plant, f"default of input {name!r} = {value!r} is outside its limits")
