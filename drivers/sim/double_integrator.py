@@ -18,6 +18,8 @@ class DoubleIntegrator(StateFeedbackPlant):
     dt = DT
     A = ((1.0, 0.0), (DT, 1.0))
     B = (DT, 0.0)
+    # eq 7.1 is an Euler step of dv/dt = a, dp/dt = v (not a zero-order hold of it)
+    continuous = (((0.0, 0.0), (1.0, 0.0)), (1.0, 0.0))
     Q = (0.0, 1.0)
     R = 1.0
     x0 = (0.0, 1.0)

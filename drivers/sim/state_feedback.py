@@ -28,6 +28,9 @@ class StateFeedbackPlant(Plant):
     #: x' = A x + B u, per step of dt
     A: Matrix2 = ((1.0, 0.0), (0.0, 1.0))
     B: Vector2 = (0.0, 0.0)
+    #: the continuous-time model (A_c, B_c) the discrete one comes from, where it is not the
+    #: zero-order hold of (A, B) (None: recover it from (A, B) as a zero-order hold)
+    continuous: tuple[Matrix2, Vector2] | None = None
     Q: Vector2 = (1.0, 1.0)
     R: float = 1.0
     x0: Vector2 = (0.0, 0.0)
