@@ -80,13 +80,24 @@ class LinearMotor(Plant):
         stroke_end = stroke * self.max_stroke_time
         while t < self.window:
             x0 = x
-            x, v = self._substep(x, v, t < stroke_end, mu, h)
+            x, v = self._interval(x, v, t, stroke_end, mu, h)
             t += h
             if first == self.window and x0 < self.sensor_position <= x:
                 first = t - h + h * (self.sensor_position - x0) / (x - x0)
             if v == 0.0 and t >= stroke_end:
                 break
         return first, x
+
+    def _interval(self, x: float, v: float, t: float, stroke_end: float, mu: float,
+                  h: float) -> tuple[float, float]:
+        """Advance ``h`` seconds from time ``t``, splitting the interval where the stroke
+        ends so that the stroke length is not quantized to the integration step."""
+        if t + h <= stroke_end:
+            return self._substep(x, v, True, mu, h)
+        if t < stroke_end:
+            x, v = self._substep(x, v, True, mu, stroke_end - t)
+            return self._substep(x, v, False, mu, t + h - stroke_end)
+        return self._substep(x, v, False, mu, h)
 
     def _substep(self, x: float, v: float, pushing: bool, mu: float,
                  h: float) -> tuple[float, float]:
@@ -162,7 +173,8 @@ class LinearMotor(Plant):
                     self._sensor = 1.0
                 self._t += rest
                 break
-            self._x, self._v = self._substep(x0, self._v, pushing, self._mu, h)
+            self._x, self._v = self._interval(x0, self._v, self._t, self._stroke_end,
+                                              self._mu, h)
             x1 = self._x
             if x1 > x0:
                 overlap = min(x1, hi) - max(x0, lo)

@@ -2,33 +2,58 @@
 
 The thesis describes the machine in words only; this model follows them. The bobbin's wound
 surface is a height profile along its axis (``numpy`` bins of ``resolution`` mm). Each pass
-of the traverse lays one layer, a wire diameter high, between the two turning points; where the
-traverse slows down to turn it lays ``dwell`` mm^2 more just inside the turning point; wire
-sent beyond a flange piles up against it (a hill); a turn short of the flange leaves the
-strip beyond it bare (a valley). The wire settles sideways a little every layer (diffusion).
-The sensor rides on the traverse and only sees the surface it passes: the zone of
-``sensor_zone`` mm inside the turning point, so a turn well short of the flange sees nothing
-wrong ("if the traversing system turns too fast, problems close to the flange position will
-not be detected"). It reports ``dp`` = mean height there minus mean height at the centre, in
-mm, with noise: positive is a hill, negative a valley (Fig 6.17). The thesis's reward for
-each side's agent is ``-dp``.
+of the traverse lays one layer, a wire diameter high, between the two turning points; where
+the traverse slows down to turn it lays ``dwell`` mm^2 more just inside the turning point;
+wire sent beyond a flange piles up against it (a hill); a turn short of the flange leaves
+the strip beyond it bare (a valley). The wire settles sideways a little every layer
+(diffusion). The sensor rides on the traverse, ``sensor_lead`` mm ahead of the wire guide,
+and only sees the surface it passes: the ``sensor_zone`` mm up to that point, so a turn well
+short of the flange sees little wrong ("if the traversing system turns too fast, problems
+close to the flange position will not be detected"). It reports ``dp``, the mean height
+there minus the mean height at the centre, in mm, with noise: positive is a hill, negative
+a valley (Fig 6.17). The thesis's reward for each side's agent is ``-dp``.
 
-Flat flanges stay at ``flange`` mm from the centre. Round flanges bend outwards as the bobbin
-fills (``bend`` mm over a bobbin, the right flange ``right_bend_ratio`` as much), so the
-best turning points drift. A full bobbin is replaced by an empty one.
+Flat flanges stay ``half_width`` mm from the centre. Round flanges bend outwards as the
+bobbin fills (``bend`` mm over a bobbin, the right flange ``right_bend_ratio`` as much), so
+the best turning points drift. A full bobbin is replaced by an empty one.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 
 import numpy as np
+import scipy.optimize
 from carlatune.drivers.base import Channel
 from carlatune.drivers.sim.plant import Plant
 from carlatune.drivers.sim.trial import DONE, START, StartEdge, channels, make_rng, require
 
 FLANGE_KINDS = ("flat", "round")
+
+
+@functools.cache
+def _settling_offset(half_width: float, wire: float, dwell: float, dwell_width: float,
+                     settling: float, resolution: float) -> float:
+    twin = WireWinder(half_width=half_width, wire=wire, dwell=dwell, dwell_width=dwell_width,
+                      settling=settling, resolution=resolution, sensor_noise=0.0,
+                      tension_noise=0.0, action_range=(half_width - 5.0, half_width + 5.0))
+    base = half_width - dwell / (2.0 * wire)
+
+    def edge_after(offset: float) -> float:
+        twin.reset(seed=0)
+        turn = base + offset
+        run = {"left_turn": turn, "right_turn": turn, "start": 1.0}
+        for _ in range(120):
+            twin.step({**run, "start": 0.0})
+            out = twin.step(run)
+            while out["done"] < 1.0:
+                out = twin.step(run)
+        return out["edge_right"]
+
+    return float(scipy.optimize.brentq(edge_after, -0.5 * dwell / wire, 0.5 * dwell / wire,
+                                       xtol=1e-3))
 
 
 class WireWinder(Plant):
@@ -37,7 +62,8 @@ class WireWinder(Plant):
 
     def __init__(self, *, flange: str = "flat", half_width: float = 50.0, wire: float = 0.5,
                  dwell: float = 0.5, dwell_width: float = 2.0, settling: float = 0.2,
-                 sensor_zone: float = 3.0, sensor_noise: float = 0.05,
+                 sensor_zone: float = 3.0, sensor_lead: float = 1.0,
+                 sensor_noise: float = 0.05,
                  tension_noise: float = 0.02, bend: float | None = None,
                  right_bend_ratio: float = 0.7, layers_per_bobbin: int = 600,
                  traverse_speed: float = 5.0, resolution: float = 0.25,
@@ -50,6 +76,7 @@ class WireWinder(Plant):
                            ("dwell_width", dwell_width)):
             require(value > 0, self.name, f"{key} must be > 0, got {value!r}")
         for key, value in (("dwell", dwell), ("sensor_noise", sensor_noise),
+                           ("sensor_lead", sensor_lead),
                            ("tension_noise", tension_noise),
                            ("right_bend_ratio", right_bend_ratio)):
             require(value >= 0, self.name, f"{key} must be >= 0, got {value!r}")
@@ -66,6 +93,8 @@ class WireWinder(Plant):
         self.dwell, self.dwell_width, self.settling = dwell, dwell_width, settling
         self.sensor_zone, self.sensor_noise, self.tension_noise = (sensor_zone, sensor_noise,
                                                                    tension_noise)
+        self.sensor_lead = sensor_lead
+        self._options = (half_width, wire, dwell, dwell_width, settling, resolution)
         self.bend, self.right_bend_ratio = bend, right_bend_ratio
         self.layers_per_bobbin, self.traverse_speed = layers_per_bobbin, traverse_speed
         self.resolution, self.action_range = resolution, (lo, hi)
@@ -109,12 +138,18 @@ class WireWinder(Plant):
         return self.half_width + out, self.half_width + self.right_bend_ratio * out
 
     def optimal_turns(self, layer: float) -> tuple[float, float]:
-        """The turning points that keep the profile flat: one turn's extra wire fills the strip
-        between the turn and the flange that the two passes of a double stroke leave bare
-        (``dwell / (2 wire)`` mm wide)."""
-        gap = self.dwell / (2.0 * self.wire)
+        """The turning points that keep the profile flat at ``layer``: one turn's extra wire
+        fills the strip between the turn and the flange that the two passes of a double
+        stroke leave bare (``dwell / (2 wire)`` mm wide), corrected by the little that
+        settling carries out of the edge zone (:meth:`settling_offset`)."""
+        gap = self.dwell / (2.0 * self.wire) - self.settling_offset()
         left, right = self.flanges(layer)
         return left - gap, right - gap
+
+    def settling_offset(self) -> float:
+        """How much farther out than the volume balance a flat winding turns, in mm: found
+        once per geometry by winding a noise-free flat bobbin (a root search on the offset)."""
+        return _settling_offset(*self._options)
 
     # -- the plant interface -----------------------------------------------------------------
     def reset(self, *, seed: int | None = None) -> dict[str, float]:
@@ -170,15 +205,19 @@ class WireWinder(Plant):
         thick = self.wire * (1.0 + self.tension_noise * self._rng.gauss(0.0, 1.0))
         x = self._x
         inside = (x >= -left_f) & (x <= right_f)
-        covered = (x >= lo) & (x <= hi) & inside
-        self._h[covered] += thick
+        # the share of each bin the pass covers, so that turning points are not quantized
+        half = 0.5 * self.resolution
+        cover = (np.clip((hi - x + half) / self.resolution, 0.0, 1.0)
+                 * np.clip((x - lo + half) / self.resolution, 0.0, 1.0))
+        self._h += np.where(inside, thick * cover, 0.0)
         # the slow-down at the turn lays extra wire just inside the turning point
         sign = 1.0 if side == 1 else -1.0
         inward = (end - x) * sign
-        bump = (inward >= 0) & (inward <= self.dwell_width) & inside
-        if bump.any():
-            self._h[bump] += self.dwell * (1.0 - inward[bump] / self.dwell_width) * (
-                2.0 / self.dwell_width)
+        shape = np.where(inside & (inward >= 0) & (inward <= self.dwell_width),
+                         1.0 - inward / self.dwell_width, 0.0)
+        total = shape.sum()
+        if total > 0.0:
+            self._h += shape * (self.dwell / (total * self.resolution))
         # wire sent beyond the flange is pushed back against it
         flange = right_f if side == 1 else left_f
         beyond = max(0.0, abs(end) - flange)
@@ -216,7 +255,8 @@ class WireWinder(Plant):
 
     def _sense(self, side: int) -> float:
         flange = self._flange[side]
-        reach = min(self._turns[side], flange)
+        # the sensor looks sensor_lead mm ahead of the wire guide, never past the flange
+        reach = min(self._turns[side] + self.sensor_lead, flange)
         dp = self._flatness(side, reach - self.sensor_zone, reach)
         return dp + self.sensor_noise * self._rng.gauss(0.0, 1.0)
 

@@ -1,0 +1,362 @@
+"""Physics of each simulated machine: behaviour a wrong model would fail."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import statistics
+from collections.abc import Mapping
+
+import numpy as np
+import pytest
+from carlatune.drivers.sim.dc_motor import DCMotor
+from carlatune.drivers.sim.double_integrator import DoubleIntegrator
+from carlatune.drivers.sim.fopdt_pid import FopdtPid
+from carlatune.drivers.sim.linear_motor import LinearMotor
+from carlatune.drivers.sim.plant import Plant
+from carlatune.drivers.sim.references import (
+    best_linear_gains,
+    fopdt_simc_gains,
+    fopdt_ziegler_nichols_gains,
+    linear_motor_optimal_stroke,
+    lqr_reference,
+    reservoir_cost_map,
+    tractor_reference,
+    wire_winder_optimum,
+)
+from carlatune.drivers.sim.reservoirs import Reservoirs, transfer_price
+from carlatune.drivers.sim.tractor import Tractor, tractor_gains_from_slip
+from carlatune.drivers.sim.wire_winder import WireWinder
+
+from carlatune.errors import UsageError
+
+
+def run_trial(plant: Plant, params: Mapping[str, float]) -> list[dict[str, float]]:
+    """One trial: a rising edge of start with ``params``, every output until done."""
+    plant.step({**params, "start": 0.0})
+    running = {**params, "start": 1.0}
+    trace = [plant.step(running)]
+    limit = math.ceil(plant.trial_time / plant.dt) + 5
+    while trace[-1]["done"] < 1.0:
+        assert len(trace) < limit, "trial did not end within trial_time"
+        trace.append(plant.step(running))
+    return trace
+
+
+# -- linear motor -------------------------------------------------------------------------------
+def test_optimal_stroke_fires_the_sensor_at_t0() -> None:
+    plant = LinearMotor(friction_noise=0.0)
+    plant.reset(seed=4)
+    stroke = linear_motor_optimal_stroke(plant, "time", target_time=0.3)
+    last = run_trial(plant, {"stroke": stroke})[-1]
+    assert last["first_fire_time"] == pytest.approx(0.3, abs=0.002)
+    reward = math.exp(-1000 * (last["first_fire_time"] - 0.3) ** 2)
+    assert reward > 0.99
+
+
+def test_time_task_reward_falls_off_either_side_of_the_optimum() -> None:
+    plant = LinearMotor(friction_noise=0.0)
+    plant.reset(seed=4)
+    best = linear_motor_optimal_stroke(plant, "time", target_time=0.3)
+
+    def reward(stroke: float) -> float:
+        t = run_trial(plant, {"stroke": stroke})[-1]["first_fire_time"]
+        return math.exp(-1000 * (t - 0.3) ** 2)
+
+    assert reward(best) > reward(best - 0.05) > reward(best - 0.15)
+    assert reward(best) > reward(best + 0.05) > reward(best + 0.3)
+
+
+def test_a_short_stroke_never_reaches_the_sensor() -> None:
+    plant = LinearMotor()
+    plant.reset(seed=0)
+    last = run_trial(plant, {"stroke": 0.1})[-1]
+    assert last["first_fire_time"] == plant.window
+    assert last["fire_fraction"] == 0.0
+
+
+def test_position_optimum_stops_the_element_in_front_of_the_sensor() -> None:
+    plant = LinearMotor(friction_noise=0.0)
+    plant.reset(seed=2)
+    stroke = linear_motor_optimal_stroke(plant, "position")
+    assert 0.3 < stroke < 0.5  # the thesis puts it "around 0.4"
+    trace = run_trial(plant, {"stroke": stroke})
+    assert trace[-1]["fire_fraction"] > 0.85
+    assert trace[-1]["position"] == pytest.approx(plant.sensor_position + 0.005, abs=0.001)
+    # passing by quickly fires only briefly: a needle in a haystack
+    assert run_trial(plant, {"stroke": stroke + 0.05})[-1]["fire_fraction"] < 0.01
+
+
+def test_friction_is_stochastic_and_drifts_by_day() -> None:
+    plant = LinearMotor(trials_per_day=5)
+    plant.reset(seed=1)
+    times, days = [], []
+    for _ in range(15):
+        times.append(run_trial(plant, {"stroke": 0.6})[-1]["first_fire_time"])
+        days.append(plant.day_friction())
+    assert len(set(times)) == 15  # the same stroke never gives quite the same result
+    assert days[0] == days[4] != days[5] == days[9] != days[10]
+    # one day per seed when trials_per_day is 0
+    one_day = LinearMotor()
+    frictions = set()
+    for seed in range(5):
+        one_day.reset(seed=seed)
+        frictions.add(one_day.day_friction())
+    assert len(frictions) == 5
+
+
+def test_mass_returns_home_at_start() -> None:
+    plant = LinearMotor()
+    plant.reset(seed=0)
+    run_trial(plant, {"stroke": 0.8})
+    plant.step({"stroke": 0.8, "start": 0.0})
+    first = plant.step({"stroke": 0.8, "start": 1.0})
+    assert first["position"] < 0.05 and first["motor"] == 1.0
+
+
+def test_optimal_stroke_rejects_an_unknown_task() -> None:
+    with pytest.raises(UsageError, match="task"):
+        linear_motor_optimal_stroke(LinearMotor(), "speed")
+
+
+# -- tractor ------------------------------------------------------------------------------------
+def test_gain_formula_is_eq_6_14_and_places_a_triple_pole() -> None:
+    kt, kd_eq, v, lt = 0.6, 5.0, 2.0, 2.5
+    g = tractor_gains_from_slip(kt, kd_eq=kd_eq, speed=v, wheelbase=lt)
+    assert g["kd"] == pytest.approx(kd_eq / v**2)
+    assert g["kp"] == pytest.approx(kt * v**2 * g["kd"] ** 2 / (3 * lt))
+    assert g["ki"] == pytest.approx(kt**2 * v**4 * g["kd"] ** 3 / (27 * lt**2))
+    a = kt * v**2 / lt
+    poles = np.roots([1.0, a * g["kd"], a * g["kp"], a * g["ki"]])
+    assert np.allclose(poles, -kt * kd_eq / (3 * lt), atol=1e-3)
+
+
+def test_gain_formula_refuses_a_non_positive_slip() -> None:
+    with pytest.raises(UsageError, match="slip"):
+        tractor_gains_from_slip(0.0)
+
+
+def _turn_areas(slip: float, turns: int = 5) -> list[float]:
+    plant = Tractor()
+    plant.reset(seed=5)
+    params = {**tractor_gains_from_slip(slip), "slip": slip}
+    return [run_trial(plant, params)[-1]["area"] for _ in range(turns)]
+
+
+def test_true_slip_tracks_better_than_wrong_ones() -> None:
+    best = statistics.median(_turn_areas(0.6)[1:])
+    assert best < statistics.median(_turn_areas(0.3)[1:])
+    assert best < statistics.median(_turn_areas(1.0)[1:])
+    assert tractor_reference(Tractor())["slip"] == 0.6
+
+
+def test_one_trial_is_one_turn_and_steering_stays_within_35_degrees() -> None:
+    plant = Tractor()
+    plant.reset(seed=0)
+    params = {**tractor_gains_from_slip(0.6), "slip": 0.6}
+    trace = run_trial(plant, params)
+    duration = len(trace) * plant.dt
+    assert duration == pytest.approx(2 * math.pi * plant.radius / plant.speed, rel=0.05)
+    assert max(abs(o["steer"]) for o in trace) <= 35.0
+    # a badly wrong slip factor saturates the steering, still within its limit
+    wild = run_trial(plant, {**tractor_gains_from_slip(0.1), "slip": 0.1})
+    assert max(abs(o["steer_command"]) for o in wild) == pytest.approx(35.0)
+    assert max(abs(o["steer"]) for o in wild) <= 35.0
+    # each turn goes round the other circle of the eight
+    assert wild[5]["turn"] == -trace[5]["turn"]
+
+
+def test_cost_is_minus_eq_6_15() -> None:
+    plant = Tractor(gps_noise=0.0, heading_noise=0.0)
+    plant.reset(seed=0)
+    params = {**tractor_gains_from_slip(0.4), "slip": 0.4}
+    run_trial(plant, params)
+    y0 = abs(plant.step({**params, "start": 0.0})["error"])
+    running = {**params, "start": 1.0}
+    trace = [plant.step(running)]
+    while trace[-1]["done"] < 1.0:
+        trace.append(plant.step(running))
+    errors = [y0] + [abs(o["error"]) for o in trace]
+    mean_abs = sum(0.5 * (a + b) for a, b in itertools.pairwise(errors)) / len(trace)
+    assert trace[-1]["cost"] == pytest.approx(mean_abs - y0, abs=1e-9)
+
+
+# -- double integrator and DC motor ---------------------------------------------------------------
+def test_double_integrator_lqr_gains_are_the_thesis_ones() -> None:
+    ref = lqr_reference(DoubleIntegrator())
+    assert ref.continuous == pytest.approx((math.sqrt(2), 1.0))
+
+
+def test_dc_motor_lqr_angle_gain_is_the_thesis_one() -> None:
+    ref = lqr_reference(DCMotor())
+    assert ref.continuous[0] == pytest.approx(22.3607, abs=1e-3)
+
+
+@pytest.mark.parametrize("plant", [DoubleIntegrator(), DCMotor()], ids=lambda p: p.name)
+def test_lqr_gains_beat_detuned_ones(plant: DoubleIntegrator | DCMotor) -> None:
+    ref = lqr_reference(plant)
+    k1, k2 = ref.best
+    for f1, f2 in [(0.5, 1.0), (1.0, 0.5), (2.0, 1.0), (1.0, 2.0), (0.5, 0.5)]:
+        assert plant.episode_cost(k1 * f1, k2 * f2) > ref.best_cost
+    _gains, cost = best_linear_gains(plant)
+    assert cost <= ref.best_cost + 1e-9
+    assert cost > 0.95 * ref.best_cost  # the LQR is within 5 % of the best linear policy
+
+
+@pytest.mark.parametrize("plant", [DoubleIntegrator(), DCMotor()], ids=lambda p: p.name)
+def test_a_trial_is_one_episode_scored_by_eq_7_2(plant: DoubleIntegrator | DCMotor) -> None:
+    plant.reset(seed=0)
+    k1, k2 = lqr_reference(plant).best
+    trace = run_trial(plant, {"k1": k1, "k2": k2})
+    assert trace[-1]["cost"] == pytest.approx(plant.episode_cost(k1, k2))
+    assert trace[-1]["steps"] == len(trace) <= plant.horizon
+    # the next episode restarts from the thesis's initial state
+    again = run_trial(plant, {"k1": k1, "k2": k2})
+    assert again[-1]["cost"] == pytest.approx(trace[-1]["cost"])
+
+
+def test_leaving_the_bounds_costs_50_and_ends_the_episode() -> None:
+    plant = DoubleIntegrator()
+    plant.reset(seed=0)
+    # pure position feedback with no damping overshoots past p = -1
+    trace = run_trial(plant, {"k1": 0.0, "k2": 5.0})
+    assert len(trace) < plant.horizon
+    assert trace[-1]["cost"] > 50.0
+    assert trace[-1]["cost"] == pytest.approx(plant.episode_cost(0.0, 5.0))
+
+
+def test_dc_motor_saturates_voltage_and_reaches_the_goal() -> None:
+    plant = DCMotor()
+    plant.reset(seed=0)
+    trace = run_trial(plant, {"k1": 22.36, "k2": 1.12})
+    assert max(abs(o["voltage"]) for o in trace) == pytest.approx(10.0)
+    assert trace[-1]["angle"] == pytest.approx(math.pi, abs=0.01)
+
+
+# -- FOPDT loop ---------------------------------------------------------------------------------
+def test_simc_pid_settles_the_step_without_much_overshoot() -> None:
+    plant = FopdtPid()
+    plant.reset(seed=0)
+    trace = run_trial(plant, {**fopdt_simc_gains(plant), "setpoint": 50.0})
+    half = round(plant.half_period / plant.dt)
+    up = trace[:half]
+    assert up[-1]["pv"] == pytest.approx(60.0, abs=0.2)
+    assert trace[-1]["pv"] == pytest.approx(50.0, abs=0.2)
+    assert trace[-1]["overshoot"] < 0.1
+    # dead time: nothing moves for the first 2 s
+    assert up[int(1.5 / plant.dt)]["pv"] == pytest.approx(50.0, abs=1e-9)
+
+
+def test_detuned_pid_has_a_larger_iae_than_simc() -> None:
+    plant = FopdtPid()
+    plant.reset(seed=0)
+    simc = run_trial(plant, {**fopdt_simc_gains(plant), "setpoint": 50.0})[-1]["iae"]
+    slow = run_trial(plant, {"kp": 0.5, "ki": 0.02, "kd": 0.0, "setpoint": 50.0})[-1]["iae"]
+    zn = run_trial(plant, {**fopdt_ziegler_nichols_gains(plant), "setpoint": 50.0})[-1]
+    assert simc < slow
+    assert zn["overshoot"] > 0.2  # Ziegler-Nichols is known to be aggressive
+
+
+def test_anti_windup_keeps_the_return_step_clean() -> None:
+    # the output cannot reach the raised set-point: the integral must not wind up meanwhile
+    plant = FopdtPid(u_max=55.0)
+    plant.reset(seed=0)
+    trace = run_trial(plant, {"kp": 2.5, "ki": 0.25, "kd": 0.0, "setpoint": 50.0})
+    half = round(plant.half_period / plant.dt)
+    assert max(o["u"] for o in trace) == pytest.approx(55.0)
+    back = trace[half:]
+    assert max(o["pv"] for o in back) < 55.0 + 0.5
+    # after the step down, the loop is back at the operating point within 20 s
+    assert back[200]["pv"] == pytest.approx(50.0, abs=0.5)
+
+
+def test_derivative_acts_on_the_measurement_not_the_setpoint() -> None:
+    plant = FopdtPid()
+    plant.reset(seed=0)
+    first = run_trial(plant, {"kp": 1.0, "ki": 0.0, "kd": 40.0, "setpoint": 50.0})[0]
+    # a derivative on the error would kick the output to its limit at the step
+    assert first["u"] < 100.0 - 1.0
+
+
+# -- wire winder --------------------------------------------------------------------------------
+def _wind(plant: WireWinder, turns: tuple[float, float], trials: int) -> list[dict[str, float]]:
+    return [run_trial(plant, {"left_turn": turns[0], "right_turn": turns[1]})[-1]
+            for _ in range(trials)]
+
+
+def test_optimal_turns_wind_flat_on_flat_flanges() -> None:
+    plant = WireWinder()
+    plant.reset(seed=0)
+    opt = wire_winder_optimum(plant)
+    last = _wind(plant, (opt["left_turn"], opt["right_turn"]), 120)
+    assert all(abs(o["edge_left"]) < 1.0 and abs(o["edge_right"]) < 1.0 for o in last)
+
+
+def test_turning_beyond_the_flange_makes_a_hill_that_the_sensor_sees() -> None:
+    plant = WireWinder()
+    plant.reset(seed=0)
+    last = _wind(plant, (51.0, 51.0), 30)[-1]
+    assert last["edge_left"] > 2.0 and last["dp_left"] > 2.0
+
+
+def test_turning_early_makes_a_valley_the_sensor_hardly_sees() -> None:
+    plant = WireWinder()
+    plant.reset(seed=0)
+    last = _wind(plant, (46.0, 46.0), 30)[-1]
+    assert last["edge_left"] < -5.0
+    assert abs(last["dp_left"]) < abs(last["edge_left"]) / 4
+
+
+def test_round_flanges_bend_and_move_the_optimum() -> None:
+    plant = WireWinder(flange="round")
+    plant.reset(seed=0)
+    start = wire_winder_optimum(plant, 0)["left_turn"]
+    assert wire_winder_optimum(plant, 300)["left_turn"] > start + 1.0
+    # a turning point that was right at the start leaves a valley as the flange bends out
+    last = _wind(plant, (start, start), 150)[-1]
+    assert last["left_flange"] > plant.half_width + 1.0
+    assert last["edge_left"] < -5.0
+
+
+# -- reservoirs ---------------------------------------------------------------------------------
+def test_transfer_price_is_eq_6_16() -> None:
+    assert transfer_price(1.0, 0.0) == 0.0  # downhill from full to empty: free
+    assert transfer_price(0.0, 1.0) == 100.0
+    assert transfer_price(0.3, 0.3) == 50.0
+
+
+def test_external_source_only_when_both_full_or_both_empty() -> None:
+    plant = Reservoirs()
+    plant.reset(seed=0)
+    used = 0
+    for targets in [(0.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.5, 0.5)]:
+        for _ in range(20):
+            for o in run_trial(plant, {"target1": targets[0], "target2": targets[1]}):
+                for mine, other in (("external1", "level2"), ("external2", "level1")):
+                    if o[mine] > 0:
+                        used += 1
+                        assert o[other] == 0.0  # fed only when the other is empty too
+                    elif o[mine] < 0:
+                        used += 1
+                        assert o[other] == 1.0  # discharged only when the other is full
+    assert used > 50
+
+
+def test_water_balance_of_a_time_unit() -> None:
+    plant = Reservoirs(rain_std=0.0)
+    plant.reset(seed=0)
+    prev = plant.step({"target1": 0.2, "target2": 0.7, "start": 1.0})
+    for _ in range(10):
+        o = plant.step({"target1": 0.2, "target2": 0.7, "start": 1.0})
+        # rain equals demand here: only the sea and the external source change the total
+        change = (o["level1"] + o["level2"]) - (prev["level1"] + prev["level2"])
+        outside = o["external1"] + o["external2"] - o["sea1"] - o["sea2"]
+        assert change == pytest.approx(outside, abs=1e-12)
+        prev = o
+
+
+def test_reservoir_cost_map_is_symmetric_and_empty_reservoirs_are_costly() -> None:
+    targets, costs = reservoir_cost_map(Reservoirs(), grid=3, episodes=60, seed=1)
+    assert list(targets) == [0.0, 0.5, 1.0]
+    assert np.allclose(costs, costs.T, rtol=0.25)
+    assert costs[0, 0] > costs[1, 1]
