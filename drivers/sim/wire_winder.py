@@ -171,6 +171,15 @@ class WireWinder(Plant):
         self._h = np.zeros(self._n)
         self._layer = 0.0
         self._flange = self.flanges(0.0)
+        self._measure_edges()
+
+    def _measure_edges(self) -> None:
+        """The true flatness at both flanges; the profile only changes at a turn."""
+        depth = self.wire * self.layers_per_bobbin
+        left_f, right_f = self._flange
+        self._edges = (
+            min(depth, max(-depth, self._flatness(0, left_f - self.sensor_zone, left_f))),
+            min(depth, max(-depth, self._flatness(1, right_f - self.sensor_zone, right_f))))
 
     def step(self, inputs: Mapping[str, float]) -> dict[str, float]:
         if self._edge(inputs.get("start", 0.0)):
@@ -194,6 +203,7 @@ class WireWinder(Plant):
     def _turn_here(self) -> None:
         side = 1 if self._dir > 0 else 0
         self._lay_pass(self._pass_from, self._pos, side)
+        self._measure_edges()
         self._dp[side] = self._sense(side)
         self._need.discard(side)
         self._pass_from = self._pos
@@ -262,14 +272,13 @@ class WireWinder(Plant):
 
     def _outputs(self) -> dict[str, float]:
         depth = self.wire * self.layers_per_bobbin
-        clip = lambda v: min(depth, max(-depth, v))  # noqa: E731
         left_f, right_f = self._flange
         return {
             "traverse": self._pos,
-            "dp_left": clip(self._dp[0]),
-            "dp_right": clip(self._dp[1]),
-            "edge_left": clip(self._flatness(0, left_f - self.sensor_zone, left_f)),
-            "edge_right": clip(self._flatness(1, right_f - self.sensor_zone, right_f)),
+            "dp_left": min(depth, max(-depth, self._dp[0])),
+            "dp_right": min(depth, max(-depth, self._dp[1])),
+            "edge_left": self._edges[0],
+            "edge_right": self._edges[1],
             "layer": self._layer,
             "left_flange": left_f,
             "right_flange": right_f,
