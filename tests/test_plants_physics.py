@@ -27,6 +27,8 @@ from carlatune.drivers.sim.references import (
 from carlatune.drivers.sim.reservoirs import Reservoirs, transfer_price
 from carlatune.drivers.sim.tractor import Tractor, tractor_gains_from_slip
 from carlatune.drivers.sim.wire_winder import WireWinder
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from carlatune.errors import UsageError
 
@@ -360,3 +362,33 @@ def test_reservoir_cost_map_is_symmetric_and_empty_reservoirs_are_costly() -> No
     assert list(targets) == [0.0, 0.5, 1.0]
     assert np.allclose(costs, costs.T, rtol=0.25)
     assert costs[0, 0] > costs[1, 1]
+
+
+# -- properties over many parameters (hypothesis) ----------------------------------------------
+
+
+@settings(max_examples=40, deadline=None)
+@given(slip=st.floats(0.05, 1.5), kd_eq=st.floats(0.5, 20.0), speed=st.floats(0.5, 5.0),
+       wheelbase=st.floats(1.0, 5.0))
+def test_eq_6_14_gains_always_place_a_triple_pole(slip: float, kd_eq: float, speed: float,
+                                                  wheelbase: float) -> None:
+    g = tractor_gains_from_slip(slip, kd_eq=kd_eq, speed=speed, wheelbase=wheelbase)
+    a = slip * speed**2 / wheelbase
+    coefficients = [1.0, a * g["kd"], a * g["kp"], a * g["ki"]]
+    pole = -slip * kd_eq / (3 * wheelbase)
+    # (s - pole)^3, coefficient by coefficient
+    assert coefficients == pytest.approx([1.0, -3 * pole, 3 * pole**2, -(pole**3)], rel=1e-9)
+
+
+_MOTOR = LinearMotor()
+
+
+@settings(max_examples=40, deadline=None)
+@given(a=st.floats(0.0, 0.99), more=st.floats(0.001, 0.2))
+def test_a_longer_stroke_goes_farther_and_fires_no_later(a: float, more: float) -> None:
+    mu = _MOTOR.friction
+    b = min(1.0, a + more)
+    first_a, stop_a = _MOTOR.stroke_outcome(a, mu)
+    first_b, stop_b = _MOTOR.stroke_outcome(b, mu)
+    assert stop_b >= stop_a
+    assert first_b <= first_a
