@@ -55,7 +55,8 @@ class LinearMotor(Plant):
             START)
         self.outputs = channels(
             Channel("position", "m", 0.0, guide_length, "position of the mass on the guide"),
-            Channel("velocity", "m/s", 0.0, 100.0, "speed of the mass"),
+            # the motor alone could not make it faster, friction only slows it
+            Channel("velocity", "m/s", 0.0, force / mass * max_stroke_time, "speed of the mass"),
             Channel("motor", "", 0.0, 1.0, "1 while the motor pushes"),
             Channel("sensor", "", 0.0, 1.0, "1 if the sensor fired during the last step"),
             Channel("first_fire_time", "s", 0.0, window,

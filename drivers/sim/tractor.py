@@ -89,7 +89,8 @@ class Tractor(Plant):
         # waiting for the origin (at most one turn), the turn itself, and slack
         self.trial_time = 2.0 * self.turn_time + 10.0
         self._timeout = self.trial_time
-        big = 10.0 * radius + max_error
+        # never farther than max_error from one of the circles centred at (0, +-radius)
+        reach_x, reach_y = radius + max_error, 2.0 * radius + max_error
         self.inputs = channels(
             Channel("kp", "rad/m", 0.0, 5.0, "proportional gain on the lateral error"),
             Channel("kd", "rad s/m", 0.0, 10.0, "derivative gain on the error's rate"),
@@ -97,8 +98,8 @@ class Tractor(Plant):
             Channel("slip", "", 0.05, 1.5, "slip factor the feed-forward assumes (eq 6.13)"),
             START)
         self.outputs = channels(
-            Channel("x", "m", -big, big, "east position (GPS)"),
-            Channel("y", "m", -big, big, "north position (GPS)"),
+            Channel("x", "m", -reach_x, reach_x, "east position (GPS)"),
+            Channel("y", "m", -reach_y, reach_y, "north position (GPS)"),
             Channel("heading", "rad", -math.pi, math.pi, "heading, counter-clockwise from east"),
             Channel("error", "m", -max_error, max_error,
                     "lateral distance to the reference, positive to the left"),
