@@ -124,7 +124,7 @@ class _LevelStart(LinearMotor):
 class _NoDone(LinearMotor):
     def __init__(self) -> None:
         super().__init__()
-        self.outputs = {k: v for k, v in self.outputs.items() if k != "done"}
+        self.outputs.pop("done")
 
 
 class _BadChannel(LinearMotor):

@@ -30,6 +30,8 @@ class Plant(ABC):
     #: the longest one trial can last from its start edge, seconds (a profile's ``duration``
     #: must cover it; the contract checker waits this long for ``done``)
     trial_time: float = math.inf
+    inputs: dict[str, Channel]
+    outputs: dict[str, Channel]
 
     def __init__(self) -> None:
         self.inputs: dict[str, Channel] = {}
