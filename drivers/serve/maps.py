@@ -140,7 +140,7 @@ def stale_files(directory: Path, machines: Sequence[str]) -> list[str]:
         path = directory / name
         if not path.is_file():
             problems.append(f"{name}: missing")
-        elif path.read_text(encoding="utf-8") != text:
+        elif path.read_bytes() != text.encode("utf-8"):  # DBC files end lines with CRLF
             problems.append(f"{name}: differs from the generator")
     for path in sorted(directory.glob("*")):
         if path.suffix in (".yaml", ".dbc") and path.name not in expected:

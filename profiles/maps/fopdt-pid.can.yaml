@@ -1,0 +1,13 @@
+# fopdt-pid: generated from the plant's channels by carlatune.drivers.serve.maps;
+# regenerate with `python -m carlatune.drivers.serve.maps`, do not edit.
+machine: fopdt-pid
+interface: udp_multicast
+channel: 239.74.163.2
+bus_options:
+  port: 43113
+dbc: fopdt-pid.dbc
+commands:
+  Command1: {}
+  Command2: {}
+  Command3: {}
+stale_after: 0.5

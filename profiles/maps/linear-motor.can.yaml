@@ -1,0 +1,11 @@
+# linear-motor: generated from the plant's channels by carlatune.drivers.serve.maps;
+# regenerate with `python -m carlatune.drivers.serve.maps`, do not edit.
+machine: linear-motor
+interface: udp_multicast
+channel: 239.74.163.2
+bus_options:
+  port: 43113
+dbc: linear-motor.dbc
+commands:
+  Command1: {}
+stale_after: 0.5

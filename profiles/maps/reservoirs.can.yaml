@@ -1,0 +1,12 @@
+# reservoirs: generated from the plant's channels by carlatune.drivers.serve.maps;
+# regenerate with `python -m carlatune.drivers.serve.maps`, do not edit.
+machine: reservoirs
+interface: udp_multicast
+channel: 239.74.163.2
+bus_options:
+  port: 43113
+dbc: reservoirs.dbc
+commands:
+  Command1: {}
+  Command2: {}
+stale_after: 0.5

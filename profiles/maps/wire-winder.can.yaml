@@ -1,0 +1,12 @@
+# wire-winder: generated from the plant's channels by carlatune.drivers.serve.maps;
+# regenerate with `python -m carlatune.drivers.serve.maps`, do not edit.
+machine: wire-winder
+interface: udp_multicast
+channel: 239.74.163.2
+bus_options:
+  port: 43113
+dbc: wire-winder.dbc
+commands:
+  Command1: {}
+  Command2: {}
+stale_after: 0.5
