@@ -70,3 +70,21 @@ def test_registry_suggests_on_typo() -> None:
     assert driver_class("sim").kind == "sim"
     with pytest.raises(UsageError, match="did you mean 'sim'"):
         driver_class("simm")
+
+
+def test_sim_driver_never_loses_a_pulse_shorter_than_a_step() -> None:
+    from carlatune.drivers.sim.driver import SimDriver
+
+    from tests.toys import LagPlant
+
+    plant = LagPlant()
+    plant.dt = 0.2  # a slow plant: the loop's pulses are far shorter than its step
+    with SimDriver(plant, seed=0) as d:
+        d.write({"setpoint": 1.0, "kp": 1.0, "start": 1.0})
+        d.clock.sleep(1.0)
+        y_before = d.read(["y"])["y"]
+        d.write({"start": 0.0})
+        d.clock.sleep(0.01)  # shorter than dt: the plant has not stepped
+        d.write({"start": 1.0})  # the plant must still see the falling edge first
+        d.clock.sleep(0.2)
+        assert d.read(["y"])["y"] < y_before  # the rising edge reset y to 0

@@ -40,6 +40,12 @@ class VirtualClock:
         self._debt -= n * dt
         self._t += n * dt
 
+    def step_once(self) -> None:
+        """One plant step now (time moves by ``dt``); see :meth:`SimDriver._write`."""
+        self._driver._advance()
+        self._t += self._driver.plant.dt
+        self._debt = max(0.0, self._debt - self._driver.plant.dt)
+
 
 class SimDriver(Driver):
     kind = "sim"
@@ -51,6 +57,8 @@ class SimDriver(Driver):
         self.clock = VirtualClock(self)
         self._latched: dict[str, float] = plant.defaults()
         self._last: dict[str, float] = {}
+        #: inputs written since the plant last stepped
+        self._unseen: set[str] = set()
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any], *, base_dir: Path,
@@ -74,7 +82,15 @@ class SimDriver(Driver):
         pass
 
     def _write(self, values: Mapping[str, float]) -> None:
+        # A plant only sees inputs when it steps, as a PLC only sees them when it scans. A
+        # value overwritten before any step (a start pulse shorter than dt) would vanish
+        # unseen; a real machine would be driven with a longer pulse, so the simulation
+        # steps once first and lets the plant see it.
+        if any(n in self._unseen and v != self._latched[n] for n, v in values.items()):
+            assert isinstance(self.clock, VirtualClock)
+            self.clock.step_once()
         self._latched.update(values)
+        self._unseen.update(values)
 
     def _read(self, names: Sequence[str]) -> Mapping[str, float]:
         return {name: self._last[name] for name in names}
@@ -84,3 +100,4 @@ class SimDriver(Driver):
 
     def _advance(self) -> None:
         self._last = self.plant.step(self._latched)
+        self._unseen.clear()
