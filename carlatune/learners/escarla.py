@@ -10,6 +10,11 @@ interval out of its range (Fig 5.4, :class:`~carlatune.learners.exclusion.Exclus
 and learning restarts. After ``max_phases`` phases the best phase's joint action is
 recommended and asked from then on (Alg 5.4, "select best strategy").
 
+With the thesis's learning rate of 0.1 (its Fig 5.3 used 0.005) the covariance can peak
+during the first, nearly uniform sweep, whose percentile interval is almost the whole range;
+maxima therefore count only once the agent's convergence reaches ``cov_after`` (0.5 by
+default, 0 for the thesis's rule as printed).
+
 The interval is not computed at every new covariance maximum: the mixture is append-only,
 so the policy as it was at that trial is a prefix of the current one, and only its length
 is recorded; the percentiles are taken once, at the end of the phase.
@@ -38,6 +43,9 @@ ESCARLA_OPTIONS: dict[str, Option] = {
                          "c of eq 5.41: the excluded interval holds this much probability"),
     "cov_window": Option(100, count(4), "an integer >= 4",
                          "trials over which the action-reward covariance is measured"),
+    "cov_after": Option(0.5, lambda v: isinstance(v, int | float) and 0 <= v < 1,
+                        "a float in [0, 1)",
+                        "agent convergence from which covariance maxima are recorded"),
     "max_phases": Option(4, count(1), "an integer >= 1",
                          "exploration phases before the best one is selected"),
     "max_phase_trials": Option(None, optional(count(10)), "null or an integer >= 10",
@@ -128,7 +136,7 @@ class Agent:
             self.mark = None
         self.carla.update(v, reward)
         self.cov.push(v, reward)
-        if self.cov.full():
+        if self.cov.full() and self.carla.convergence() >= self.opt["cov_after"]:
             c = self.cov.value()
             if c > self.max_cov:
                 self.max_cov = c

@@ -189,7 +189,9 @@ class Mixture:
             z = (xs[None, :] - c[sl, None]) / s[sl, None]
             frac = (ndtr(z) - lo[sl, None]) / (1.0 - lo[sl, None] - hi[sl, None])
             out = out + (w[sl, None] * np.clip(frac, 0.0, 1.0)).sum(axis=0)
-        return np.asarray(np.clip(out / total, 0.0, 1.0))
+        out = np.clip(out / total, 0.0, 1.0)
+        # exact at the ends, whatever the rounding of the tail differences
+        return np.asarray(np.where(xs <= 0.0, 0.0, np.where(xs >= 1.0, 1.0, out)))
 
     def pdf(self, x: np.ndarray | Sequence[float] | float,
             upto: int | None = None) -> np.ndarray:
