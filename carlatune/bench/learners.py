@@ -113,7 +113,7 @@ def _game_job(args: tuple[str, str, int, int]) -> tuple[str, str, list[float], A
     fn = FIXED[fn_name]
     if method == "CARLA+":
         return fn_name, method, episode("carla", {}, fn, trials, seed).tolist(), None
-    opts = {"max_phase_trials": trials // 5}
+    opts: dict[str, Any] = {"max_phase_trials": trials // 5}
     learner = ESCARLA({"u1": (0.0, 1.0), "u2": (0.0, 1.0)}, seed=seed, **opts)
     noise = np.random.default_rng(seed + 7919)
     values = []
@@ -335,7 +335,7 @@ SECTIONS = ("bandits", "games", "table62", "speed", "memory")
 def command(quick: bool, as_json: bool, seed: int, runs: int | None, trials: int | None,
             functions: int | None, only: tuple[str, ...], jobs: int) -> None:
     """CARLA variants, ESCARLA and baselines on the thesis test functions; speed and memory."""
-    settings = {"seed": seed, "runs": runs or (2 if quick else 10),
+    settings: dict[str, Any] = {"seed": seed, "runs": runs or (2 if quick else 10),
                 "trials": trials or (1500 if quick else 4000),
                 "game_trials": trials or (2500 if quick else 10000),
                 "functions": functions or (4 if quick else 50),
