@@ -43,8 +43,8 @@ HOO_PARAMS = {"rho1": (0.5359, 3.9187), "rho2": (0.2872, 1.0447), "rho3": (0.406
               "rho4": (0.5359, 3.9187), "rho5": (0.2872, 1.0447), "rho6": (0.4061, 2.4623),
               "rho1'": (0.5359, 3.9187)}
 
-ORIGINAL = {"adaptive_spread": False, "standardize": False}
-SPREAD_ONLY = {"standardize": False}
+ORIGINAL: dict[str, Any] = {"adaptive_spread": False, "standardize": False}
+SPREAD_ONLY: dict[str, Any] = {"standardize": False}
 
 
 def methods_for(fn_name: str) -> dict[str, tuple[str, dict[str, Any]]]:
@@ -147,6 +147,7 @@ def bench_games(runs: int, trials: int, seed: int, workers: int) -> dict[str, An
 def _table_job(args: tuple[str, int, int, str, int, int]) -> tuple[str, int, str, float]:
     kind, count, index, method, trials, seed = args
     fn = random_functions(kind, count, seed)[index]
+    opts: dict[str, Any]
     if method == "CARLA":
         lk, opts = "carla", dict(ORIGINAL)
     elif method == "CARLA+":
