@@ -55,7 +55,7 @@ CARLA_OPTIONS: dict[str, Option] = {
                          "a float in (0, 2]", "slope of the linear density of the bias"),
     "max_bells": Option(10000, optional(count(16)), "null or an integer >= 16",
                         "memory cap: older bells are folded into a histogram"),
-    "cells": Option(1024, count(16), "an integer >= 16", "histogram cells of the folded base"),
+    "cells": Option(2048, count(16), "an integer >= 16", "histogram cells of the folded base"),
 }
 
 

@@ -48,7 +48,7 @@ def _np(values: array[float], n: int) -> np.ndarray:
 class Mixture:
     """An exact CARLA density on [0, 1]: base histogram plus weighted truncated normals."""
 
-    def __init__(self, cells: int = 1024, max_bells: int | None = None) -> None:
+    def __init__(self, cells: int = 2048, max_bells: int | None = None) -> None:
         if max_bells is not None and max_bells < 2:
             raise ValueError("max_bells must be at least 2")
         self.cells = cells
@@ -122,18 +122,32 @@ class Mixture:
         n = min(n, len(self.centre))
         if n <= 0:
             return
-        edges = np.linspace(0.0, 1.0, self.cells + 1)
+        cells = self.cells
         c, s = _np(self.centre, n), _np(self.width, n)
         lo, hi = _np(self.low_tail, n), _np(self.high_tail, n)
         cum = _np(self.cum, n)
-        prev = np.concatenate(([self.base_mass], cum[:-1]))
-        weights = cum - prev
-        added = np.zeros(self.cells + 1)
+        weights = cum - np.concatenate(([self.base_mass], cum[:-1]))
+        mass = np.zeros(cells)
+        # A bell only touches the cells within a few widths of its centre: evaluate it there
+        # (+-7 widths, mass beyond < 3e-12) and put the sliver outside into the end cells,
+        # so each folded bell gives exactly its weight. Bells are grouped by width so that
+        # each group's window is about as wide as its bells need.
+        order = np.argsort(s, kind="stable")
         for start in range(0, n, 256):
-            sl = slice(start, start + 256)
-            z = (edges[None, :] - c[sl, None]) / s[sl, None]
-            frac = (ndtr(z) - lo[sl, None]) / (1.0 - lo[sl, None] - hi[sl, None])
-            added += (weights[sl, None] * np.clip(frac, 0.0, 1.0)).sum(axis=0)
+            sel = order[start:start + 256]
+            cc, ss, ww = c[sel], s[sel], weights[sel]
+            half = math.ceil(7.0 * float(ss.max()) * cells) + 1
+            m = min(cells, 2 * half)
+            first = np.clip(np.floor(cc * cells).astype(int) - half, 0, cells - m)
+            idx = first[:, None] + np.arange(m + 1)[None, :]
+            z = (idx / cells - cc[:, None]) / ss[:, None]
+            frac = (ndtr(z) - lo[sel, None]) / (1.0 - lo[sel, None] - hi[sel, None])
+            frac = np.clip(frac, 0.0, 1.0)
+            frac[:, 0] = 0.0
+            frac[:, -1] = 1.0
+            mass += np.bincount(idx[:, :-1].ravel(), minlength=cells,
+                                weights=(ww[:, None] * np.diff(frac, axis=1)).ravel())
+        added = np.concatenate(([0.0], np.cumsum(mass)))
         new_base = self.base + added
         # the folded mass is known exactly (the prefix sum); keep the totals consistent
         target = float(cum[-1])
