@@ -144,7 +144,8 @@ def bench_games(runs: int, trials: int, seed: int, workers: int) -> dict[str, An
     return out
 
 
-def _table_job(args: tuple[str, int, int, str, int, int]) -> tuple[str, int, str, float]:
+def _table_job(args: tuple[str, int, int, str, int, int]) -> tuple[str, int, str, float,
+                                                                  float]:
     kind, count, index, method, trials, seed = args
     fn = random_functions(kind, count, seed)[index]
     opts: dict[str, Any]
@@ -156,7 +157,8 @@ def _table_job(args: tuple[str, int, int, str, int, int]) -> tuple[str, int, str
         lk, opts = "escarla", {"max_phase_trials": trials // 5}
     values = episode(lk, opts, fn, trials, seed + 1000 * index)
     tail = values[-max(1, trials // 10):]
-    return kind, index, method, float(fn.maximum() - tail.mean())
+    best = fn.maximum()
+    return kind, index, method, float(best - tail.mean()), float(best - values.mean())
 
 
 def bench_table62(count: int, trials: int, seed: int, workers: int) -> dict[str, Any]:
@@ -165,14 +167,19 @@ def bench_table62(count: int, trials: int, seed: int, workers: int) -> dict[str,
             for m in methods]
     gaps: dict[str, dict[str, list[float]]] = {k: {m: [0.0] * count for m in methods}
                                               for k in RANDOM_KINDS}
-    for kind, index, method, gap in run_jobs(_table_job, jobs, workers):
+    whole: dict[str, dict[str, list[float]]] = {k: {m: [0.0] * count for m in methods}
+                                               for k in RANDOM_KINDS}
+    for kind, index, method, gap, gap_all in run_jobs(_table_job, jobs, workers):
         gaps[kind][method][index] = gap
+        whole[kind][method][index] = gap_all
     out: dict[str, Any] = {}
     for k in RANDOM_KINDS:
         g = gaps[k]
         out[k] = {m: float(np.mean(g[m])) for m in methods}
         out[k]["p CARLA vs CARLA+"] = _wilcoxon(g["CARLA"], g["CARLA+"])
         out[k]["p CARLA+ vs ESCARLA"] = _wilcoxon(g["CARLA+"], g["ESCARLA"])
+        # the same gap against the mean over all the trials, learning included
+        out[k]["all trials"] = {m: float(np.mean(whole[k][m])) for m in methods}
     return out
 
 
@@ -298,10 +305,14 @@ def render(results: dict[str, Any]) -> str:
                           "excluded (u1; u2)", "best"], rows))
     if "table62" in results:
         rows = [[k, v["CARLA"], v["CARLA+"], v["ESCARLA"], v["p CARLA vs CARLA+"],
-                 v["p CARLA+ vs ESCARLA"]] for k, v in results["table62"].items()]
-        out.append(table("\nTable 6.2: global maximum - long-run mean reward (lower is better)",
-                         ["fn", "CARLA", "CARLA+", "ESCARLA", "p C vs C+", "p C+ vs ES"],
-                         rows))
+                 v["p CARLA+ vs ESCARLA"], v["all trials"]["CARLA"],
+                 v["all trials"]["CARLA+"], v["all trials"]["ESCARLA"]]
+                for k, v in results["table62"].items()]
+        out.append(table("\nTable 6.2: global maximum - mean expected reward of the last tenth "
+                         "of the trials (lower is better); Wilcoxon signed-rank p; the same "
+                         "gap over all trials",
+                         ["fn", "CARLA", "CARLA+", "ESCARLA", "p C vs C+", "p C+ vs ES",
+                          "all: CARLA", "all: CARLA+", "all: ESCARLA"], rows))
     if "speed" in results:
         rows = [[r["k"], r["mixture_s"] * 1e6, r["grid_s"] * 1e6, r["ratio"]]
                 for r in results["speed"]["rows"]]
