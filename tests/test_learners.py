@@ -229,3 +229,21 @@ def test_hoo_grows_one_node_per_trial() -> None:
     learner = HOO(BOUNDS, seed=0)
     run(learner, 30)
     assert learner.size() == 31
+
+
+def test_mass_spread_option_follows_alg_5_2_or_alg_5_3_as_printed() -> None:
+    def last_share(mass_spread: str) -> tuple[float, float]:
+        a = Automaton(resolve("carla", CARLA_OPTIONS, {"standardize": False, "window": 4,
+                                                        "mass_spread": mass_spread}))
+        for i in range(9):
+            a.update(0.5 + (0.01 if i % 2 else -0.01), 1.0)
+        cum = a.mix.cum
+        return (cum[-1] - cum[-2]) / cum[-1], a.spread_now()
+
+    current, lam_k = last_share("current")
+    initial, _ = last_share("initial")
+    assert lam_k < 0.05  # converged actions: the spreading rate has shrunk
+    # share = d/(1+d) with d = alpha * lambda * sqrt(2 pi) (Z = 1 for these narrow bells)
+    d_cur, d_init = current / (1 - current), initial / (1 - initial)
+    assert d_cur == pytest.approx(0.1 * lam_k * math.sqrt(2 * math.pi), rel=1e-9)
+    assert d_init == pytest.approx(0.1 * 0.2 * math.sqrt(2 * math.pi), rel=1e-9)

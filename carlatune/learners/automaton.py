@@ -53,6 +53,9 @@ CARLA_OPTIONS: dict[str, Option] = {
                    "biased exploration once settled (wire winder, 6.2.3.2)"),
     "bias_slope": Option(1.0, lambda v: isinstance(v, int | float) and 0 < v <= 2,
                          "a float in (0, 2]", "slope of the linear density of the bias"),
+    "mass_spread": Option("current", one_of("current", "initial"), "'current' or 'initial'",
+                          "spreading rate in delta of eq 5.6: lambda_k (Alg 5.2) or the "
+                          "initial lambda (Alg 5.3 line 19 as printed)"),
     "max_bells": Option(10000, optional(count(16)), "null or an integer >= 16",
                         "memory cap: older bells are folded into a histogram"),
     "cells": Option(2048, count(16), "an integer >= 16", "histogram cells of the folded base"),
@@ -194,7 +197,8 @@ class Automaton:
             return
         self.last_scaled = scaled
         lam = self.spread_now()
-        delta = scaled * self.opt["alpha"] * lam * _SQRT_2PI  # eq 5.6
+        mass_lam = lam if self.opt["mass_spread"] == "current" else self.opt["spread"]
+        delta = scaled * self.opt["alpha"] * mass_lam * _SQRT_2PI  # eq 5.6
         self.mix.add(action, lam, delta)
 
     # -- state -----------------------------------------------------------------------------
