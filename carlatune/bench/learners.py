@@ -108,12 +108,18 @@ def bench_bandits(runs: int, trials: int, seed: int, workers: int) -> dict[str, 
     return out
 
 
+# ESCARLA/5.3: ESCARLA whose CARLAs use Alg 5.3's delta as printed (mass_spread="initial")
+GAME_METHODS = ("CARLA+", "ESCARLA", "ESCARLA/5.3")
+
+
 def _game_job(args: tuple[str, str, int, int]) -> tuple[str, str, list[float], Any]:
     fn_name, method, trials, seed = args
     fn = FIXED[fn_name]
     if method == "CARLA+":
         return fn_name, method, episode("carla", {}, fn, trials, seed).tolist(), None
     opts: dict[str, Any] = {"max_phase_trials": trials // 5}
+    if method == "ESCARLA/5.3":
+        opts["mass_spread"] = "initial"
     learner = ESCARLA({"u1": (0.0, 1.0), "u2": (0.0, 1.0)}, seed=seed, **opts)
     noise = np.random.default_rng(seed + 7919)
     values = []
@@ -127,7 +133,7 @@ def _game_job(args: tuple[str, str, int, int]) -> tuple[str, str, list[float], A
 
 
 def bench_games(runs: int, trials: int, seed: int, workers: int) -> dict[str, Any]:
-    jobs = [(n, m, trials, seed + r) for n in ("rho7", "rho8") for m in ("CARLA+", "ESCARLA")
+    jobs = [(n, m, trials, seed + r) for n in ("rho7", "rho8") for m in GAME_METHODS
             for r in range(runs)]
     out: dict[str, Any] = {}
     for n, m, values, phases in run_jobs(_game_job, jobs, workers):
@@ -294,14 +300,16 @@ def render(results: dict[str, Any]) -> str:
                          rows))
         rows = []
         for fn, entry in results["games"].items():
-            for p in entry["methods"]["ESCARLA"]["phases"] or []:
-                act = ", ".join(f"{v:.2f}" for v in p["action"].values())
-                cut = "; ".join("-" if iv is None else f"[{iv[0]:.2f}, {iv[1]:.2f}]"
-                                for iv in p["excluded"].values())
-                rows.append([fn, p["phase"], p["trials"], str(p["converged"]), f"({act})",
-                             p["average_reward"], cut, "*" if p["best"] else ""])
+            for m, acc in entry["methods"].items():
+                for p in acc["phases"] or []:
+                    act = ", ".join(f"{v:.2f}" for v in p["action"].values())
+                    cut = "; ".join("-" if iv is None else f"[{iv[0]:.2f}, {iv[1]:.2f}]"
+                                    for iv in p["excluded"].values())
+                    rows.append([fn, m, p["phase"], p["trials"], str(p["converged"]),
+                                 f"({act})", p["average_reward"], cut,
+                                 "*" if p["best"] else ""])
         out.append(table("\nESCARLA phases, first seed (Fig 6.6)",
-                         ["fn", "phase", "trials", "conv", "action", "avg reward",
+                         ["fn", "method", "phase", "trials", "conv", "action", "avg reward",
                           "excluded (u1; u2)", "best"], rows))
     if "table62" in results:
         rows = [[k, v["CARLA"], v["CARLA+"], v["ESCARLA"], v["p CARLA vs CARLA+"],
