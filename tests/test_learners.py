@@ -247,3 +247,28 @@ def test_mass_spread_option_follows_alg_5_2_or_alg_5_3_as_printed() -> None:
     d_cur, d_init = current / (1 - current), initial / (1 - initial)
     assert d_cur == pytest.approx(0.1 * lam_k * math.sqrt(2 * math.pi), rel=1e-9)
     assert d_init == pytest.approx(0.1 * 0.2 * math.sqrt(2 * math.pi), rel=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["carla", "escarla", "cala"])
+def test_density_integrates_to_one_in_engineering_units(kind: str) -> None:
+    learner = make_learner(kind, BOUNDS, seed=0, **({"max_phase_trials": 40}
+                                                   if kind == "escarla" else {}))
+    run(learner, 120)  # ESCARLA is then in a later phase, with a part of each range cut
+    assert learner.param_bounds() == BOUNDS
+    for name, (lo, hi) in BOUNDS.items():
+        x = np.linspace(lo, hi, 40001)
+        f = learner.density(name, x)
+        assert f is not None and np.all(f >= 0)
+        area = float(np.sum(f) * (x[1] - x[0]))
+        # CALA clips the mass of draws outside the range onto the bounds
+        assert area == pytest.approx(1.0, abs=2e-3) if kind != "cala" else 0.0 < area <= 1.0
+    policy = learner.policy()
+    assert set(policy) == set(BOUNDS) and all(v["std"] > 0 for v in policy.values())
+    with pytest.raises(UsageError, match="unknown parameter 'kd'"):
+        learner.density("kd", np.array([1.0]))
+
+
+def test_hoo_has_no_density() -> None:
+    learner = HOO(BOUNDS, seed=0)
+    assert learner.density("kp", np.array([1.0])) is None
+    assert learner.policy() == {}

@@ -12,6 +12,9 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
+import numpy as np
+from numpy.typing import NDArray
+
 Bounds = Mapping[str, tuple[float, float]]
 Candidate = dict[str, float]
 
@@ -46,3 +49,27 @@ class Learner(ABC):
     def convergence(self) -> float:
         """How settled the policy is, in [0, 1] (1 = converged): for progress and stop rules."""
         return 0.0
+
+    def param_bounds(self) -> dict[str, tuple[float, float]]:
+        """Each parameter's (low, high), engineering units; empty if not known."""
+        return {}
+
+    def density(self, name: str, x: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The policy's probability density of parameter ``name`` at ``x`` (engineering
+        units), or None for a learner without one. For reports, not for the hot path."""
+        return None
+
+    def policy(self) -> dict[str, dict[str, float]]:
+        """Mean and standard deviation of each parameter's policy (engineering units), as
+        plotted in thesis Fig 6.9. Computed from :meth:`density` on a fine grid; empty for a
+        learner without a density."""
+        out: dict[str, dict[str, float]] = {}
+        for name, (low, high) in self.param_bounds().items():
+            x = np.linspace(low, high, 513)
+            f = self.density(name, x)
+            if f is None:
+                return {}
+            w = f / f.sum() if f.sum() > 0 else np.full_like(x, 1.0 / len(x))
+            mean = float(np.dot(w, x))
+            out[name] = {"mean": mean, "std": float(np.sqrt(np.dot(w, (x - mean) ** 2)))}
+        return out

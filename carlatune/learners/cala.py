@@ -13,6 +13,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import norm
+
 from carlatune.learners.base import Bounds, Candidate, Learner
 from carlatune.learners.carla import STATE_VERSION, check_state
 from carlatune.learners.options import Option, non_negative, positive, resolve
@@ -88,6 +92,18 @@ class CALA(Learner):
     def recommend(self) -> Candidate:
         return {n: self.space.from_unit(i, m)
                 for i, (n, m) in enumerate(zip(self.space.names, self.mu, strict=True))}
+
+    def param_bounds(self) -> dict[str, tuple[float, float]]:
+        return self.space.bounds()
+
+    def density(self, name: str, x: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The normal policy's density inside the range (the mass a draw would have outside
+        is clipped onto the bounds and not shown)."""
+        i = self.space.index(name)
+        unit = (np.asarray(x, dtype=float) - self.space.lows[i]) / self.space.span(i)
+        sd = max(self.options["sigma_lower"], self.sigma[i])
+        dens = norm.pdf(unit, loc=self.mu[i], scale=sd) / self.space.span(i)
+        return np.asarray(np.where((unit >= 0) & (unit <= 1), dens, 0.0), dtype=float)
 
     def convergence(self) -> float:
         """1 - sqrt(12) sigma as for CARLA (eq 5.23), with sigma the policy's own."""

@@ -12,6 +12,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
+import numpy as np
+from numpy.typing import NDArray
+
 from carlatune.errors import UsageError
 from carlatune.learners.automaton import CARLA_OPTIONS, Automaton
 from carlatune.learners.base import Bounds, Candidate, Learner
@@ -66,6 +69,15 @@ class CARLA(Learner):
     def convergence(self) -> float:
         """The least converged parameter's conv_k (eq 5.23)."""
         return min(agent.convergence() for agent in self.agents)
+
+    def param_bounds(self) -> dict[str, tuple[float, float]]:
+        return self.space.bounds()
+
+    def density(self, name: str, x: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The exact policy density of ``name`` at engineering values ``x`` (per unit)."""
+        i = self.space.index(name)
+        unit = (np.asarray(x, dtype=float) - self.space.lows[i]) / self.space.span(i)
+        return np.asarray(self.agents[i].mix.pdf(unit) / self.space.span(i), dtype=float)
 
     def spreads(self) -> dict[str, float]:
         """Current spreading rate per parameter, as a fraction of its range."""

@@ -26,6 +26,9 @@ import math
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
+import numpy as np
+from numpy.typing import NDArray
+
 from carlatune.learners.automaton import CARLA_OPTIONS, Automaton, Window
 from carlatune.learners.base import Bounds, Candidate, Learner
 from carlatune.learners.carla import STATE_VERSION, check_state
@@ -260,6 +263,22 @@ class ESCARLA(Learner):
             return dict(self.history[self.best]["action"])
         return {n: self.space.from_unit(i, a.map.forward(a.carla.mix.mode()))
                 for i, (n, a) in enumerate(zip(self.space.names, self.agents, strict=True))}
+
+    def param_bounds(self) -> dict[str, tuple[float, float]]:
+        return self.space.bounds()
+
+    def density(self, name: str, x: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The current phase's policy density of ``name`` at engineering values ``x``: the
+        agent's virtual density carried through its exclusion map (0 on excluded parts)."""
+        i = self.space.index(name)
+        agent = self.agents[i]
+        unit = (np.asarray(x, dtype=float) - self.space.lows[i]) / self.space.span(i)
+        flat = np.atleast_1d(unit)
+        inside = np.array([any(a <= u <= b for a, b in agent.map.pieces) for u in flat])
+        virtual = np.array([agent.map.inverse(float(u)) for u in flat])
+        dens = agent.carla.mix.pdf(virtual) / agent.map.remaining  # dv/dx on every piece
+        out = np.where(inside, dens, 0.0) / self.space.span(i)
+        return np.asarray(out.reshape(np.shape(unit)), dtype=float)
 
     def phase_convergence(self) -> float:
         """The thesis's measure in the current phase: the least converged agent's conv_k."""

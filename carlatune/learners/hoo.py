@@ -128,6 +128,9 @@ class HOO(Learner):
         return {n: self.space.from_unit(i, x)
                 for i, (n, x) in enumerate(zip(self.space.names, unit, strict=True))}
 
+    def param_bounds(self) -> dict[str, tuple[float, float]]:
+        return self.space.bounds()
+
     def size(self) -> int:
         """Nodes in the tree (one per trial: HOO's memory grows without bound)."""
         return len(self.count)

@@ -54,6 +54,19 @@ class Space:
     def to_unit(self, i: int, value: float) -> float:
         return (value - self.lows[i]) / (self.highs[i] - self.lows[i])
 
+    def index(self, name: str) -> int:
+        """Position of parameter ``name``; UsageError naming it if unknown."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            from carlatune.drivers.base import suggest
+
+            raise UsageError(f"unknown parameter {name!r}{suggest(name, self.names)}; "
+                             f"known: {', '.join(self.names)}") from None
+
+    def bounds(self) -> dict[str, tuple[float, float]]:
+        return {n: (lo, hi) for n, lo, hi in zip(self.names, self.lows, self.highs, strict=True)}
+
     def span(self, i: int) -> float:
         return self.highs[i] - self.lows[i]
 
