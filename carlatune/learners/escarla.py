@@ -10,6 +10,11 @@ interval out of its range (Fig 5.4, :class:`~carlatune.learners.exclusion.Exclus
 and learning restarts. After ``max_phases`` phases the best phase's joint action is
 recommended and asked from then on (Alg 5.4, "select best strategy").
 
+With the thesis's learning rate of 0.1 (its Fig 5.3 used 0.005) the covariance can peak
+during the first, nearly uniform sweep, whose percentile interval is almost the whole range;
+maxima therefore count only once the agent's convergence reaches ``cov_after`` (0.5 by
+default, 0 for the thesis's rule as printed).
+
 The interval is not computed at every new covariance maximum: the mixture is append-only,
 so the policy as it was at that trial is a prefix of the current one, and only its length
 is recorded; the percentiles are taken once, at the end of the phase.
@@ -20,6 +25,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
 
 from carlatune.learners.automaton import CARLA_OPTIONS, Automaton, Window
 from carlatune.learners.base import Bounds, Candidate, Learner
@@ -38,6 +46,9 @@ ESCARLA_OPTIONS: dict[str, Option] = {
                          "c of eq 5.41: the excluded interval holds this much probability"),
     "cov_window": Option(100, count(4), "an integer >= 4",
                          "trials over which the action-reward covariance is measured"),
+    "cov_after": Option(0.5, lambda v: isinstance(v, int | float) and 0 <= v < 1,
+                        "a float in [0, 1)",
+                        "agent convergence from which covariance maxima are recorded"),
     "max_phases": Option(4, count(1), "an integer >= 1",
                          "exploration phases before the best one is selected"),
     "max_phase_trials": Option(None, optional(count(10)), "null or an integer >= 10",
@@ -128,7 +139,7 @@ class Agent:
             self.mark = None
         self.carla.update(v, reward)
         self.cov.push(v, reward)
-        if self.cov.full():
+        if self.cov.full() and self.carla.convergence() >= self.opt["cov_after"]:
             c = self.cov.value()
             if c > self.max_cov:
                 self.max_cov = c
@@ -252,6 +263,22 @@ class ESCARLA(Learner):
             return dict(self.history[self.best]["action"])
         return {n: self.space.from_unit(i, a.map.forward(a.carla.mix.mode()))
                 for i, (n, a) in enumerate(zip(self.space.names, self.agents, strict=True))}
+
+    def param_bounds(self) -> dict[str, tuple[float, float]]:
+        return self.space.bounds()
+
+    def density(self, name: str, x: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The current phase's policy density of ``name`` at engineering values ``x``: the
+        agent's virtual density carried through its exclusion map (0 on excluded parts)."""
+        i = self.space.index(name)
+        agent = self.agents[i]
+        unit = (np.asarray(x, dtype=float) - self.space.lows[i]) / self.space.span(i)
+        flat = np.atleast_1d(unit)
+        inside = np.array([any(a <= u <= b for a, b in agent.map.pieces) for u in flat])
+        virtual = np.array([agent.map.inverse(float(u)) for u in flat])
+        dens = agent.carla.mix.pdf(virtual) / agent.map.remaining  # dv/dx on every piece
+        out = np.where(inside, dens, 0.0) / self.space.span(i)
+        return np.asarray(out.reshape(np.shape(unit)), dtype=float)
 
     def phase_convergence(self) -> float:
         """The thesis's measure in the current phase: the least converged agent's conv_k."""
