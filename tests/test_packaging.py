@@ -29,6 +29,9 @@ def test_wheel_has_no_bare_top_level_packages(wheel: Path) -> None:
     assert {t for t in tops if not t.startswith("carlatune")} == set()
     assert "carlatune/drivers/base.py" in names
     assert "carlatune/profiles/__init__.py" in names
+    assert "carlatune/profiles/linear-motor.yaml" in names
+    assert "carlatune/profiles/schema.json" in names
+    assert "carlatune/profiles/maps/linear-motor.dbc" in names
 
 
 @pytest.mark.slow
@@ -47,4 +50,7 @@ def test_fresh_venv_from_wheel(wheel: Path, tmp_path: Path) -> None:
     assert run("-c", "import drivers").returncode != 0
     found = run("-c", "from importlib.resources import files; "
                       "print(sorted(p.name for p in files('carlatune.profiles').iterdir()))")
-    assert found.returncode == 0 and "__init__.py" in found.stdout, found.stderr
+    assert found.returncode == 0 and "linear-motor.yaml" in found.stdout, found.stderr
+    dry = run("-m", "carlatune", "dry-run", "linear-motor", "--trials", "3", "--json",
+              "--out", str(tmp_path / "run"))
+    assert dry.returncode == 0, dry.stderr
