@@ -102,3 +102,18 @@ def test_docs_reference_is_generated_from_the_definitions(root: Path) -> None:
     doc = (root / "docs" / "profiles.md").read_text()
     assert markdown_reference() in doc, "regenerate: python -m carlatune.profile"
     assert markdown_table() in doc
+
+
+def test_the_worked_example_of_the_docs_validates_against_its_plant(root: Path,
+                                                                    tmp_path: Path) -> None:
+    import re
+
+    from carlatune import session
+
+    doc = (root / "docs" / "profiles.md").read_text()
+    example = re.search(r"## A worked example.*?```yaml\n(.*?)```", doc, flags=re.S)
+    assert example is not None
+    path = tmp_path / "worked-example.yaml"
+    path.write_text(example.group(1))
+    plan = session.plan(path, mode=session.DRY_RUN, trials=2)
+    assert plan.profile.name == "my-loop" and set(plan.profile.parameters) == {"kp", "ki"}
