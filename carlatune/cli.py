@@ -15,7 +15,7 @@ from typing import Any
 import click
 
 from carlatune import __version__
-from carlatune.errors import EXIT_INTERRUPTED, CarlatuneError
+from carlatune.errors import EXIT_INTERRUPTED, CarlatuneError, UsageError
 
 
 class Boundary(click.Group):
@@ -32,6 +32,21 @@ class Boundary(click.Group):
         except KeyboardInterrupt:
             click.echo("carlatune: interrupted", err=True)
             ctx.exit(EXIT_INTERRUPTED)
+        except (click.exceptions.Exit, click.Abort, click.ClickException):
+            raise
+        except OSError as err:
+            # a full disk, a permission, a vanished file: the user's to fix, so say which
+            if ctx.obj and ctx.obj.get("debug"):
+                traceback.print_exc()
+            click.echo(f"carlatune: error: {err}", err=True)
+            ctx.exit(UsageError.exit_code)
+        except Exception as err:
+            if ctx.obj and ctx.obj.get("debug"):
+                traceback.print_exc()
+            click.echo(f"carlatune: internal error: {type(err).__name__}: {err} "
+                       "(carlatune --debug ... shows the traceback; please report it)",
+                       err=True)
+            ctx.exit(CarlatuneError.exit_code)
 
 
 @click.group(cls=Boundary, context_settings={"help_option_names": ["-h", "--help"]})
