@@ -164,3 +164,31 @@ def test_sigterm_restores_the_baseline_and_exits_130(lag_profile: Path, tmp_path
     last = read_journal(tmp_path / "run" / "journal.jsonl")[-1]
     assert last["kind"] == "restore" and last["status"] == "ok"
     assert last["written"] == {"kp": 1.0}
+
+
+def test_killed_at_random_instants_and_resumed_equals_an_unbroken_run(
+        lag_profile: Path, tmp_path: Path) -> None:
+    import random
+
+    slow = tmp_path / "slow.yaml"
+    slow.write_text(lag_profile.read_text().replace("sample_rate: 50", "sample_rate: 100"))
+    args = ("--trials", "30", "--seed", "6", "--quiet")
+    assert carlatune("dry-run", str(slow), *args, "--out", str(tmp_path / "whole")
+                     ).returncode == 0
+    rng = random.Random(11)
+    cut = tmp_path / "cut"
+    proc = popen("dry-run", str(slow), *args, "--out", str(cut))
+    _wait_for_lines(cut / "journal.jsonl", 1, proc)
+    kills = 0
+    for _ in range(6):
+        time.sleep(rng.uniform(0.0, 0.3))  # anywhere: mid-trial, mid-write, mid-replay
+        if proc.poll() is not None:
+            break
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        kills += 1
+        proc = popen("resume", str(cut), "--quiet")
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert kills >= 2, "the run finished before it could be killed: make it slower"
+    assert _strip(cut) == _strip(tmp_path / "whole")
