@@ -128,6 +128,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
             started = True
         t0 = clock.now()
         period = 1.0 / trial.sample_rate
+        armed = [False] * len(trial.end_when)
         n_max = math.floor(trial.duration * trial.sample_rate + 1e-9) + 1
         for k in range(n_max):
             t = k * period
@@ -141,10 +142,14 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
             if out is not None:
                 status, error = ABORTED, out
                 break
-            # the first sample shows the machine at the start edge, before it could respond
-            # (a `done` flag may still be set from the previous trial): never end on it
-            if k > 0 and any(e.holds(t, row[names.index(e.signal)]) for e in trial.end_when):
+            # an end condition marks an event of this trial: one that already holds when the
+            # trial starts (a `done` flag left set by the previous trial, still reported by a
+            # machine that has not yet answered the start edge, as a bus's latency allows)
+            # only counts once it has been seen not to hold
+            holding = [e.holds(t, row[names.index(e.signal)]) for e in trial.end_when]
+            if k > 0 and any(h and a for h, a in zip(holding, armed, strict=True)):
                 break
+            armed = [a or not h for h, a in zip(holding, armed, strict=True)]
             if k + 1 < n_max:
                 clock.sleep(t0 + (k + 1) * period - clock.now())
     except DriverError as err:
