@@ -94,6 +94,11 @@ class Driver(ABC):
         """
         raise UsageError(f"driver {cls.kind!r} cannot be configured from a profile")
 
+    def address(self) -> str:
+        """Where the machine is, for the user to check before a run (a url, a bus); "" when
+        the backend does not say."""
+        return ""
+
     # -- lifecycle -----------------------------------------------------------------------
     @property
     def is_open(self) -> bool:

@@ -127,7 +127,7 @@ def _confirm(plan: session.Plan, yes: bool) -> None:
     p = plan.profile
     err = sys.stderr
     click.echo(f"profile {p.name}: {plan.trials} trials through the {p.driver_kind} driver "
-               f"({_where(p.driver_config)})", file=err)
+               f"({plan.driver.address() or _where(p.driver_config)})", file=err)
     click.echo("writes, within these limits (baseline first, restored at the end):", file=err)
     for param in p.parameters.values():
         target = param.write or "(derived only)"

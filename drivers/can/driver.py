@@ -112,6 +112,12 @@ class CanDriver(Driver):
                    timeout=m.number("timeout", 1.0, positive=True, high=60.0),
                    clock=ScaledClock(time_scale) if time_scale != 1.0 else None)
 
+    def address(self) -> str:
+        bitrate = f" at {self.bus_config.bitrate} bit/s" if self.bus_config.bitrate else ""
+        scale = self.clock.scale if isinstance(self.clock, ScaledClock) else 1.0
+        return f"{self.bus_config}{bitrate}" + (f", time scale {scale:g}" if scale != 1.0
+                                                  else "")
+
     # -- lifecycle --------------------------------------------------------------------------
     def _open(self) -> None:
         self._bus = self.bus_config.open()

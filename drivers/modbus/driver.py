@@ -113,6 +113,9 @@ class ModbusDriver(Driver):
                    verify_writes=s.flag("verify_writes", False),
                    clock=ScaledClock(time_scale) if time_scale != 1.0 else None)
 
+    def address(self) -> str:
+        return f"{self.url}, device {self.device_id}{_scale_note(self.clock)}"
+
     # -- lifecycle --------------------------------------------------------------------------
     def _make_client(self) -> ModbusTcpClient | ModbusSerialClient:
         u = self.url
@@ -261,6 +264,11 @@ class ModbusDriver(Driver):
         if back != words:
             raise DriverError(f"verify after write: {reg.where()} reads back "
                               f"{reg.decode(back):g}, not the {value:g} written")
+
+
+def _scale_note(clock: Clock) -> str:
+    scale = clock.scale if isinstance(clock, ScaledClock) else 1.0
+    return f", time scale {scale:g}" if scale != 1.0 else ""
 
 
 def _reason(err: Exception) -> str:
