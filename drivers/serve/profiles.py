@@ -1,0 +1,181 @@
+"""Field-bus profiles of the served machines, generated from their simulated profiles.
+
+A machine's simulated profile (``profiles/<name>.yaml`` with ``driver: {sim: ...}``) is the
+single source of its parameters, signals, trial, reward and learner. Its Modbus and CAN
+profiles are the same text with the driver section replaced by the served machine's map
+(``driver: {modbus: {map: maps/<plant>.modbus.yaml}}``, likewise ``can``), a name with the
+medium appended, and ``machine: <plant>`` kept, so that ``carlatune dry-run <name>-modbus``
+still runs against the plant and ``carlatune run <name>-modbus`` against ``carlatune serve
+<plant>``. The text is edited line by line rather than re-dumped, so the source's comments
+survive. Regenerate after editing a simulated profile::
+
+    python -m carlatune.drivers.serve.profiles          # write profiles/<name>-{modbus,can}.yaml
+    python -m carlatune.drivers.serve.profiles --check  # exit 1 if a file is out of date
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from carlatune.errors import UsageError
+
+PROFILES_DIR = Path(__file__).resolve().parents[2] / "profiles"
+
+MEDIA: dict[str, str] = {"modbus": "Modbus", "can": "CAN"}
+MARK = "# generated from "  # first line of every generated profile
+
+
+@dataclass(frozen=True)
+class Source:
+    """A simulated profile that field-bus profiles are generated from."""
+
+    path: Path
+    text: str
+    plant: str
+
+
+def header(source: Path, medium: str) -> str:
+    return (f"{MARK}{source.name} by carlatune.drivers.serve.profiles, with the driver\n"
+            f"# section of the machine served over {medium} (`carlatune serve`); regenerate with\n"
+            f"# `python -m carlatune.drivers.serve.profiles`, do not edit.\n")
+
+
+def read_source(path: Path) -> Source | None:
+    """The profile at ``path`` if field-bus profiles are generated from it: a simulated
+    profile whose plant takes no options (``serve`` runs a plant with its defaults)."""
+    text = path.read_text(encoding="utf-8")
+    if text.startswith(MARK):
+        return None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise UsageError(f"{path}: malformed YAML: {err}") from None
+    driver = data.get("driver") if isinstance(data, dict) else None
+    sim = driver.get("sim") if isinstance(driver, dict) else None
+    if not isinstance(sim, dict) or not isinstance(sim.get("plant"), str):
+        return None
+    if sim.get("options"):
+        return None
+    return Source(path, text, sim["plant"])
+
+
+def sources(directory: Path) -> list[Source]:
+    found = (read_source(p) for p in sorted(directory.glob("*.yaml")))
+    return [s for s in found if s is not None]
+
+
+def _replace_block(lines: list[str], key: str, new: list[str], where: Path) -> list[str]:
+    """Replace the top-level ``key:`` line and the indented (or blank) lines under it."""
+    pattern = re.compile(rf"^{re.escape(key)}\s*:")
+    starts = [i for i, line in enumerate(lines) if pattern.match(line)]
+    if len(starts) != 1:
+        raise UsageError(f"{where}: expected one top-level {key!r} key, found {len(starts)}")
+    first = end = starts[0]
+    end += 1
+    while end < len(lines) and (lines[end][:1] in (" ", "\t") or not lines[end].strip()):
+        end += 1
+    # blank lines closing the block stay with what follows
+    while end - 1 > first and not lines[end - 1].strip():
+        end -= 1
+    return [*lines[:first], *new, *lines[end:]]
+
+
+def _scalar(key: str, value: Any) -> str:
+    dumped: str = yaml.safe_dump({key: value}, width=10**6, allow_unicode=True,
+                                 sort_keys=False)
+    return dumped.rstrip("\n")
+
+
+def fieldbus_text(source: Source, medium: str) -> str:
+    """The ``medium`` profile generated from ``source``."""
+    data = yaml.safe_load(source.text)
+    name = f"{data['name']}-{medium}"
+    lines = source.text.splitlines()
+    lines = _replace_block(lines, "driver", [
+        "driver:",
+        f"  {medium}:",
+        f"    map: maps/{source.plant}.{medium}.yaml   # `carlatune serve {source.plant} "
+        f"--{medium}` listens where it points",
+    ], source.path)
+    lines = _replace_block(lines, "name", [_scalar("name", name)], source.path)
+    description = str(data.get("description") or "")
+    described = (f"{description} - over {MEDIA[medium]}" if description
+                 else f"{source.plant} over {MEDIA[medium]}")
+    if "description" in data:
+        lines = _replace_block(lines, "description", [_scalar("description", described)],
+                               source.path)
+    # dry-run of the generated profile runs against the plant its `machine` names
+    machine = _scalar("machine", source.plant)
+    if "machine" in data:
+        lines = _replace_block(lines, "machine", [machine], source.path)
+    else:
+        at = next(i for i, line in enumerate(lines) if line.startswith("driver:"))
+        lines.insert(at, machine)
+    return header(source.path, MEDIA[medium]) + "\n".join(lines) + "\n"
+
+
+def generated_files(directory: Path) -> dict[str, str]:
+    """File name -> content of every generated profile for the sources in ``directory``."""
+    out: dict[str, str] = {}
+    for source in sources(directory):
+        for medium in MEDIA:
+            out[f"{source.path.stem}-{medium}.yaml"] = fieldbus_text(source, medium)
+    return out
+
+
+def stale_files(directory: Path) -> list[str]:
+    """Generated profiles that differ from the generator, are missing, or whose source is
+    gone."""
+    expected = generated_files(directory)
+    problems = []
+    for name, text in sorted(expected.items()):
+        path = directory / name
+        if not path.is_file():
+            problems.append(f"{name}: missing")
+        elif path.read_text(encoding="utf-8") != text:
+            problems.append(f"{name}: differs from the generator")
+    for path in sorted(directory.glob("*.yaml")):
+        if path.name not in expected and path.read_text(encoding="utf-8").startswith(MARK):
+            problems.append(f"{path.name}: no simulated profile generates it")
+    return problems
+
+
+def write_files(directory: Path) -> list[Path]:
+    written = []
+    for name, text in generated_files(directory).items():
+        path = directory / name
+        path.write_text(text, encoding="utf-8")
+        written.append(path)
+    return written
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m carlatune.drivers.serve.profiles",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--check", action="store_true", help="only report stale files")
+    parser.add_argument("--dir", type=Path, default=PROFILES_DIR)
+    args = parser.parse_args(argv)
+    try:
+        if args.check:
+            problems = stale_files(args.dir)
+            for line in problems:
+                print(line, file=sys.stderr)
+            return 1 if problems else 0
+        for path in write_files(args.dir):
+            print(path)
+    except UsageError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

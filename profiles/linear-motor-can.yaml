@@ -1,0 +1,39 @@
+# generated from linear-motor.yaml by carlatune.drivers.serve.profiles, with the driver
+# section of the machine served over CAN (`carlatune serve`); regenerate with
+# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# The linear motor of the dissertation (section 6.2.1), time task: punch the mass so that
+# it passes the sensor at t0 = 0.3 s after the start of the stroke.
+name: linear-motor-can
+description: Linear motor, time task (thesis 6.2.1) - stroke length so the mass passes the sensor at 0.3 s - over CAN
+machine: linear-motor
+driver:
+  can:
+    map: maps/linear-motor.can.yaml   # `carlatune serve linear-motor --can` listens where it points
+parameters:
+  stroke:
+    low: 0.0
+    high: 1.0
+    baseline: 0.5
+    unit: ""
+    doc: motor stroke length, normalized (the thesis's action)
+signals:
+  position: {unit: m}
+  sensor: {}
+  first_fire_time: {unit: s}
+  done: {}
+trial:
+  duration: 4.0          # the thesis's 4 s window
+  sample_rate: 25
+  end_when:
+    - {signal: done, above: 0.5}
+reward:
+  # r = exp(-c (t - t0)^2), c = 1000, t the first firing time (the window's length,
+  # hence reward 0, when the sensor never fires)
+  terms:
+    - {metric: final, signal: first_fire_time, transform: gaussian, target: 0.3, c: 1000}
+learner:
+  type: carla
+  options: {alpha: 0.8, spread: 0.25}   # the thesis's settings for this machine
+stop:
+  trials: 150
+seed: 0

@@ -1,0 +1,122 @@
+"""The field-bus profiles of the served machines: generated from the simulated ones, shipped
+up to date, loadable, and dry-runnable against the plant their ``machine`` names."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+from carlatune.drivers.serve import profiles as gen
+
+from carlatune import session
+from carlatune.profile import load_profile
+
+SIM = """\
+# a comment that must survive
+name: {name}
+description: "quoted: with a colon"
+{machine}driver:
+  sim: {{plant: {plant}{options}}}
+
+parameters:
+  stroke: {{low: 0.0, high: 1.0, baseline: 0.5}}   # kept too
+signals:
+  first_fire_time: {{}}
+  done: {{}}
+trial:
+  duration: 4.0
+  sample_rate: 25
+  end_when:
+    - {{signal: done, above: 0.5}}
+reward:
+  terms:
+    - {{metric: final, signal: first_fire_time, transform: gaussian, target: 0.3, c: 1000}}
+stop:
+  trials: 3
+"""
+
+
+def sim_profile(directory: Path, stem: str, *, plant: str = "linear-motor",
+                machine: str | None = "", options: str = "") -> Path:
+    line = "" if machine is None else f"machine: {machine or plant}\n"
+    path = directory / f"{stem}.yaml"
+    path.write_text(SIM.format(name=stem, plant=plant, machine=line, options=options))
+    return path
+
+
+@pytest.fixture
+def profiles_dir(tmp_path: Path, root: Path) -> Path:
+    # generated profiles name their map relative to their folder, as the shipped ones do
+    shutil.copytree(root / "profiles" / "maps", tmp_path / "maps")
+    return tmp_path
+
+
+def test_shipped_fieldbus_profiles_match_the_generator(root: Path) -> None:
+    directory = root / "profiles"
+    assert gen.stale_files(directory) == []
+    made = gen.generated_files(directory)
+    # every simulated profile with an option-free plant has its two field-bus profiles
+    for source in gen.sources(directory):
+        assert {f"{source.path.stem}-modbus.yaml", f"{source.path.stem}-can.yaml"} <= set(made)
+    assert "linear-motor-modbus.yaml" in made and "linear-motor-can.yaml" in made
+
+
+def test_generated_profile_keeps_everything_but_the_driver(profiles_dir: Path) -> None:
+    src = sim_profile(profiles_dir, "motor-time", machine=None)
+    text = gen.fieldbus_text(gen.Source(src, src.read_text(), "linear-motor"), "modbus")
+    data, original = yaml.safe_load(text), yaml.safe_load(src.read_text())
+    assert data["driver"] == {"modbus": {"map": "maps/linear-motor.modbus.yaml"}}
+    assert data["name"] == "motor-time-modbus"
+    assert data["machine"] == "linear-motor"  # added when the source has none
+    assert data["description"] == "quoted: with a colon - over Modbus"
+    for key in ("parameters", "signals", "trial", "reward", "stop"):
+        assert data[key] == original[key]
+    assert "# a comment that must survive" in text and "# kept too" in text
+    assert text.startswith(gen.MARK)
+
+
+def test_generator_writes_checks_and_reports_orphans(profiles_dir: Path) -> None:
+    sim_profile(profiles_dir, "motor-a")
+    sim_profile(profiles_dir, "motor-b", options=", options: {friction: 0.4}")
+    assert gen.stale_files(profiles_dir) == ["motor-a-can.yaml: missing",
+                                             "motor-a-modbus.yaml: missing"]
+    assert gen.main(["--dir", str(profiles_dir)]) == 0
+    # a plant with options cannot be served as such: no field-bus profiles for it
+    assert sorted(p.name for p in profiles_dir.glob("*.yaml")) == [
+        "motor-a-can.yaml", "motor-a-modbus.yaml", "motor-a.yaml", "motor-b.yaml"]
+    assert gen.main(["--dir", str(profiles_dir), "--check"]) == 0
+    # generated files are never sources themselves, and edits or orphans are reported
+    (profiles_dir / "motor-a-can.yaml").write_text(
+        (profiles_dir / "motor-a-can.yaml").read_text().replace("stroke", "strok"))
+    (profiles_dir / "motor-a.yaml").rename(profiles_dir / "motor-c.yaml")
+    problems = gen.stale_files(profiles_dir)
+    assert "motor-a-can.yaml: no simulated profile generates it" in problems
+    assert "motor-c-modbus.yaml: missing" in problems
+    assert gen.main(["--dir", str(profiles_dir), "--check"]) == 1
+
+
+def test_a_source_with_two_driver_keys_is_one_clear_error(profiles_dir: Path) -> None:
+    src = sim_profile(profiles_dir, "twice")
+    text = src.read_text() + "driver:\n  sim: {plant: linear-motor}\n"
+    with pytest.raises(gen.UsageError, match="expected one top-level 'driver' key, found 2"):
+        gen.fieldbus_text(gen.Source(src, text, "linear-motor"), "can")
+
+
+@pytest.mark.parametrize("medium", ["modbus", "can"])
+def test_generated_profiles_load_and_dry_run_against_the_plant(
+        profiles_dir: Path, tmp_path: Path, medium: str) -> None:
+    sim_profile(profiles_dir, "motor")
+    gen.write_files(profiles_dir)
+    path = profiles_dir / f"motor-{medium}.yaml"
+    profile = load_profile(path)
+    assert profile.driver_kind == medium and profile.machine == "linear-motor"
+    # the run's driver reads its map (nothing opened) and has every channel the profile uses
+    run_plan = session.plan(path, mode=session.RUN, out=tmp_path / "never")
+    assert run_plan.driver.kind == medium
+    assert not run_plan.driver.is_open
+    dry = session.execute(session.plan(path, mode=session.DRY_RUN, out=tmp_path / "dry"))
+    plain = session.execute(session.plan(profiles_dir / "motor.yaml", mode=session.DRY_RUN,
+                                         out=tmp_path / "plain"))
+    assert dry.best == plain.best and dry.best_reward == plain.best_reward
