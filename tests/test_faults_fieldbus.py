@@ -1,0 +1,227 @@
+"""Faults through the whole loop: ``carlatune run`` against a served linear motor that dies,
+stalls, refuses values, sends frames that do not decode, or goes silent on the bus. Each
+ends with the documented exit code or carries on with journaled failed trials, within a
+bounded time, and journals the restore attempt (docs/safety.md, docs/exit-codes.md)."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+import yaml
+from carlatune.drivers.serve.maps import DEFAULT_CAN_GROUP
+
+from tests.served import PROFILES, cli, env, journal, profile_copy, run, serving
+from tests.toy_plant import free_port
+
+pytestmark = pytest.mark.slow
+FAST = {"timeout": 0.2, "retries": 1, "backoff": 0.05}  # a bounded, quick give-up
+
+
+def wait_for_lines(run_dir: Path, n: int, proc: subprocess.Popen[str], limit: float) -> None:
+    deadline = time.monotonic() + limit
+    path = run_dir / "journal.jsonl"
+    while time.monotonic() < deadline and proc.poll() is None:
+        if path.is_file() and len(path.read_text().splitlines()) >= n:
+            return
+        time.sleep(0.02)
+    pytest.fail(f"the run did not journal {n} lines within {limit} s")
+
+
+def start_run(profile: Path, run_dir: Path, *extra: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(cli("run", str(profile), "--yes", "--quiet", "--trials", "200",
+                                "--out", str(run_dir), *extra),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env())
+
+
+def finish(proc: subprocess.Popen[str], limit: float) -> tuple[int, str, float]:
+    t0 = time.monotonic()
+    _, err = proc.communicate(timeout=limit)
+    return proc.returncode, err, time.monotonic() - t0
+
+
+@pytest.mark.timeout(60)
+def test_machine_killed_mid_trial(tmp_path: Path) -> None:
+    url = f"tcp://127.0.0.1:{free_port()}"
+    profile = profile_copy("linear-motor-modbus", tmp_path, url=url, time_scale=5.0, **FAST)
+    with serving("linear-motor", "--modbus", url, "--time-scale", "5",
+                 log=tmp_path / "serve.log") as server:
+        proc = start_run(profile, tmp_path / "run")
+        wait_for_lines(tmp_path / "run", 2, proc, 30)  # baseline and one learning trial done
+        server.kill()  # a trial of 0.8 s is running now
+        server.wait(10)
+        code, err, took = finish(proc, 30)
+    assert code == 4, err
+    assert "3 trials in a row failed" in err and f"connection to {url} failed" in err
+    assert "could not restore the baseline values" in err and "Traceback" not in err
+    lines = journal(tmp_path / "run")
+    assert [r["status"] for r in lines[-4:-1]] == ["failed"] * 3
+    restore = lines[-1]
+    assert restore["kind"] == "restore" and restore["status"] == "failed"
+    assert "Connection refused" in restore["error"]
+    assert took < 10
+
+
+@contextmanager
+def silent_peer() -> Iterator[str]:
+    """A TCP peer that accepts connections and never answers."""
+    listener = socket.create_server(("127.0.0.1", 0))
+    held: list[socket.socket] = []
+    stop = threading.Event()
+
+    def accept() -> None:
+        listener.settimeout(0.05)
+        while not stop.is_set():
+            try:
+                held.append(listener.accept()[0])
+            except TimeoutError:
+                continue
+
+    thread = threading.Thread(target=accept, daemon=True)
+    thread.start()
+    try:
+        yield f"tcp://127.0.0.1:{listener.getsockname()[1]}"
+    finally:
+        stop.set()
+        thread.join(5)
+        for s in held:
+            s.close()
+        listener.close()
+
+
+@pytest.mark.timeout(60)
+def test_a_peer_that_never_answers(tmp_path: Path) -> None:
+    with silent_peer() as url:
+        profile = profile_copy("linear-motor-modbus", tmp_path, url=url, **FAST)
+        t0 = time.monotonic()
+        out = run("run", str(profile), "--yes", "--out", str(tmp_path / "run"))
+        took = time.monotonic() - t0
+    # the baseline trial fails: no tuning on a machine whose known-good values do not run
+    assert out.returncode == 5, out.stderr
+    assert ("the baseline trial failed: writing 0.5 to 'stroke' (holding 0, float32): "
+            "no answer within 0.2 s (2 attempts)") in out.stderr
+    lines = journal(tmp_path / "run")
+    assert [(r["kind"], r["status"]) for r in lines] == [("baseline", "failed"),
+                                                         ("restore", "failed")]
+    assert "no answer within 0.2 s" in lines[-1]["error"]
+    # two requests (trial, restore) x 2 attempts x 0.2 s, backoffs and start-up
+    assert took < 15
+
+
+@pytest.mark.timeout(60)
+def test_a_stalled_machine_mid_run(tmp_path: Path) -> None:
+    url = f"tcp://127.0.0.1:{free_port()}"
+    profile = profile_copy("linear-motor-modbus", tmp_path, url=url, time_scale=5.0, **FAST)
+    with serving("linear-motor", "--modbus", url, "--time-scale", "5",
+                 log=tmp_path / "serve.log") as server:
+        proc = start_run(profile, tmp_path / "run")
+        wait_for_lines(tmp_path / "run", 2, proc, 30)
+        server.send_signal(signal.SIGSTOP)  # the process holds its socket, answers nothing
+        try:
+            code, err, took = finish(proc, 30)
+        finally:
+            server.send_signal(signal.SIGCONT)
+    assert code == 4, err
+    assert "3 trials in a row failed" in err and "no answer within 0.2 s (2 attempts)" in err
+    lines = journal(tmp_path / "run")
+    assert [r["status"] for r in lines[-4:-1]] == ["failed"] * 3
+    assert lines[-1]["kind"] == "restore" and lines[-1]["status"] == "failed"
+    assert took < 15
+
+
+@pytest.mark.timeout(60)
+def test_values_the_device_refuses_fail_their_trials_and_the_run_goes_on(
+        tmp_path: Path) -> None:
+    """A profile whose bounds exceed the device's: the device answers exception 3 (illegal
+    data value) for a stroke above 1; those trials fail, the others run."""
+    url = f"tcp://127.0.0.1:{free_port()}"
+    mmap = yaml.safe_load((PROFILES / "maps" / "linear-motor.modbus.yaml").read_text())
+    mmap["channels"]["stroke"]["high"] = 2.0  # what a wrong map would claim
+    (tmp_path / "map.yaml").write_text(yaml.safe_dump(mmap))
+    profile = profile_copy("linear-motor-modbus", tmp_path, url=url, time_scale=20.0)
+    data = yaml.safe_load(profile.read_text())
+    data["driver"]["modbus"]["map"] = str(tmp_path / "map.yaml")
+    data["parameters"]["stroke"]["high"] = 2.0
+    data["safety"] = {"max_failures": 50}
+    profile.write_text(yaml.safe_dump(data))
+    with serving("linear-motor", "--modbus", url, "--time-scale", "20",
+                 log=tmp_path / "serve.log"):
+        out = run("run", str(profile), "--yes", "--trials", "20", "--seed", "1",
+                  "--out", str(tmp_path / "run"))
+    assert out.returncode == 0, out.stderr
+    learn = [r for r in journal(tmp_path / "run") if r["kind"] == "learn"]
+    refused = [r for r in learn if r["status"] == "failed"]
+    assert refused and len(refused) < len(learn)
+    for r in learn:
+        assert (r["status"] == "failed") == (r["candidate"]["stroke"] > 1.0)
+    for r in refused:
+        assert "(holding 0, float32): Modbus exception 3 (illegal data value: the device " \
+               "refused the value)" in r["error"]
+        # the learner is told a penalty, not a measurement
+        assert r["measured_reward"] is None and r["reward"] is not None
+    assert journal(tmp_path / "run")[-1]["verified"] is True
+
+
+def mismatched_dbc(tmp_path: Path) -> Path:
+    """The served DBC as an outdated database might have it: Status4 (elapsed, done)
+    multiplexed by its fifth byte, and ``done`` only in layout 1, which the machine never
+    sends: every Status4 frame the machine sends fails to decode."""
+    text = (PROFILES / "maps" / "linear-motor.dbc").read_text()
+    old = ' SG_ done : 32|32@1+ (1,0) [0.0|1.0] "" Vector__XXX'
+    assert old in text
+    text = text.replace(old, ' SG_ layout M : 32|8@1+ (1,0) [0|255] "" Vector__XXX\n'
+                             ' SG_ done m1 : 40|8@1+ (1,0) [0|1] "" Vector__XXX')
+    path = tmp_path / "old.dbc"
+    path.write_text(text.replace("SIG_VALTYPE_ 515 done : 1;", ""))
+    return path
+
+
+@pytest.mark.timeout(60)
+def test_frames_that_do_not_decode(tmp_path: Path) -> None:
+    port = free_port()
+    profile = profile_copy("linear-motor-can", tmp_path, bus_options={"port": port},
+                           time_scale=5.0, dbc=str(mismatched_dbc(tmp_path)))
+    with serving("linear-motor", "--can", f"udp_multicast:{DEFAULT_CAN_GROUP},port={port}",
+                 "--time-scale", "5", log=tmp_path / "serve.log"):
+        t0 = time.monotonic()
+        out = run("run", str(profile), "--yes", "--out", str(tmp_path / "run"))
+        took = time.monotonic() - t0
+    assert out.returncode == 5, out.stderr
+    assert ("the baseline trial failed: signal 'done' in frame 'Status4' (0x203): the last "
+            "frame does not decode: expected multiplexer id 1, but got 0") in out.stderr
+    lines = journal(tmp_path / "run")
+    assert [(r["kind"], r["status"]) for r in lines] == [("baseline", "failed"),
+                                                         ("restore", "ok")]
+    assert lines[-1]["verified"] is None  # a command frame has no read-back
+    assert took < 15
+
+
+@pytest.mark.timeout(60)
+def test_stale_signals_when_the_machine_goes_quiet(tmp_path: Path) -> None:
+    port = free_port()
+    profile = profile_copy("linear-motor-can", tmp_path, bus_options={"port": port},
+                           time_scale=5.0, stale_after=0.2)
+    with serving("linear-motor", "--can", f"udp_multicast:{DEFAULT_CAN_GROUP},port={port}",
+                 "--time-scale", "5", log=tmp_path / "serve.log") as server:
+        proc = start_run(profile, tmp_path / "run")
+        wait_for_lines(tmp_path / "run", 2, proc, 30)
+        server.send_signal(signal.SIGSTOP)  # no more status frames
+        try:
+            code, err, took = finish(proc, 30)
+        finally:
+            server.send_signal(signal.SIGCONT)
+    assert code == 4, err
+    assert "3 trials in a row failed" in err
+    assert "stale, last frame" in err and "(limit 0.2 s)" in err
+    lines = journal(tmp_path / "run")
+    assert [r["status"] for r in lines[-4:-1]] == ["failed"] * 3
+    # the baseline is still sent: a CAN write needs no answer
+    assert lines[-1]["kind"] == "restore" and lines[-1]["status"] == "ok"
+    assert took < 10

@@ -1,0 +1,72 @@
+"""A machine whose readings lag (a bus's latency): the previous trial's ``done`` flag, still
+reported after the start edge, must not end the new trial. Virtual time, no sleeps."""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import pytest
+from carlatune.drivers.base import Driver
+from carlatune.drivers.sim.driver import SimDriver
+from carlatune.drivers.sim.plant import make_plant
+
+from carlatune.profile import parse_profile
+from carlatune.trial import OK, run_trial
+from tests.toys import LAG_PROFILE
+
+
+class LaggingDriver(Driver):
+    """A simulated plant whose readings arrive ``lag`` reads late, as over a slow bus."""
+
+    kind = "lagging"
+
+    def __init__(self, lag: int, frozen: bool = False) -> None:
+        self.sim = SimDriver(make_plant("toy-lag"), seed=0)
+        super().__init__(self.sim.inputs, self.sim.outputs, clock=self.sim.clock)
+        self.lag = lag
+        self.frozen = frozen  # a machine that ignores start edges: readings never change
+        self.queue: deque[dict[str, float]] = deque()
+
+    def _open(self) -> None:
+        self.sim.open()
+
+    def _close(self) -> None:
+        self.sim.close()
+
+    def _write(self, values: Mapping[str, float]) -> None:
+        if not self.frozen:
+            self.sim.write(values)
+
+    def _read(self, names: Sequence[str]) -> Mapping[str, float]:
+        self.queue.append(self.sim.read(list(self.sim.outputs)))
+        while len(self.queue) > self.lag + 1:
+            self.queue.popleft()
+        return {n: self.queue[0][n] for n in names}
+
+
+@pytest.mark.parametrize("lag", [0, 1, 3])
+def test_a_stale_done_flag_does_not_end_the_next_trial(tmp_path: Path, lag: int) -> None:
+    profile = parse_profile(LAG_PROFILE, source=tmp_path / "lag.yaml")
+    with LaggingDriver(lag) as d:
+        first = run_trial(d, profile, {"kp": 1.0})
+        second = run_trial(d, profile, {"kp": 1.0}, {"kp": 1.0})
+    for result in (first, second):
+        assert result.status == OK
+        # the toy plant's episode lasts 2 s: done is seen then, `lag` samples late
+        assert result.duration == pytest.approx(2.0 + lag / 50, abs=0.03)
+        assert result.signals["done"][-1] == 1.0
+        # a fresh episode was recorded: the flag was seen clear, the lag rose from rest
+        assert 0.0 in result.signals["done"]
+        assert result.signals["y"][lag + 1] < 0.2 < result.signals["y"][-1]
+
+
+def test_an_end_flag_that_never_clears_runs_the_whole_duration(tmp_path: Path) -> None:
+    profile = parse_profile(LAG_PROFILE, source=tmp_path / "lag.yaml")
+    with LaggingDriver(0) as d:
+        run_trial(d, profile, {"kp": 1.0})  # leaves done = 1
+        d.frozen = True
+        result = run_trial(d, profile, {"kp": 1.0}, {"kp": 1.0})
+    assert result.duration == pytest.approx(3.0, abs=0.03)
+    assert set(result.signals["done"]) == {1.0}
