@@ -32,11 +32,13 @@ def env() -> dict[str, str]:
 
 
 @contextmanager
-def serving(machine: str, *args: str, log: Path) -> Iterator[subprocess.Popen[str]]:
-    """``carlatune serve MACHINE ARGS`` until the block ends; fails the test if it does not
-    announce that it listens within 20 s."""
+def serving(machine: str, *args: str, log: Path, program: list[str] | None = None
+            ) -> Iterator[subprocess.Popen[str]]:
+    """``carlatune serve MACHINE ARGS`` until the block ends (``program``: another command
+    line, e.g. one with a test plant registered); fails the test if it does not start."""
+    command = [*(program or cli()), "serve", machine, *args]
     with log.open("w") as err:
-        proc = subprocess.Popen(cli("serve", machine, *args), stdout=subprocess.PIPE,
+        proc = subprocess.Popen(command, stdout=subprocess.PIPE,
                                 stderr=err, text=True, env=env())
         try:
             assert proc.stdout is not None
