@@ -41,10 +41,12 @@ def optimal_stroke() -> float:
     return linear_motor_optimal_stroke(plant)
 
 
-def tune(profile: Path, run_dir: Path, trials: int = TRIALS) -> dict[str, Any]:
+def tune(profile: Path, run_dir: Path, shown: str, trials: int = TRIALS) -> dict[str, Any]:
     out = run("run", str(profile), "--yes", "--json", "--quiet", "--trials", str(trials),
               "--seed", str(SEED), "--out", str(run_dir))
     assert out.returncode == 0, out.stderr
+    # before writing, the run says where: the address the driver will use
+    assert shown in out.stderr.splitlines()[0]
     return summary(out)
 
 
@@ -67,7 +69,8 @@ def test_run_over_modbus_tcp_converges_as_the_dry_run(tmp_path: Path) -> None:
     profile = profile_copy("linear-motor-modbus", tmp_path, url=url, time_scale=TIME_SCALE)
     with serving("linear-motor", "--modbus", url, "--time-scale", str(TIME_SCALE),
                  "--seed", str(session.plant_seed(SEED)), log=tmp_path / "serve.log"):
-        result = tune(profile, tmp_path / "run")
+        result = tune(profile, tmp_path / "run",
+                      f"through the modbus driver ({url}, device 1, time scale 20)")
     check_tuned(result, tmp_path / "run", tmp_path, verified=True)
     assert abs(result["best"]["stroke"] - optimal_stroke()) < 0.03
     assert result["best_reward"] > 0.5  # the verify trial fires within ~25 ms of 0.3 s
@@ -81,7 +84,8 @@ def test_run_over_can_udp_multicast_converges_as_the_dry_run(tmp_path: Path) -> 
     with serving("linear-motor", "--can", f"udp_multicast:{DEFAULT_CAN_GROUP},port={port}",
                  "--time-scale", str(TIME_SCALE), "--seed", str(session.plant_seed(SEED)),
                  log=tmp_path / "serve.log"):
-        result = tune(profile, tmp_path / "run")
+        result = tune(profile, tmp_path / "run", f"through the can driver (udp_multicast:"
+                      f"{DEFAULT_CAN_GROUP},port={port}, time scale 20)")
     # a command frame has no read-back: the restore is written, not verified
     check_tuned(result, tmp_path / "run", tmp_path, verified=None)
     assert abs(result["best"]["stroke"] - optimal_stroke()) < 0.03
@@ -99,7 +103,8 @@ def test_run_over_modbus_rtu_through_a_pty_pair(tmp_path: Path) -> None:
         with serving("linear-motor", "--modbus", f"rtu:{a}?baudrate=115200",
                      "--time-scale", str(TIME_SCALE / 2),
                      "--seed", str(session.plant_seed(SEED)), log=tmp_path / "serve.log"):
-            result = tune(profile, tmp_path / "run", trials)
+            result = tune(profile, tmp_path / "run", f"(rtu:{b}?baudrate=115200&bytesize=8&"
+                          "parity=N&stopbits=1, device 1, time scale 10)", trials)
     check_tuned(result, tmp_path / "run", tmp_path, verified=True, trials=trials)
 
 
