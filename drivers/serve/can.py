@@ -73,13 +73,31 @@ class CanPlantServer:
         self.stop = threading.Event()
         self._lock = threading.Lock()
         self._status = list(layout.received.values())
+        #: inputs received since the plant last stepped, and the input states it must
+        #: still step on (values replaced before it saw them)
+        self._unseen: set[str] = set()
+        self._pending: list[dict[str, float]] = []
 
     def latch(self, values: dict[str, float]) -> None:
         with self._lock:
+            new = dict(self.latched)
             for name, value in values.items():
                 ch = self.plant.inputs.get(name)
                 if ch is not None and math.isfinite(value):
-                    self.latched[name] = min(max(value, ch.low), ch.high)
+                    new[name] = min(max(value, ch.low), ch.high)
+            if any(n in self._unseen and new[n] != self.latched[n] for n in values
+                   if n in new):
+                # a start pulse shorter than the stepping's latency must not vanish
+                self._pending.append(dict(self.latched))
+            self._unseen.update(n for n in values if n in self.plant.inputs)
+            self.latched = new
+
+    def take_inputs(self) -> tuple[list[dict[str, float]], dict[str, float]]:
+        """The input states still to step on once each, and the latest inputs."""
+        with self._lock:
+            pending, self._pending = self._pending, []
+            self._unseen.clear()
+            return pending, dict(self.latched)
 
     def _send_status(self, bus: can.BusABC) -> None:
         for frame in self._status:
@@ -107,11 +125,12 @@ class CanPlantServer:
             while not self.stop.is_set():
                 n = stepper.due(monotonic())
                 if n:
-                    with self._lock:
-                        inputs = dict(self.latched)
+                    pending, inputs = self.take_inputs()
+                    for state in pending:
+                        self.outputs = self.plant.step(state)
                     for _ in range(n):
                         self.outputs = self.plant.step(inputs)
-                    self.steps += n
+                    self.steps += n + len(pending)
                     try:
                         self._send_status(bus)
                     except can.CanError as err:

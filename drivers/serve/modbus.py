@@ -60,6 +60,8 @@ class ModbusPlantDevice:
         self.outputs = plant.reset(seed=seed)
         self.steps = 0
         self.server: ModbusBaseServer | None = None
+        #: inputs written since the plant last latched its inputs
+        self._unseen: set[str] = set()
 
     # -- the simulated device -------------------------------------------------------------
     def sim_device(self) -> SimDevice:
@@ -95,6 +97,8 @@ class ModbusPlantDevice:
         proposed = list(current)
         first = address - start_address
         proposed[first:first + len(set_values)] = [int(v) for v in set_values]
+        changed: list[str] = []
+        written: list[str] = []
         for reg in self.registers.values():
             covered = address <= reg.address and reg.address + reg.size <= address + count
             if reg.table != table or not covered or reg.name not in self.plant.inputs:
@@ -104,7 +108,28 @@ class ModbusPlantDevice:
             if not reg.admits(value):
                 log.info("refused write of %g to %s", value, reg.where())
                 return ExcCodes.ILLEGAL_VALUE
+            written.append(reg.name)
+            if value != reg.decode(list(current[i:i + reg.size])):
+                changed.append(reg.name)
+        if any(name in self._unseen for name in changed):
+            # the plant has not stepped on the value this write replaces (a start pulse
+            # shorter than the stepping's latency, on a busy computer): step once on it
+            # first, as a machine scanning its inputs would have seen it
+            self._step_on(table, start_address, current)
+        self._unseen.update(written)
         return None
+
+    def _step_on(self, table: str, start_address: int, words: Sequence[int]) -> None:
+        for name in self.plant.inputs:
+            reg = self.registers[name]
+            i = reg.address - start_address
+            if reg.table == table and i >= 0 and i + reg.size <= len(words):
+                value = reg.decode([int(w) for w in words[i:i + reg.size]])
+                if reg.admits(value):
+                    self.latched[name] = min(max(value, reg.low), reg.high)
+        self.outputs = self.plant.step(self.latched)
+        self.steps += 1
+        self._unseen.clear()
 
     # -- stepping -----------------------------------------------------------------------------
     async def _get(self, reg: Register) -> list[int]:
@@ -144,6 +169,8 @@ class ModbusPlantDevice:
         while not stop.is_set():
             n = stepper.due(now())
             if n:
+                # before reading: a write landing while the inputs are read counts as unseen
+                self._unseen.clear()
                 await self._latch_inputs()
                 for _ in range(n):
                     self.outputs = self.plant.step(self.latched)
