@@ -152,6 +152,14 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
             armed = [a or not h for h, a in zip(holding, armed, strict=True)]
             if k + 1 < n_max:
                 clock.sleep(t0 + (k + 1) * period - clock.now())
+        else:
+            if trial.end_when and not any(armed):
+                # the end flag was never seen clear: the recording shows the previous
+                # trial (a missed start edge) or only this one's end (late readings)
+                status = FAILED
+                error = ("the end condition held at every sample from the start edge on "
+                         "and was never seen clear: the machine missed the start edge, or "
+                         "its readings came too late to see this trial")
     except DriverError as err:
         status, error = FAILED, str(err)
     finally:

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from carlatune.drivers.base import Driver
-from carlatune.errors import DriverError, SafetyStop, UsageError
+from carlatune.errors import CarlatuneError, DriverError, SafetyStop, UsageError
 from carlatune.journal import append, read_journal
 from carlatune.learners.base import Learner
 from carlatune.profile.model import Profile
@@ -32,6 +32,10 @@ from carlatune.trial import ABORTED, FAILED, OK, TrialResult, ramp, run_trial, w
 log = logging.getLogger("carlatune.tuner")
 
 BASELINE, LEARN, VERIFY, RESTORE = "baseline", "learn", "verify", "restore"
+#: a restore that fails is tried this often, waiting RESTORE_BACKOFF * n seconds before the
+#: n-th retry: one dropped reply must not leave a machine on untested values
+RESTORE_ATTEMPTS = 3
+RESTORE_BACKOFF = 0.5
 
 
 @dataclass
@@ -72,6 +76,7 @@ class Tuner:
         self.progress = progress
         self.records: list[dict[str, Any]] = []
         self.best_seen: float | None = None
+        self._restore_error: str | None = None
         #: the channel values the machine holds now (None: its own, before the first write)
         self.holding: dict[str, float] | None = None
         self._fresh = learner_factory
@@ -202,13 +207,32 @@ class Tuner:
                                       f"{rec['error']}")
             if stop.verify and not any(r["kind"] == VERIFY for r in self.records):
                 self._one(VERIFY, len(self.learn_records()), self.learner.recommend())
-        finally:
+        except CarlatuneError as err:
             restored = self.restore()
+            if not restored:
+                # a machine left on untested values outranks whatever stopped the run
+                raise SafetyStop(f"{err}; and the baseline values could not be written back: "
+                                 f"{self._restore_error}") from err
+            raise
+        except BaseException:
+            self.restore()
+            raise
+        restored = self.restore()
         return self.summary(stopped_by, restored)
 
     def restore(self) -> bool:
         """Write the baseline values back, read them back where the medium can, and
-        journal the outcome. Never raises: it runs on every way out."""
+        journal the outcome; try again on a transient failure. Never raises: it runs on
+        every way out."""
+        for attempt in range(RESTORE_ATTEMPTS):
+            if attempt:
+                self.driver.clock.sleep(RESTORE_BACKOFF * attempt)
+            if self._restore_once(attempt + 1):
+                return True
+        log.error("could not restore the baseline values: %s", self._restore_error)
+        return False
+
+    def _restore_once(self, attempt: int) -> bool:
         values = written_values(self.profile, self.profile.baseline)
         ok, error, verified = True, None, None
         try:
@@ -230,9 +254,9 @@ class Tuner:
             ok, error = False, str(err)
         append(self.run.journal_path, {"kind": RESTORE, "written": values,
                                        "status": OK if ok else "failed", "error": error,
-                                       "verified": verified, "ended": _now()})
-        if not ok:
-            log.error("could not restore the baseline values %s: %s", values, error)
+                                       "verified": verified, "attempt": attempt,
+                                       "ended": _now()})
+        self._restore_error = error
         return ok
 
     def summary(self, stopped_by: str, restored: bool) -> Summary:

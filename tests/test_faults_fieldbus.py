@@ -58,14 +58,16 @@ def test_machine_killed_mid_trial(tmp_path: Path) -> None:
         server.kill()  # a trial of 0.8 s is running now
         server.wait(10)
         code, err, took = finish(proc, 30)
-    assert code == 4, err
+    # the failed restore outranks the driver error that ended the run: exit 5, not 4
+    assert code == 5, err
     assert "3 trials in a row failed" in err and f"connection to {url} failed" in err
-    assert "could not restore the baseline values" in err and "Traceback" not in err
+    assert "the baseline values could not be written back" in err and "Traceback" not in err
     lines = journal(tmp_path / "run")
-    assert [r["status"] for r in lines[-4:-1]] == ["failed"] * 3
-    restore = lines[-1]
-    assert restore["kind"] == "restore" and restore["status"] == "failed"
-    assert "Connection refused" in restore["error"]
+    assert [r["status"] for r in lines[-6:-3]] == ["failed"] * 3
+    restores = lines[-3:]  # tried three times
+    assert [r["attempt"] for r in restores] == [1, 2, 3]
+    assert all(r["kind"] == "restore" and r["status"] == "failed" for r in restores)
+    assert all("Connection refused" in r["error"] for r in restores)
     assert took < 10
 
 
@@ -108,10 +110,11 @@ def test_a_peer_that_never_answers(tmp_path: Path) -> None:
     assert ("the baseline trial failed: writing 0.5 to 'stroke' (holding 0, float32): "
             "no answer within 0.2 s (2 attempts)") in out.stderr
     lines = journal(tmp_path / "run")
-    assert [(r["kind"], r["status"]) for r in lines] == [("baseline", "failed"),
-                                                         ("restore", "failed")]
+    assert [(r["kind"], r["status"]) for r in lines] == [("baseline", "failed")] + [
+        ("restore", "failed")] * 3  # the restore is tried three times
     assert "no answer within 0.2 s" in lines[-1]["error"]
-    # two requests (trial, restore) x 2 attempts x 0.2 s, backoffs and start-up
+    assert "the baseline values could not be written back" in out.stderr
+    # four requests (trial, 3 restores) x 2 attempts x 0.2 s, backoffs and start-up
     assert took < 15
 
 
@@ -128,12 +131,13 @@ def test_a_stalled_machine_mid_run(tmp_path: Path) -> None:
             code, err, took = finish(proc, 30)
         finally:
             server.send_signal(signal.SIGCONT)
-    assert code == 4, err
+    assert code == 5, err  # the failed restore outranks the driver error
     assert "3 trials in a row failed" in err and "no answer within 0.2 s (2 attempts)" in err
+    assert "the baseline values could not be written back" in err
     lines = journal(tmp_path / "run")
-    assert [r["status"] for r in lines[-4:-1]] == ["failed"] * 3
-    assert lines[-1]["kind"] == "restore" and lines[-1]["status"] == "failed"
-    assert took < 15
+    assert [r["status"] for r in lines[-6:-3]] == ["failed"] * 3
+    assert [(r["kind"], r["status"]) for r in lines[-3:]] == [("restore", "failed")] * 3
+    assert took < 20
 
 
 @pytest.mark.timeout(60)

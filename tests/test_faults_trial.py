@@ -70,3 +70,25 @@ def test_an_end_flag_that_never_clears_runs_the_whole_duration(tmp_path: Path) -
         result = run_trial(d, profile, {"kp": 1.0}, {"kp": 1.0})
     assert result.duration == pytest.approx(3.0, abs=0.03)
     assert set(result.signals["done"]) == {1.0}
+
+
+def test_a_trial_whose_end_flag_never_clears_fails() -> None:
+    """A machine that misses the start edge keeps reporting the previous trial's done
+    flag: scoring that recording would credit this candidate with the last one's result."""
+    from pathlib import Path
+
+    from carlatune.drivers.sim.driver import SimDriver
+
+    from carlatune.profile import parse_profile
+    from carlatune.trial import run_trial
+    from tests.toys import LAG_PROFILE, LagPlant
+
+    # `start` is not the plant's edge here: the plant's done flag stays set after trial 1
+    prof = parse_profile(LAG_PROFILE.replace("trial:\n", "trial:\n  start: setpoint\n"),
+                         source=Path("lag.yaml"))
+    with SimDriver(LagPlant(), seed=0) as d:
+        d.write({"start": 1.0})
+        d.clock.sleep(2.5)  # the plant's own trial ends: done = 1 from now on
+        res = run_trial(d, prof, {"kp": 2.0})
+    assert res.status == "failed"
+    assert "never seen clear" in (res.error or "")

@@ -197,7 +197,9 @@ def test_soak_through_a_proxy_that_drops_and_delays_replies(tmp_path: Path) -> N
     assert failed, "the proxy's faults never failed a trial: the soak tested nothing"
     for r in failed:
         assert r["status"] == "failed"
-        assert "no answer within 0.05 s (2 attempts)" in r["error"]
+        # a dropped reply times out; a delayed one can make the loop miss the whole trial
+        assert ("no answer within 0.05 s (2 attempts)" in r["error"]
+                or "its readings came too late to see this trial" in r["error"]), r["error"]
         assert r["measured_reward"] is None and r["reward"] == -10.0
     for r in learn:
         if r["status"] == "ok":
