@@ -35,3 +35,7 @@ def derivation(name: str) -> Derivation:
     module, _, attr = target.partition(":")
     fn: Any = getattr(importlib.import_module(module), attr)
     return fn
+
+
+# the tractor of thesis 6.2.2: one learned slip factor -> the PID gains of eq 6.14
+register_derivation("tractor-slip-gains", "carlatune.drivers.sim.tractor:slip_gains")

@@ -1,7 +1,10 @@
 # The linear motor of the dissertation (section 6.2.1), time task: punch the mass so that
-# it passes the sensor at t0 = 0.3 s after the start of the stroke.
+# it passes the sensor at t0 = 0.23 s after the start of the stroke. The thesis does not give
+# t0; 0.23 s makes the mass pass the sensor while still sliding fast (stroke about 0.58),
+# where the firing time depends gradually on the stroke and little on the friction (thesis
+# Fig 6.8: the time task's reward "changes more gradually around the optimal action").
 name: linear-motor
-description: Linear motor, time task (thesis 6.2.1) - stroke length so the mass passes the sensor at 0.3 s
+description: Linear motor, time task (thesis 6.2.1) - stroke length so the mass passes the sensor at 0.23 s
 machine: linear-motor
 driver:
   sim:
@@ -27,7 +30,7 @@ reward:
   # r = exp(-c (t - t0)^2), c = 1000, t the first firing time (the window's length,
   # hence reward 0, when the sensor never fires)
   terms:
-    - {metric: final, signal: first_fire_time, transform: gaussian, target: 0.3, c: 1000}
+    - {metric: final, signal: first_fire_time, transform: gaussian, target: 0.23, c: 1000}
 learner:
   type: carla
   options: {alpha: 0.8, spread: 0.25}   # the thesis's settings for this machine

@@ -55,6 +55,22 @@ def tractor_gains_from_slip(slip: float, *, kd_eq: float = KD_EQ, speed: float =
     return {"kp": kp, "kd": kd, "ki": ki}
 
 
+def slip_gains(parameters: Mapping[str, float], options: Mapping[str, float]) -> dict[str, float]:
+    """The derivation ``tractor-slip-gains`` (registered in :mod:`carlatune.derived`): the
+    eq 6.14 gains from the profile's ``slip`` parameter; options ``kd_eq``, ``speed`` and
+    ``wheelbase`` (the machine's constants, defaults those of this plant)."""
+    unknown = sorted(set(options) - {"kd_eq", "speed", "wheelbase"})
+    if unknown:
+        raise UsageError(f"tractor-slip-gains: unknown option {unknown[0]!r}; known: "
+                         "kd_eq, speed, wheelbase")
+    if "slip" not in parameters:
+        raise UsageError("tractor-slip-gains: the profile has no parameter 'slip'")
+    return tractor_gains_from_slip(float(parameters["slip"]),
+                                   kd_eq=float(options.get("kd_eq", KD_EQ)),
+                                   speed=float(options.get("speed", SPEED)),
+                                   wheelbase=float(options.get("wheelbase", WHEELBASE)))
+
+
 def _wrap(angle: float) -> float:
     return (angle + math.pi) % TWO_PI - math.pi
 

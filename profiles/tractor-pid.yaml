@@ -1,0 +1,35 @@
+# The autonomous tractor of the dissertation (section 6.2.2) with three agents tuning the
+# PID gains Kp, Kd, Ki directly (no model of the slip): the harder problem the slip factor
+# derivation avoids. The feed-forward keeps the machine's nominal slip.
+name: tractor-pid
+description: Tractor (thesis 6.2.2) - three agents tune Kp, Kd and Ki directly
+machine: tractor
+driver:
+  sim:
+    plant: tractor
+parameters:
+  # ranges around the eq 6.14 gains (slip 0.6: kp 0.5, kd 1.25, ki 0.067); the baseline is
+  # the eq 6.14 tuning for the machine's nominal slip, 0.5
+  kp: {low: 0.1, high: 1.0, baseline: 0.4167, unit: rad/m, doc: proportional gain}
+  kd: {low: 0.5, high: 2.5, baseline: 1.25, unit: rad s/m, doc: derivative gain}
+  ki: {low: 0.0, high: 0.15, baseline: 0.0463, unit: rad/(m s), doc: integral gain}
+signals:
+  error: {unit: m}
+  steer: {unit: deg}
+  cost: {unit: m}
+  area: {unit: "m^2"}
+  done: {}
+trial:
+  duration: 150.0
+  sample_rate: 5
+  end_when:
+    - {signal: done, above: 0.5}
+reward:
+  terms:
+    - {metric: final, signal: cost, weight: -1.0}
+learner:
+  type: carla
+  options: {}
+stop:
+  trials: 300
+seed: 0

@@ -1,0 +1,43 @@
+# The autonomous tractor of the dissertation (section 6.2.2): learn the slip factor kT; the
+# PID gains follow from it by eq 6.14 and the feed-forward of eq 6.13 uses it too. One trial
+# is one turn of the eight-shaped reference.
+name: tractor
+description: Tractor (thesis 6.2.2) - learn the slip factor, PID gains derived by eq 6.14
+machine: tractor
+driver:
+  sim:
+    plant: tractor
+parameters:
+  slip:
+    low: 0.05            # the thesis tries slip factors from 0 to 1
+    high: 1.0
+    baseline: 0.5        # the machine's own nominal setting
+    unit: ""
+    doc: slip factor kT the controller assumes (written to the feed-forward, eq 6.13)
+derived:
+  gains:
+    using: tractor-slip-gains
+    # Kd_eq (the aggressiveness) and the machine's constants; not learned (thesis)
+    options: {kd_eq: 5.0, speed: 2.0, wheelbase: 2.5}
+    writes: {kp: kp, kd: kd, ki: ki}
+signals:
+  error: {unit: m}
+  steer: {unit: deg}
+  cost: {unit: m}
+  area: {unit: "m^2"}
+  done: {}
+trial:
+  duration: 150.0        # one turn takes 47 s; a lost tractor ends the trial after two
+  sample_rate: 5         # the thesis's sampling time, 0.2 s
+  end_when:
+    - {signal: done, above: 0.5}
+reward:
+  # eq 6.15: |y_k0| - mean |y| over the turn; the plant accumulates it as cost
+  terms:
+    - {metric: final, signal: cost, weight: -1.0}
+learner:
+  type: carla
+  options: {}            # the thesis's CARLA+ defaults (alpha 0.1, spread 0.2)
+stop:
+  trials: 100
+seed: 0

@@ -1,0 +1,85 @@
+"""The built-in profiles: every one validates, drives its simulated plant and dry-runs."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from carlatune.drivers.sim.plant import builtin_plants
+from carlatune.drivers.sim.tractor import tractor_gains_from_slip
+from click.testing import CliRunner
+
+from carlatune.cli import main
+from carlatune.derived import derivation
+from carlatune.errors import UsageError
+from carlatune.journal import read_journal
+from carlatune.profile import load_profile
+from carlatune.profile.load import builtin_names
+from carlatune.session import DRY_RUN, execute, plan
+from carlatune.trial import written_values
+
+MACHINE_PROFILES = ["linear-motor", "linear-motor-position", "tractor", "tractor-pid",
+                    "wire-winder", "wire-winder-round", "reservoirs", "double-integrator",
+                    "dc-motor", "fopdt-pid"]
+SIM_PROFILES = [n for n in builtin_names() if load_profile(n).driver_kind == "sim"]
+
+
+def test_every_machine_of_the_issue_has_a_profile() -> None:
+    assert set(MACHINE_PROFILES) <= set(SIM_PROFILES)
+    # and every shipped plant is tuned by at least one of them
+    assert {load_profile(n).machine for n in SIM_PROFILES} >= set(builtin_plants())
+
+
+@pytest.mark.parametrize("name", SIM_PROFILES)
+def test_profile_drives_its_own_plant(name: str) -> None:
+    profile = load_profile(name)
+    assert profile.driver_config["plant"] == profile.machine
+    assert profile.name == name and profile.description
+
+
+def test_cli_validates_every_builtin_profile() -> None:
+    files = [str(load_profile(n).source) for n in SIM_PROFILES]
+    result = CliRunner().invoke(main, ["profiles", "validate", *files])
+    assert result.exit_code == 0, result.output
+    assert result.output.count(": ok") == len(files)
+
+
+@pytest.mark.parametrize("name", SIM_PROFILES)
+def test_dry_run_of_a_few_trials(name: str, tmp_path: Path) -> None:
+    p = plan(name, mode=DRY_RUN, trials=3, seed=1, out=tmp_path / "run")
+    summary = execute(p)
+    assert summary.trials == 3 and summary.failed == 0 and summary.restored
+    records = read_journal(tmp_path / "run" / "journal.jsonl")
+    kinds = [r["kind"] for r in records]
+    assert kinds[:4] == ["baseline", "learn", "learn", "learn"] and "verify" in kinds
+    for r in records:
+        if r["kind"] != "restore":
+            assert r["status"] == "ok", (name, r["error"])
+            assert math.isfinite(r["measured_reward"])
+            for key, value in p.profile.bounds.items():
+                assert value[0] <= r["candidate"][key] <= value[1]
+    assert (tmp_path / "run" / "gains.yaml").is_file()
+
+
+def test_tractor_writes_the_eq_6_14_gains_of_its_slip() -> None:
+    profile = load_profile("tractor")
+    written = written_values(profile, {"slip": 0.6})
+    expected = tractor_gains_from_slip(0.6, kd_eq=5.0, speed=2.0, wheelbase=2.5)
+    assert written["slip"] == 0.6
+    for k in ("kp", "kd", "ki"):
+        assert written[k] == pytest.approx(expected[k], rel=1e-12)
+    # a larger slip factor asks for a stiffer loop: more proportional and integral gain
+    more = written_values(profile, {"slip": 0.9})
+    assert more["kp"] > written["kp"] and more["ki"] > written["ki"]
+    assert more["kd"] == pytest.approx(written["kd"])
+
+
+def test_slip_derivation_names_a_bad_option() -> None:
+    fn = derivation("tractor-slip-gains")
+    with pytest.raises(UsageError, match="kd_eqq"):
+        fn({"slip": 0.6}, {"kd_eqq": 5.0})
+    with pytest.raises(UsageError, match="'slip'"):
+        fn({"kp": 0.6}, {})
+    with pytest.raises(UsageError, match="slip must be a positive"):
+        fn({"slip": -1.0}, {})
