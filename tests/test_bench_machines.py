@@ -1,0 +1,85 @@
+"""``carlatune bench machines``: the mechanism, on a smoke-test budget (convergence claims
+live in the benchmark's own tables, docs/performance.md)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from carlatune.bench.machines import CASES, aggregate, corner, run_case
+from carlatune.cli import main
+from carlatune.profile.load import builtin_names
+
+
+def invoke(*args: str) -> tuple[int, str, str]:
+    r = CliRunner().invoke(main, ["bench", "machines", *args])
+    return r.exit_code, r.stdout, r.stderr
+
+
+def test_every_builtin_sim_profile_is_benchmarked() -> None:
+    from carlatune.profile import load_profile
+
+    sims = {n for n in builtin_names() if load_profile(n).driver_kind == "sim"}
+    assert sims == set(CASES)
+
+
+def test_quick_json_for_one_machine() -> None:
+    code, out, err = invoke("--quick", "--only", "double-integrator", "--jobs", "1", "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    res = doc["machines"]["double-integrator"]
+    assert set(doc["machines"]) == {"double-integrator"}
+    assert res["seeds"] == 2 and res["trials"] == CASES["double-integrator"].quick_trials
+    assert [r["seed"] for r in res["runs"]] == [0, 1]
+    # the LQR reference of eq 7.1/7.2 (docs/machines/double-integrator.md)
+    assert res["scores"]["LQR cost"]["median"] == pytest.approx(29.2931, abs=1e-3)
+    ratio = res["scores"][f"cost / LQR @{res['trials']}"]
+    assert ratio["q1"] <= ratio["median"] <= ratio["q3"] and ratio["q1"] >= 1.0 - 1e-6
+
+
+def test_table_output_and_two_workers() -> None:
+    code, out, err = invoke("--quick", "--only", "linear-motor", "--only", "dc-motor",
+                            "--seeds", "2", "--trials", "12")
+    assert code == 0, err
+    assert "linear-motor: 2 seeds x 12 trials" in out and "dc-motor: 2 seeds x 12" in out
+    assert "high rewards 1-12" in out and "on 2 worker process(es)" in out
+
+
+def test_unknown_machine_is_one_clear_error() -> None:
+    code, _, err = invoke("--only", "linear-motr")
+    assert code == 2
+    assert "linear-motr" in err and "linear-motor" in err and "Traceback" not in err
+
+
+def test_run_is_deterministic_for_a_seed() -> None:
+    a = run_case("linear-motor", 3, 15)
+    b = run_case("linear-motor", 3, 15)
+    assert a["scores"] == b["scores"]
+    assert 0.5 < float(a["scores"]["optimal stroke"]) < 0.7
+    c = run_case("linear-motor", 4, 15)
+    assert c["scores"]["optimal stroke"] != a["scores"]["optimal stroke"]  # another day
+
+
+def test_fopdt_scores_the_classical_rules_on_the_profile_reward() -> None:
+    scores = run_case("fopdt-pid", 0, 3)["scores"]
+    # SIMC's PI is the better of the two rules on IAE + overshoot for this process
+    assert float(scores["reward, SIMC"]) > float(scores["reward, Ziegler-Nichols"])
+    assert scores["tuned beats SIMC"] in ("yes", "no")
+
+
+def test_aggregate_numbers_and_categories() -> None:
+    runs = [{"scores": {"x": float(v), "where": w}}
+            for v, w in zip(range(1, 6), ["a", "b", "a", "a", "b"], strict=True)]
+    runs.append({"scores": {"x": float("nan")}})
+    agg = aggregate(runs)
+    assert agg["x"] == {"median": 3.0, "q1": 2.0, "q3": 4.0, "n": 5}
+    assert agg["where"] == {"counts": {"a": 3, "b": 2}, "n": 5}
+
+
+@pytest.mark.parametrize(("t1", "t2", "expected"), [
+    (0.05, 0.9, "(0,1)"), (0.95, 0.1, "(1,0)"), (1.0, 1.0, "(1,1)"), (0.1, 0.0, "(0,0)"),
+    (0.5, 0.9, "interior"), (0.75, 0.75, "interior")])
+def test_corner_of_a_joint_action(t1: float, t2: float, expected: str) -> None:
+    assert corner({"target1": t1, "target2": t2}) == expected
