@@ -196,12 +196,17 @@ def _wire_winder(profile: Profile, plant: Plant, obs: Observed, trials: int) -> 
     for side in ("left", "right"):
         out[f"turn - optimum, {side} (mm, median)"] = float(np.median(gaps[side]))
         out[f"|turn - optimum|, {side} (mm, median)"] = float(np.median(np.abs(gaps[side])))
-    first = plant.optimal_turns(0.0)
-    last = plant.optimal_turns(obs.readings[-1]["layer"])
-    out["optimum drift, left (mm)"] = last[0] - first[0]
-    out["turn drift, left (mm)"] = (float(np.median([c["left_turn"] for c in obs.candidates[-20:]]))
+    # the drift from the settled trials to the fullest bobbin (a full one is replaced)
+    layers = [r["layer"] for r in obs.readings]
+    full = settled - 1 + int(np.argmax(layers[settled - 1:]))
+    early = slice(settled - 1, settled + 19)
+    late_w = slice(max(settled - 1, full - 19), full + 1)
+    out["optimum drift, left (mm)"] = (plant.optimal_turns(layers[full])[0]
+                                       - plant.optimal_turns(layers[settled - 1])[0])
+    out["turn drift, left (mm)"] = (float(np.median([c["left_turn"] for c in
+                                                     obs.candidates[late_w]]))
                                     - float(np.median([c["left_turn"] for c in
-                                                       obs.candidates[settled - 1:settled + 19]])))
+                                                       obs.candidates[early]])))
     return out
 
 
