@@ -24,6 +24,8 @@ class Learner(ABC):
 
     #: the name a profile uses for it (``learner: {type: carla}``)
     kind: ClassVar[str] = ""
+    #: whether the constructor takes ``hints`` (the loop's baseline and trial budget)
+    uses_hints: ClassVar[bool] = False
 
     @abstractmethod
     def ask(self) -> Candidate:

@@ -8,13 +8,17 @@ from typing import Any
 from carlatune.drivers.base import suggest
 from carlatune.errors import UsageError
 from carlatune.learners.base import Learner
+from carlatune.learners.budget import BudgetCARLA
 from carlatune.learners.cala import CALA
 from carlatune.learners.carla import CARLA
 from carlatune.learners.escarla import ESCARLA
 from carlatune.learners.hoo import HOO
 
-LEARNERS: dict[str, type[Learner]] = {"carla": CARLA, "escarla": ESCARLA, "cala": CALA,
-                                      "hoo": HOO}
+LEARNERS: dict[str, type[Learner]] = {"carla-budget": BudgetCARLA, "carla": CARLA,
+                                      "escarla": ESCARLA, "cala": CALA, "hoo": HOO}
+
+#: the learner of a profile that names none
+DEFAULT_LEARNER = "carla-budget"
 
 
 def learner_class(kind: str) -> type[Learner]:
@@ -27,10 +31,18 @@ def learner_class(kind: str) -> type[Learner]:
 
 
 def make_learner(kind: str, bounds: Mapping[str, tuple[float, float]], *, seed: int | None,
-                 **options: Any) -> Learner:
-    """A fresh learner of ``kind`` over ``bounds``; unknown options are refused by name."""
+                 hints: Mapping[str, Any] | None = None, **options: Any) -> Learner:
+    """A fresh learner of ``kind`` over ``bounds``; unknown options are refused by name.
+
+    ``hints`` is what the loop knows: ``{"baseline": {name: value}, "trials": N}``. Only
+    learners whose class sets ``uses_hints`` receive it, and each uses it only where its
+    options say so (the faithful variants of the thesis ignore it).
+    """
     cls: Any = learner_class(kind)
-    learner: Learner = cls(bounds, seed=seed, **options)
+    if hints is not None and getattr(cls, "uses_hints", False):
+        learner: Learner = cls(bounds, seed=seed, hints=hints, **options)
+    else:
+        learner = cls(bounds, seed=seed, **options)
     return learner
 
 

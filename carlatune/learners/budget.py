@@ -1,0 +1,291 @@
+"""A CARLA for a trial budget: the default learner of profiles (kind ``carla-budget``).
+
+Each parameter still has its own automaton, a probability density over its range that
+every trial reinforces around the action with a Gaussian bell (eq 2.7), all agents told
+the same reward; there is no model of the reward. What changes against the thesis's CARLA+
+(each idea is an option, measured by ``carlatune bench peers``, docs/performance.md):
+
+- ``warm_start`` (thesis 8.2, future work): the density starts as the uniform plus a bell
+  of mass ``warm_mass`` and width ``warm_width`` at the loop's baseline (known-good) value,
+  so the first trials are spent near a controller that works.
+- ``penalty`` (reward-penalty, 8.2): the standardized reward ``z`` is used with its sign;
+  an action better than the recent mean adds a bell (as CARLA), a worse one removes the
+  share ``alpha |z| / 2`` of the density under the bell. The removal is multiplicative, so
+  the density stays positive without a floor. Off, the update is CARLA+'s
+  ``max(0, 1/2 + z/2)`` reinforcement.
+- ``schedule``: the spreading rate decays geometrically from ``spread`` to ``spread_end``
+  over the trial budget (the loop's ``trials`` hint, else ``budget``), and the learning
+  rate grows as ``alpha / lambda_k`` so a narrower bell keeps the mass it adds (the bell
+  of eq 2.7 scaled as in eq 5.6). Off, lambda_k and alpha stay fixed.
+- ``recommend="mode"``: the density's most probable action per parameter. While the policy
+  is still nearly flat, or when the trials near that mode scored clearly worse than the
+  best trial (by more than twice the recent reward spread), the best trial's action is
+  recommended instead: the learner never recommends what the evidence says is worse than
+  something already measured. ``"mean"`` gives the density's mean (for comparison).
+
+Rewards are standardized from the second trial on over an expanding window of at most
+``horizon`` rewards (Alg 5.3 waits for a full window, which costs ``horizon`` trials of a
+short budget). The density lives on ``cells`` equal cells per parameter (Howell's grid
+form): an ask is a search in a cumulative sum, a tell one vector update, both O(cells).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from carlatune.errors import UsageError
+from carlatune.learners.automaton import Window
+from carlatune.learners.base import Bounds, Candidate, Learner
+from carlatune.learners.options import (
+    Option,
+    boolean,
+    count,
+    one_of,
+    optional,
+    positive,
+    unit_open,
+)
+from carlatune.learners.pending import check_reward, check_told
+from carlatune.learners.rngstate import make_rng, rng_from_json, rng_to_json
+from carlatune.learners.space import Space
+
+STATE_VERSION = 1
+_FLAT = 1.5        # peak / mean density below which a policy counts as nearly flat
+_KEEP = 1000       # trials remembered for the recommendation's evidence
+
+BUDGET_OPTIONS: dict[str, Option] = {
+    "alpha": Option(0.6, lambda v: positive(v) and v < 2, "a float in (0, 2)",
+                    "learning rate: a bell's mass share per unit of reward"),
+    "spread": Option(0.2, positive, "a positive float",
+                     "initial spreading rate, a fraction of the range"),
+    "spread_end": Option(0.02, positive, "a positive float",
+                         "spreading rate at the end of the budget (schedule)"),
+    "schedule": Option(True, boolean, "true or false",
+                       "decay the spreading rate over the trial budget"),
+    "budget": Option(300, count(1), "an integer >= 1",
+                     "trials the schedule spans when the loop gives no budget"),
+    "penalty": Option(True, boolean, "true or false",
+                      "reward-penalty update: worse-than-average actions lose density"),
+    "warm_start": Option(True, boolean, "true or false",
+                         "start with a bell at the loop's baseline values"),
+    "warm_mass": Option(0.5, unit_open, "a float in (0, 1)",
+                        "share of the initial density in the warm-start bell"),
+    "warm_width": Option(0.1, positive, "a positive float",
+                         "width of the warm-start bell, a fraction of the range"),
+    "horizon": Option(20, count(2), "an integer >= 2", "rewards kept to standardize"),
+    "recommend": Option("mode", one_of("mode", "mean"), "'mode' or 'mean'",
+                        "what recommend() reads off the density"),
+    "cells": Option(512, count(16), "an integer >= 16", "cells of each density"),
+    "trials": Option(None, optional(count(1)), "null or an integer >= 1",
+                     "the loop's trial budget (set from its hints)"),
+    "baseline": Option(None, optional(lambda v: isinstance(v, Mapping)),
+                       "null or a mapping name -> value",
+                       "the loop's baseline values (set from its hints)"),
+}
+
+
+def _bell(centres: NDArray[np.float64], at: float, width: float) -> NDArray[np.float64]:
+    return np.asarray(np.exp(-0.5 * ((centres - at) / width) ** 2))
+
+
+class BudgetCARLA(Learner):
+    """Independent CARLAs on grids, warm-started, with reward-penalty and a budget schedule."""
+
+    kind: ClassVar[str] = "carla-budget"
+    OPTIONS: ClassVar[dict[str, Option]] = BUDGET_OPTIONS
+    uses_hints: ClassVar[bool] = True
+
+    def __init__(self, bounds: Bounds, *, seed: int | None = None,
+                 hints: Mapping[str, Any] | None = None, **options: Any) -> None:
+        self.space = Space(bounds)
+        given = dict(options)
+        for key in ("trials", "baseline"):
+            if hints and hints.get(key) is not None and given.get(key) is None:
+                given[key] = hints[key]
+        if isinstance(given.get("baseline"), Mapping):
+            given["baseline"] = {str(k): float(v) for k, v in given["baseline"].items()
+                                 if k in self.space.names}
+        self.options = resolve_budget(given)
+        self.rng = make_rng(seed)
+        cells = self.options["cells"]
+        self.centres = (np.arange(cells) + 0.5) / cells
+        self.dens = [self._initial(i) for i in range(len(self.space))]
+        self.rewards = Window(self.options["horizon"])
+        self.pending: Candidate | None = None
+        self.pending_unit: list[float] | None = None
+        self.trials = 0
+        self.seen: list[tuple[list[float], float]] = []
+
+    def _initial(self, i: int) -> NDArray[np.float64]:
+        f = np.ones(self.options["cells"])
+        base = self.options["baseline"]
+        name = self.space.names[i]
+        if self.options["warm_start"] and base is not None and name in base:
+            b = min(1.0, max(0.0, self.space.to_unit(i, float(base[name]))))
+            bell = _bell(self.centres, b, self.options["warm_width"])
+            m = self.options["warm_mass"]
+            f = (1.0 - m) * f / f.mean() + m * bell / bell.mean()
+        return np.asarray(f / f.mean())
+
+    # -- schedule --------------------------------------------------------------------------
+
+    def horizon_trials(self) -> int:
+        return int(self.options["trials"] or self.options["budget"])
+
+    def spread_now(self) -> float:
+        lam0, lam1 = self.options["spread"], self.options["spread_end"]
+        if not self.options["schedule"]:
+            return float(lam0)
+        frac = min(1.0, self.trials / max(1, self.horizon_trials() - 1))
+        return float(lam0 * (lam1 / lam0) ** frac)
+
+    # -- protocol --------------------------------------------------------------------------
+
+    def ask(self) -> Candidate:
+        if self.pending is None:
+            cells = self.options["cells"]
+            unit = []
+            for f in self.dens:
+                cum = np.cumsum(f)
+                cell = int(np.searchsorted(cum, self.rng.random() * cum[-1], side="right"))
+                unit.append((min(cell, cells - 1) + self.rng.random()) / cells)
+            self.pending_unit = unit
+            self.pending = {n: self.space.from_unit(i, x)
+                            for i, (n, x) in enumerate(zip(self.space.names, unit, strict=True))}
+        return dict(self.pending)
+
+    def signal(self, reward: float) -> float | None:
+        """The reinforcement in [-1, 1] (penalty) or [0, 1]: None before two rewards."""
+        self.rewards.push(reward)
+        if len(self.rewards) < 2:
+            return None
+        mean, sd = self.rewards.mean(), self.rewards.std()
+        if sd <= 1e-12 * max(1.0, abs(mean)):
+            return 0.0 if self.options["penalty"] else 0.5
+        z = (reward - mean) / sd
+        if self.options["penalty"]:
+            return max(-1.0, min(1.0, z / 2.0))
+        return max(0.0, min(1.0, 0.5 + z / 2.0))
+
+    def tell(self, candidate: Mapping[str, float], reward: float) -> None:
+        value = check_reward(self.kind, reward)
+        check_told(self.kind, self.pending, candidate)
+        assert self.pending_unit is not None
+        s = self.signal(value)
+        if s is not None and s != 0.0:
+            lam = self.spread_now()
+            alpha = self.options["alpha"]
+            for i, x in enumerate(self.pending_unit):
+                bell = _bell(self.centres, x, lam)
+                f = self.dens[i]
+                if s > 0:
+                    # a bell of mass alpha*s, whatever its width (eq 5.6's delta)
+                    f = f + alpha * s * bell / bell.mean()
+                else:
+                    f = f * (1.0 - min(0.9, alpha * -s) * bell)
+                self.dens[i] = np.asarray(f / f.mean())
+        self.seen.append((list(self.pending_unit), value))
+        if len(self.seen) > _KEEP:
+            del self.seen[0]
+        self.pending = None
+        self.pending_unit = None
+        self.trials += 1
+
+    # -- recommendation --------------------------------------------------------------------
+
+    def _flat(self) -> bool:
+        return all(float(f.max()) < _FLAT for f in self.dens)
+
+    def _mode_unit(self) -> list[float]:
+        if self.options["recommend"] == "mean":
+            return [float(np.dot(f, self.centres) / f.sum()) for f in self.dens]
+        return [float(self.centres[int(np.argmax(f))]) for f in self.dens]
+
+    def _recommend_unit(self) -> list[float]:
+        mode = self._mode_unit()
+        if not self.seen:
+            return mode
+        best_x, best_r = max(self.seen, key=lambda t: t[1])
+        if self._flat():
+            return best_x
+        lam = max(self.spread_now(), 1.0 / self.options["cells"])
+        near = [r for x, r in self.seen
+                if all(abs(a - b) <= lam for a, b in zip(x, mode, strict=True))]
+        spread = self.rewards.std() if len(self.rewards) >= 2 else 0.0
+        if not near or float(np.mean(near)) < best_r - 2.0 * spread:
+            return best_x
+        return mode
+
+    def recommend(self) -> Candidate:
+        """The density's mode (or mean), unless the measured trials say it is worse."""
+        if not self.seen and self.options["baseline"] is not None and \
+                all(n in self.options["baseline"] for n in self.space.names):
+            return {n: float(self.options["baseline"][n]) for n in self.space.names}
+        unit = self._recommend_unit()
+        return {n: self.space.from_unit(i, x)
+                for i, (n, x) in enumerate(zip(self.space.names, unit, strict=True))}
+
+    def convergence(self) -> float:
+        """How far the schedule has run, as the least concentrated parameter's
+        1 - sqrt(12) sigma of its density (eq 5.23 applied to the policy)."""
+        out = 1.0
+        for f in self.dens:
+            w = f / f.sum()
+            m = float(np.dot(w, self.centres))
+            sd = math.sqrt(float(np.dot(w, (self.centres - m) ** 2)))
+            out = min(out, max(0.0, 1.0 - math.sqrt(12.0) * sd))
+        return out
+
+    def param_bounds(self) -> dict[str, tuple[float, float]]:
+        return self.space.bounds()
+
+    def density(self, name: str, x: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        i = self.space.index(name)
+        unit = (np.asarray(x, dtype=float) - self.space.lows[i]) / self.space.span(i)
+        cells = self.options["cells"]
+        idx = np.clip((unit * cells).astype(int), 0, cells - 1)
+        inside = (unit >= 0.0) & (unit <= 1.0)
+        return np.asarray(np.where(inside, self.dens[i][idx], 0.0) / self.space.span(i))
+
+    # -- state -----------------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "version": STATE_VERSION, "bounds": self.space.as_dict(),
+                "options": dict(self.options), "rng": rng_to_json(self.rng),
+                "densities": [f.tolist() for f in self.dens],
+                "rewards": self.rewards.state_dict(), "pending": self.pending,
+                "pending_unit": self.pending_unit, "trials": self.trials,
+                "seen": [[list(x), r] for x, r in self.seen]}
+
+    @classmethod
+    def from_state(cls, state: Mapping[str, Any]) -> BudgetCARLA:
+        if not isinstance(state, Mapping) or state.get("kind") != cls.kind:
+            got = state.get("kind") if isinstance(state, Mapping) else type(state).__name__
+            raise UsageError(f"learner state: expected a {cls.kind!r} state, got {got!r}")
+        if state.get("version") != STATE_VERSION:
+            raise UsageError(f"learner state: version {state.get('version')!r} of "
+                             f"{cls.kind!r} is not supported (expected {STATE_VERSION})")
+        learner = cls(state["bounds"], seed=0, **state["options"])
+        learner.rng = rng_from_json(state["rng"])
+        learner.dens = [np.asarray(f, dtype=float) for f in state["densities"]]
+        learner.rewards = Window.from_state(state["rewards"])
+        learner.pending = None if state["pending"] is None else dict(state["pending"])
+        learner.pending_unit = state["pending_unit"]
+        learner.trials = int(state["trials"])
+        learner.seen = [([float(v) for v in x], float(r)) for x, r in state["seen"]]
+        return learner
+
+
+def resolve_budget(given: Mapping[str, Any]) -> dict[str, Any]:
+    from carlatune.learners.options import resolve
+
+    out = resolve(BudgetCARLA.kind, BUDGET_OPTIONS, given)
+    if out["spread_end"] > out["spread"]:
+        raise UsageError(f"{BudgetCARLA.kind}: option 'spread_end' ({out['spread_end']}) must "
+                         f"not exceed 'spread' ({out['spread']})")
+    return out
