@@ -64,9 +64,14 @@ def build_driver(profile: Profile, mode: str, seed: int) -> Driver:
         raise UsageError(f"{profile.source}: {err}") from err
 
 
-def build_learner(profile: Profile, seed: int) -> Learner:
+def build_learner(profile: Profile, seed: int, trials: int | None = None) -> Learner:
+    """The profile's learner, told what the loop knows (its hints): the baseline values and
+    the trial budget (``trials``, the profile's ``stop.trials`` when not given). Learners
+    use them only where their options say so; see docs/algorithms.md."""
+    hints = {"baseline": dict(profile.baseline),
+             "trials": profile.stop.trials if trials is None else trials}
     try:
-        return make_learner(profile.learner.type, profile.bounds, seed=seed,
+        return make_learner(profile.learner.type, profile.bounds, seed=seed, hints=hints,
                             **dict(profile.learner.options))
     except (UsageError, ValueError, TypeError) as err:
         raise UsageError(f"{profile.source}: learner: {err}") from err
@@ -134,7 +139,7 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
         raise UsageError(f"--trials must be at least 1, got {trials}")
     driver = build_driver(profile, mode, seed)
     check_channels(profile, driver)
-    learner = build_learner(profile, seed)
+    learner = build_learner(profile, seed, trials)
     run_path = out if out is not None else default_run_dir(profile)
     meta = {"mode": mode, "seed": seed, "plant_seed": plant_seed(seed), "trials": trials,
             "profile_name": profile.name, "profile_source": str(profile.source),
@@ -161,7 +166,8 @@ def plan_resume(run_path: Path) -> Plan:
     seed, mode = int(meta["seed"]), str(meta["mode"])
     driver = build_driver(profile, mode, seed)
     check_channels(profile, driver)
-    return Plan(profile, mode, seed, int(meta["trials"]), driver, build_learner(profile, seed),
+    return Plan(profile, mode, seed, int(meta["trials"]), driver,
+                build_learner(profile, seed, int(meta["trials"])),
                 run_path, meta)
 
 

@@ -249,10 +249,10 @@ def test_mass_spread_option_follows_alg_5_2_or_alg_5_3_as_printed() -> None:
     assert d_init == pytest.approx(0.1 * 0.2 * math.sqrt(2 * math.pi), rel=1e-9)
 
 
-@pytest.mark.parametrize("kind", ["carla", "escarla", "cala"])
+@pytest.mark.parametrize("kind", ["carla-budget", "carla", "escarla", "cala"])
 def test_density_integrates_to_one_in_engineering_units(kind: str) -> None:
-    learner = make_learner(kind, BOUNDS, seed=0, **({"max_phase_trials": 40}
-                                                   if kind == "escarla" else {}))
+    opts: dict[str, Any] = {"max_phase_trials": 40} if kind == "escarla" else {}
+    learner = make_learner(kind, BOUNDS, seed=0, **opts)
     run(learner, 120)  # ESCARLA is then in a later phase, with a part of each range cut
     assert learner.param_bounds() == BOUNDS
     for name, (lo, hi) in BOUNDS.items():

@@ -27,7 +27,7 @@ def test_toy_profile_loads_with_defaults() -> None:
     assert p.parameters["kp"].write == "kp"
     assert p.signals["y"].read == "y"
     assert p.trial.start == "start" and p.trial.settle == 0.0
-    assert p.learner.type == "carla" and p.stop.trials == 20 and p.stop.verify
+    assert p.learner.type == "carla-budget" and p.stop.trials == 20 and p.stop.verify
     assert p.reward.terms[0].weight == -1.0
 
 

@@ -63,10 +63,12 @@ BUDGET_OPTIONS: dict[str, Option] = {
                     "learning rate: a bell's mass share per unit of reward"),
     "spread": Option(0.2, positive, "a positive float",
                      "initial spreading rate, a fraction of the range"),
-    "spread_end": Option(0.02, positive, "a positive float",
+    "spread_end": Option(0.005, positive, "a positive float",
                          "spreading rate at the end of the budget (schedule)"),
     "schedule": Option(True, boolean, "true or false",
                        "decay the spreading rate over the trial budget"),
+    "settle": Option(0.25, lambda v: positive(v) and v <= 1, "a float in (0, 1]",
+                     "fraction of the budget after which the spreading rate is spread_end"),
     "budget": Option(300, count(1), "an integer >= 1",
                      "trials the schedule spans when the loop gives no budget"),
     "penalty": Option(True, boolean, "true or false",
@@ -80,6 +82,9 @@ BUDGET_OPTIONS: dict[str, Option] = {
     "horizon": Option(20, count(2), "an integer >= 2", "rewards kept to standardize"),
     "recommend": Option("mode", one_of("mode", "mean"), "'mode' or 'mean'",
                         "what recommend() reads off the density"),
+    "check": Option(False, boolean, "true or false",
+                    "recommend the best trial instead of the mode when the trials say the "
+                    "mode is worse"),
     "cells": Option(512, count(16), "an integer >= 16", "cells of each density"),
     "trials": Option(None, optional(count(1)), "null or an integer >= 1",
                      "the loop's trial budget (set from its hints)"),
@@ -141,7 +146,8 @@ class BudgetCARLA(Learner):
         lam0, lam1 = self.options["spread"], self.options["spread_end"]
         if not self.options["schedule"]:
             return float(lam0)
-        frac = min(1.0, self.trials / max(1, self.horizon_trials() - 1))
+        span = max(1.0, self.options["settle"] * self.horizon_trials() - 1)
+        frac = min(1.0, self.trials / span)
         return float(lam0 * (lam1 / lam0) ** frac)
 
     # -- protocol --------------------------------------------------------------------------
@@ -213,6 +219,8 @@ class BudgetCARLA(Learner):
         best_x, best_r = max(self.seen, key=lambda t: t[1])
         if self._flat():
             return best_x
+        if not self.options["check"]:
+            return mode
         lam = max(self.spread_now(), 1.0 / self.options["cells"])
         near = [r for x, r in self.seen
                 if all(abs(a - b) <= lam for a, b in zip(x, mode, strict=True))]

@@ -24,6 +24,9 @@ from carlatune.learners.rngstate import make_rng, rng_from_json, rng_to_json
 from carlatune.learners.space import Space
 
 STATE_VERSION = 1
+#: peak density (the uniform's is 1) below which a policy is nearly flat: its mode then
+#: means nothing, and the best trial measured so far is recommended instead
+FLAT_PEAK = 1.5
 
 
 class CARLA(Learner):
@@ -40,6 +43,7 @@ class CARLA(Learner):
         self.pending: Candidate | None = None
         self.pending_unit: list[float] | None = None
         self.trials = 0
+        self.best: tuple[Candidate, float] | None = None
 
     # -- protocol --------------------------------------------------------------------------
 
@@ -54,15 +58,21 @@ class CARLA(Learner):
     def tell(self, candidate: Mapping[str, float], reward: float) -> None:
         value = check_reward(self.kind, reward)
         check_told(self.kind, self.pending, candidate)
-        assert self.pending_unit is not None
+        assert self.pending is not None and self.pending_unit is not None
         for agent, x in zip(self.agents, self.pending_unit, strict=True):
             agent.update(x, value)
+        if self.best is None or value > self.best[1]:
+            self.best = (dict(self.pending), value)
         self.pending = None
         self.pending_unit = None
         self.trials += 1
 
     def recommend(self) -> Candidate:
-        """The mode of each parameter's policy (the midpoint before anything is learnt)."""
+        """The mode of each parameter's policy; while every policy is still nearly flat
+        (peak below FLAT_PEAK times the uniform's) the best trial so far, and the midpoint
+        before any trial."""
+        if self.best is not None and all(a.mix.peak() < FLAT_PEAK for a in self.agents):
+            return dict(self.best[0])
         return {n: self.space.from_unit(i, agent.mix.mode())
                 for i, (n, agent) in enumerate(zip(self.space.names, self.agents, strict=True))}
 
@@ -89,7 +99,8 @@ class CARLA(Learner):
         return {"kind": self.kind, "version": STATE_VERSION, "bounds": self.space.as_dict(),
                 "options": dict(self.options), "rng": rng_to_json(self.rng),
                 "agents": [a.state_dict() for a in self.agents], "pending": self.pending,
-                "pending_unit": self.pending_unit, "trials": self.trials}
+                "pending_unit": self.pending_unit, "trials": self.trials,
+                "best": None if self.best is None else [self.best[0], self.best[1]]}
 
     @classmethod
     def from_state(cls, state: Mapping[str, Any]) -> CARLA:
@@ -100,6 +111,9 @@ class CARLA(Learner):
         learner.pending = None if state["pending"] is None else dict(state["pending"])
         learner.pending_unit = state["pending_unit"]
         learner.trials = int(state["trials"])
+        best = state.get("best")  # absent from states written before it was kept
+        learner.best = None if best is None else (
+            {k: float(v) for k, v in best[0].items()}, float(best[1]))
         return learner
 
 

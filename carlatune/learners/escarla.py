@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from carlatune.learners.automaton import CARLA_OPTIONS, Automaton, Window
 from carlatune.learners.base import Bounds, Candidate, Learner
-from carlatune.learners.carla import STATE_VERSION, check_state
+from carlatune.learners.carla import FLAT_PEAK, STATE_VERSION, check_state
 from carlatune.learners.exclusion import ExclusionMap
 from carlatune.learners.options import Option, count, optional, resolve, unit_open
 from carlatune.learners.pending import check_reward, check_told
@@ -52,7 +52,9 @@ ESCARLA_OPTIONS: dict[str, Option] = {
     "max_phases": Option(4, count(1), "an integer >= 1",
                          "exploration phases before the best one is selected"),
     "max_phase_trials": Option(None, optional(count(10)), "null or an integer >= 10",
-                               "end a phase after this many trials even if not converged"),
+                               "end a phase after this many trials even if not converged "
+                               "(null: budget / (max_phases + 1) when the loop gives a "
+                               "budget, else never)"),
     "keep": Option(0.02, unit_open, "a float in (0, 1)",
                    "smallest fraction of a range left after exclusions"),
 }
@@ -175,10 +177,18 @@ class ESCARLA(Learner):
 
     kind: ClassVar[str] = "escarla"
     OPTIONS: ClassVar[dict[str, Option]] = ESCARLA_OPTIONS
+    uses_hints: ClassVar[bool] = True
 
-    def __init__(self, bounds: Bounds, *, seed: int | None = None, **options: Any) -> None:
+    def __init__(self, bounds: Bounds, *, seed: int | None = None,
+                 hints: Mapping[str, Any] | None = None, **options: Any) -> None:
         self.space = Space(bounds)
         self.options = resolve(self.kind, self.OPTIONS, options)
+        budget = hints.get("trials") if hints else None
+        if self.options["max_phase_trials"] is None and isinstance(budget, int) and budget > 0:
+            # phases rarely reach conv_stp in a run's budget: end each after an equal share,
+            # keeping one share to exploit the best phase (as the games bench does)
+            self.options["max_phase_trials"] = max(10, budget // (self.options["max_phases"]
+                                                                  + 1))
         self.rng = make_rng(seed)
         self.agents = [Agent(self.options) for _ in self.space.names]
         self.pending: Candidate | None = None
@@ -188,6 +198,7 @@ class ESCARLA(Learner):
         self.phase_rewards = Window(self.options["cov_window"])
         self.history: list[dict[str, Any]] = []
         self.best: int | None = None
+        self.best_trial: tuple[Candidate, float] | None = None
 
     @property
     def finished(self) -> bool:
@@ -216,6 +227,8 @@ class ESCARLA(Learner):
         self.trials += 1
         if self.pending_unit is None:  # exploiting the selected phase
             return
+        if self.best_trial is None or value > self.best_trial[1]:
+            self.best_trial = ({k: float(v) for k, v in candidate.items()}, value)
         for agent, v in zip(self.agents, self.pending_unit, strict=True):
             agent.update(v, value)
         self.pending_unit = None
@@ -258,9 +271,13 @@ class ESCARLA(Learner):
         self.phase_rewards = Window(self.options["cov_window"])
 
     def recommend(self) -> Candidate:
-        """The best phase's converged joint action; before any phase ends, the current modes."""
+        """The best phase's converged joint action; before any phase ends, the current
+        modes, or the best trial so far while every policy is nearly flat."""
         if self.best is not None:
             return dict(self.history[self.best]["action"])
+        if self.best_trial is not None and \
+                all(a.carla.mix.peak() < FLAT_PEAK for a in self.agents):
+            return dict(self.best_trial[0])
         return {n: self.space.from_unit(i, a.map.forward(a.carla.mix.mode()))
                 for i, (n, a) in enumerate(zip(self.space.names, self.agents, strict=True))}
 
@@ -320,7 +337,8 @@ class ESCARLA(Learner):
                 "pending_unit": self.pending_unit, "trials": self.trials,
                 "phase_trials": self.phase_trials,
                 "phase_rewards": self.phase_rewards.state_dict(),
-                "history": self.phases(), "best": self.best}
+                "history": self.phases(), "best": self.best,
+                "best_trial": None if self.best_trial is None else list(self.best_trial)}
 
     @classmethod
     def from_state(cls, state: Mapping[str, Any]) -> ESCARLA:
@@ -336,4 +354,7 @@ class ESCARLA(Learner):
         learner.history = [{k: v for k, v in rec.items() if k != "best"}
                            for rec in state["history"]]
         learner.best = None if state["best"] is None else int(state["best"])
+        bt = state.get("best_trial")  # absent from states written before it was kept
+        learner.best_trial = None if bt is None else (
+            {k: float(v) for k, v in bt[0].items()}, float(bt[1]))
         return learner

@@ -240,6 +240,13 @@ class Mixture:
         dens = self.pdf(cand, upto)
         return float(cand[int(np.argmax(dens))])
 
+    def peak(self) -> float:
+        """The density's largest value (1 for the uniform): a measure of flatness."""
+        n, _ = self._prefix_total(None)
+        recent = _np(self.centre, n)[max(0, n - 256):]
+        cand = np.concatenate((np.linspace(0.0, 1.0, 257), recent))
+        return float(self.pdf(cand).max())
+
     # -- state -----------------------------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:

@@ -161,7 +161,8 @@ PROFILE = Field("object", "A tuning job on one machine.", fields={
                        default=None),
     }),
     "learner": Field("object", "The learner and its options.", default={}, fields={
-        "type": _str("carla, escarla, cala, hoo (docs/algorithms.md).", default="carla"),
+        "type": _str("carla-budget (the default), carla, escarla, cala, hoo "
+                     "(docs/algorithms.md).", default="carla-budget"),
         "options": Field("map", "Options of the learner, as keywords.", default={},
                          values=Field("any", "an option value")),
     }),
