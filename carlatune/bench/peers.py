@@ -477,9 +477,9 @@ def render(results: Mapping[str, Any], budgets: Sequence[int], settings: Mapping
 
 
 @click.command("peers")
-@click.option("--seeds", type=click.IntRange(1), default=5, show_default=True,
+@click.option("--seeds", type=click.IntRange(1), default=10, show_default=True,
               help="Seeds per problem and method.")
-@click.option("--functions", type=click.IntRange(1), default=5, show_default=True,
+@click.option("--functions", type=click.IntRange(1), default=10, show_default=True,
               help="Random functions per kind (rho9-rho12).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--budgets", default=",".join(map(str, BUDGETS)), show_default=True,

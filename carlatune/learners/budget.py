@@ -77,7 +77,7 @@ BUDGET_OPTIONS: dict[str, Option] = {
                          "start with a bell at the loop's baseline values"),
     "warm_mass": Option(0.5, unit_open, "a float in (0, 1)",
                         "share of the initial density in the warm-start bell"),
-    "warm_width": Option(0.1, positive, "a positive float",
+    "warm_width": Option(0.05, positive, "a positive float",
                          "width of the warm-start bell, a fraction of the range"),
     "horizon": Option(20, count(2), "an integer >= 2", "rewards kept to standardize"),
     "recommend": Option("mode", one_of("mode", "mean"), "'mode' or 'mean'",
