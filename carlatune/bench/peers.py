@@ -510,7 +510,7 @@ def command(seeds: int, functions: int, seed: int, budgets: str, jobs: int, mach
     have = peers_available()
     missing = [p for p in PEERS if not have[p]]
     if missing and not skip_missing:
-        raise click.ClickException(MISSING)
+        raise UsageError(MISSING)
     peers = [p for p in PEERS if have[p]]
     ours = [m for m in OURS if ablations or m in ("default", "CARLA+", "ESCARLA")]
     machine_names = simulated_profiles() if machines else []

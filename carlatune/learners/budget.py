@@ -252,7 +252,7 @@ class BudgetCARLA(Learner):
     def param_bounds(self) -> dict[str, tuple[float, float]]:
         return self.space.bounds()
 
-    def density(self, name: str, x: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    def density(self, name: str, x: NDArray[np.float64]) -> NDArray[np.float64]:
         i = self.space.index(name)
         unit = (np.asarray(x, dtype=float) - self.space.lows[i]) / self.space.span(i)
         cells = self.options["cells"]

@@ -1,0 +1,169 @@
+"""carla-budget (the default learner) and the loop's hints: warm start, reward-penalty,
+the budget schedule, the recommendation; and the hints of ESCARLA."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+import pytest
+
+from carlatune.errors import UsageError
+from carlatune.learners import CARLA, ESCARLA, make_learner
+from carlatune.learners.budget import BudgetCARLA
+from carlatune.testfunctions import FIXED
+
+BOUNDS = {"kp": (0.0, 20.0)}
+
+
+def asks(learner: Any, n: int, reward: float = 1.0) -> np.ndarray:
+    """n draws from a policy that a constant reward leaves unchanged."""
+    out = []
+    for _ in range(n):
+        c = learner.ask()
+        out.append(c["kp"])
+        learner.tell(c, reward)
+    return np.asarray(out)
+
+
+def test_warm_start_draws_near_the_baseline_only_when_hinted() -> None:
+    warm = make_learner("carla-budget", BOUNDS, seed=0, hints={"baseline": {"kp": 15.0}})
+    cold = make_learner("carla-budget", BOUNDS, seed=0)
+    near_warm = np.mean(np.abs(asks(warm, 400) - 15.0) < 2.0)
+    near_cold = np.mean(np.abs(asks(cold, 400) - 15.0) < 2.0)
+    assert near_warm > 0.45 and near_cold < 0.3
+    off = make_learner("carla-budget", BOUNDS, seed=0, warm_start=False,
+                       hints={"baseline": {"kp": 15.0}})
+    assert np.mean(np.abs(asks(off, 400) - 15.0) < 2.0) < 0.3
+
+
+def test_before_any_trial_the_baseline_is_recommended() -> None:
+    learner = make_learner("carla-budget", BOUNDS, seed=0, hints={"baseline": {"kp": 3.0}})
+    assert learner.recommend() == {"kp": 3.0}
+
+
+def test_faithful_carla_ignores_hints() -> None:
+    plain = make_learner("carla", BOUNDS, seed=5)
+    hinted = make_learner("carla", BOUNDS, seed=5, hints={"baseline": {"kp": 15.0},
+                                                          "trials": 10})
+    assert list(asks(plain, 30, 0.3)) == list(asks(hinted, 30, 0.3))
+
+
+def _told(learner: BudgetCARLA, xs: list[float], rewards: list[float]) -> None:
+    for x, r in zip(xs, rewards, strict=True):
+        learner.pending = {"kp": x}
+        learner.pending_unit = [x / 20.0]
+        learner.tell({"kp": x}, r)
+
+
+def test_reward_penalty_moves_density_away_from_a_bad_action() -> None:
+    learner = BudgetCARLA(BOUNDS, seed=0, penalty=True)
+    _told(learner, [2.0, 18.0, 6.0], [0.5, 0.6, 0.55])
+    at = np.array([10.0])
+    before = float(learner.density("kp", at)[0])
+    _told(learner, [10.0], [0.0])            # far below the recent mean: a penalty
+    after_bad = float(learner.density("kp", at)[0])
+    assert after_bad < 0.9 * before
+    _told(learner, [10.0], [2.0])            # far above it: a reward
+    assert float(learner.density("kp", at)[0]) > 1.1 * after_bad
+    # without the penalty (CARLA+'s update) a bad action adds nothing and loses nothing
+    # of its own: its density only shrinks with the normalization, if at all
+    plain = BudgetCARLA(BOUNDS, seed=0, penalty=False)
+    _told(plain, [2.0, 18.0, 6.0], [0.5, 0.6, 0.55])
+    b = float(plain.density("kp", at)[0])
+    _told(plain, [10.0], [0.0])
+    assert float(plain.density("kp", at)[0]) == pytest.approx(b, rel=1e-9)
+
+
+def test_spreading_rate_follows_the_budget_hint() -> None:
+    learner = make_learner("carla-budget", BOUNDS, seed=0, hints={"trials": 40})
+    assert isinstance(learner, BudgetCARLA)
+    assert learner.spread_now() == pytest.approx(0.2)
+    asks(learner, 10)  # settle 0.25 of 40 trials: the floor is reached at trial 10
+    assert learner.spread_now() == pytest.approx(learner.options["spread_end"], rel=0.15)
+    longer = make_learner("carla-budget", BOUNDS, seed=0, hints={"trials": 400})
+    assert isinstance(longer, BudgetCARLA)
+    asks(longer, 10)
+    assert longer.spread_now() > 0.1
+    fixed = BudgetCARLA(BOUNDS, seed=0, schedule=False)
+    asks(fixed, 10)
+    assert fixed.spread_now() == pytest.approx(0.2)
+
+
+def test_bad_schedule_is_refused_by_name() -> None:
+    with pytest.raises(UsageError, match="spread_end"):
+        BudgetCARLA(BOUNDS, seed=0, spread=0.1, spread_end=0.2)
+    with pytest.raises(UsageError, match="settle"):
+        BudgetCARLA(BOUNDS, seed=0, settle=0.0)
+
+
+def toy_reward(kp: float) -> float:
+    """Best near kp 16, worse towards the bounds: the toy of the issue."""
+    return float(np.exp(-0.5 * ((kp - 16.0) / 3.0) ** 2))
+
+
+@pytest.mark.parametrize("kind", ["carla", "escarla", "carla-budget"])
+def test_after_15_trials_the_recommendation_is_no_worse_than_the_best_trial(kind: str) -> None:
+    learner = make_learner(kind, {"kp": (0.1, 20.0)}, seed=3)
+    best: tuple[float, float] = (0.0, -1.0)
+    for _ in range(15):
+        c = learner.ask()
+        r = toy_reward(c["kp"])
+        learner.tell(c, r)
+        best = max(best, (c["kp"], r), key=lambda t: t[1])
+    rec = learner.recommend()["kp"]
+    if kind in ("carla", "escarla"):
+        # still collecting rewards to standardize (Alg 5.3): the policy is flat, and its
+        # mode would be the lower bound
+        assert rec == pytest.approx(best[0])
+    else:
+        assert toy_reward(rec) > best[1] - 0.01
+
+
+def test_recommends_the_mode_on_rho1() -> None:
+    fn = FIXED["rho1"]
+    learner = make_learner("carla-budget", {"u": (0.0, 1.0)}, seed=1, hints={"trials": 100})
+    for _ in range(100):
+        c = learner.ask()
+        learner.tell(c, fn.sample(c["u"], np.random.default_rng(0)))
+    assert abs(learner.recommend()["u"] - 0.5) < 0.05
+    assert learner.convergence() > 0.8
+
+
+def test_state_round_trip_keeps_hints_and_continues_exactly() -> None:
+    hints = {"baseline": {"kp": 4.0}, "trials": 60}
+    a = make_learner("carla-budget", BOUNDS, seed=9, hints=hints)
+    asks(a, 5, 0.2)
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        c = a.ask()
+        a.tell(c, float(rng.random()))
+    b = BudgetCARLA.from_state(json.loads(json.dumps(a.state_dict())))
+    assert b.options["baseline"] == {"kp": 4.0} and b.options["trials"] == 60
+    for _ in range(10):
+        ca, cb = a.ask(), b.ask()
+        assert ca == cb
+        r = float(rng.random())
+        a.tell(ca, r)
+        b.tell(cb, r)
+    assert a.recommend() == b.recommend()
+
+
+def test_escarla_phase_length_from_the_budget_unless_given() -> None:
+    two = {"a": (0.0, 1.0), "b": (0.0, 1.0)}
+    hinted = make_learner("escarla", two, seed=0, hints={"trials": 150})
+    given = make_learner("escarla", two, seed=0, hints={"trials": 150}, max_phase_trials=12)
+    assert isinstance(hinted, ESCARLA) and isinstance(given, ESCARLA)
+    assert hinted.options["max_phase_trials"] == 30          # 150 / (4 phases + 1)
+    assert given.options["max_phase_trials"] == 12
+    assert ESCARLA(two, seed=0).options["max_phase_trials"] is None
+
+
+def test_old_carla_state_without_best_trial_still_loads() -> None:
+    a = CARLA(BOUNDS, seed=0)
+    asks(a, 3, 0.5)
+    state = a.state_dict()
+    del state["best"]
+    b = CARLA.from_state(state)
+    assert b.best is None and b.ask() == a.ask()
