@@ -8,20 +8,21 @@ the same reward; there is no model of the reward. What changes against the thesi
 - ``warm_start`` (thesis 8.2, future work): the density starts as the uniform plus a bell
   of mass ``warm_mass`` and width ``warm_width`` at the loop's baseline (known-good) value,
   so the first trials are spent near a controller that works.
-- ``penalty`` (reward-penalty, 8.2): the standardized reward ``z`` is used with its sign;
-  an action better than the recent mean adds a bell (as CARLA), a worse one removes the
-  share ``alpha |z| / 2`` of the density under the bell. The removal is multiplicative, so
-  the density stays positive without a floor. Off, the update is CARLA+'s
-  ``max(0, 1/2 + z/2)`` reinforcement.
+- ``penalty`` (reward-penalty, 8.2): the standardized reward ``z`` is used with its sign,
+  ``s = clip(z / 2, -1, 1)``. A better-than-average action adds a bell of mass
+  ``alpha s`` (as CARLA); a worse one multiplies the density by ``1 - alpha |s| B``, B the
+  bell of height 1 at the action, so the density stays positive without a floor. Off, the
+  update is CARLA+'s ``max(0, 1/2 + z/2)`` reinforcement.
 - ``schedule``: the spreading rate decays geometrically from ``spread`` to ``spread_end``
-  over the trial budget (the loop's ``trials`` hint, else ``budget``), and the learning
-  rate grows as ``alpha / lambda_k`` so a narrower bell keeps the mass it adds (the bell
-  of eq 2.7 scaled as in eq 5.6). Off, lambda_k and alpha stay fixed.
-- ``recommend="mode"``: the density's most probable action per parameter. While the policy
-  is still nearly flat, or when the trials near that mode scored clearly worse than the
-  best trial (by more than twice the recent reward spread), the best trial's action is
-  recommended instead: the learner never recommends what the evidence says is worse than
-  something already measured. ``"mean"`` gives the density's mean (for comparison).
+  over the first ``settle`` part of the trial budget (the loop's ``trials`` hint, else
+  ``budget``) and stays there. A bell's mass does not shrink with its width (as eq 5.6's
+  delta keeps it), so the narrowing bells concentrate the policy. Off, lambda stays fixed.
+- ``recommend="mode"``: the density's most probable action per parameter; ``"mean"``
+  its mean (for comparison). While every density is still nearly flat (peak below 1.5
+  times the uniform's) the best trial so far is recommended, and the baseline before any
+  trial. ``check`` (off by default: on the benchmark it cost final regret under noise)
+  also recommends the best trial when the trials near the mode scored worse than it by
+  more than twice the recent reward spread.
 
 Rewards are standardized from the second trial on over an expanding window of at most
 ``horizon`` rewards (Alg 5.3 waits for a full window, which costs ``horizon`` trials of a
