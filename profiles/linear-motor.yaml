@@ -29,8 +29,10 @@ reward:
   terms:
     - {metric: final, signal: first_fire_time, transform: gaussian, target: 0.3, c: 1000}
 learner:
-  type: carla
-  options: {alpha: 0.8, spread: 0.25}   # the thesis's settings for this machine
+  # the default learner: over 5 seeds of 150 trials its dry runs averaged a reward of 0.80
+  # while learning and 0.99-1.00 at the tuned stroke, the thesis's CARLA (type: carla,
+  # options {alpha: 0.8, spread: 0.25}) 0.09 and 0.14-0.93 (docs/performance.md, Peers)
+  type: carla-budget
 stop:
   trials: 150
 seed: 0
