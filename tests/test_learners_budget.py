@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from carlatune.errors import UsageError
 from carlatune.learners import CARLA, ESCARLA, make_learner
@@ -167,3 +169,33 @@ def test_old_carla_state_without_best_trial_still_loads() -> None:
     del state["best"]
     b = CARLA.from_state(state)
     assert b.best is None and b.ask() == a.ask()
+
+
+def test_check_recommends_a_clearly_better_trial_over_the_mode() -> None:
+    xs = [5.0, 5.2, 4.8, 5.1, 4.9, 5.0, 5.05, 4.95, 2.0, 9.0]
+    rs = [0.5, 0.55, 0.5, 0.6, 0.5, 0.55, 0.6, 0.5, 0.1, 0.1]
+    on = BudgetCARLA(BOUNDS, seed=0, check=True)
+    off = BudgetCARLA(BOUNDS, seed=0)
+    for learner in (on, off):
+        _told(learner, xs, rs)
+        _told(learner, [15.0], [3.0])
+        # a policy peaked at kp 5 whatever the updates did: the rule alone is under test
+        f = np.exp(-0.5 * ((learner.centres - 0.25) / 0.02) ** 2) + 0.1
+        learner.dens = [f / f.mean()]
+    assert on.recommend()["kp"] == pytest.approx(15.0)
+    assert off.recommend()["kp"] == pytest.approx(5.0, abs=0.05)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.0, 20.0), st.floats(-1e3, 1e3)), min_size=1,
+                max_size=40))
+def test_density_stays_positive_and_normalized(trials: list[tuple[float, float]]) -> None:
+    learner = BudgetCARLA(BOUNDS, seed=0, hints={"trials": 20, "baseline": {"kp": 7.0}})
+    _told(learner, [x for x, _ in trials], [r for _, r in trials])
+    for f in learner.dens:
+        assert np.all(f > 0) and float(f.mean()) == pytest.approx(1.0)
+    x = np.linspace(0.0, 20.0, 20001)
+    assert float(np.sum(learner.density("kp", x)) * (x[1] - x[0])) == pytest.approx(1.0,
+                                                                                    abs=5e-3)
+    lo, hi = BOUNDS["kp"]
+    assert lo <= learner.recommend()["kp"] <= hi
