@@ -199,3 +199,17 @@ def test_density_stays_positive_and_normalized(trials: list[tuple[float, float]]
                                                                                     abs=5e-3)
     lo, hi = BOUNDS["kp"]
     assert lo <= learner.recommend()["kp"] <= hi
+
+
+def test_escarla_phase_too_short_to_learn_keeps_its_best_trial_not_a_bound() -> None:
+    two = {"a": (0.0, 1.0), "b": (0.0, 1.0)}
+    learner = ESCARLA(two, seed=2, max_phase_trials=10)   # shorter than the horizon of 20
+    best: tuple[dict[str, float], float] = ({}, -1.0)
+    for _ in range(10):
+        c = learner.ask()
+        r = float(np.exp(-((c["a"] - 0.7) ** 2 + (c["b"] - 0.4) ** 2) / 0.1))
+        learner.tell(c, r)
+        best = max(best, (c, r), key=lambda t: t[1])
+    action = learner.phases()[0]["action"]
+    assert action == pytest.approx(best[0])
+    assert learner.recommend() == pytest.approx(best[0])

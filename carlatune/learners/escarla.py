@@ -199,6 +199,7 @@ class ESCARLA(Learner):
         self.history: list[dict[str, Any]] = []
         self.best: int | None = None
         self.best_trial: tuple[Candidate, float] | None = None
+        self.phase_best: tuple[Candidate, float] | None = None  # this phase's best trial
 
     @property
     def finished(self) -> bool:
@@ -227,8 +228,11 @@ class ESCARLA(Learner):
         self.trials += 1
         if self.pending_unit is None:  # exploiting the selected phase
             return
+        told = {k: float(v) for k, v in candidate.items()}
         if self.best_trial is None or value > self.best_trial[1]:
-            self.best_trial = ({k: float(v) for k, v in candidate.items()}, value)
+            self.best_trial = (told, value)
+        if self.phase_best is None or value > self.phase_best[1]:
+            self.phase_best = (told, value)
         for agent, v in zip(self.agents, self.pending_unit, strict=True):
             agent.update(v, value)
         self.pending_unit = None
@@ -253,6 +257,11 @@ class ESCARLA(Learner):
             interval[name] = [self.space.from_unit(i, lo_x), self.space.from_unit(i, hi_x)]
             excluded[name] = None
             cuts.append((lo_x, hi_x))
+        if self.phase_best is not None and \
+                all(a.carla.mix.peak() < FLAT_PEAK for a in self.agents):
+            # a phase too short to shape its policies: its mode would be a bound
+            action = dict(self.phase_best[0])
+        self.phase_best = None
         record = {"phase": len(self.history) + 1, "trials": self.phase_trials,
                   "converged": converged, "action": action,
                   "average_reward": self.phase_rewards.mean(), "interval": interval,
@@ -338,7 +347,8 @@ class ESCARLA(Learner):
                 "phase_trials": self.phase_trials,
                 "phase_rewards": self.phase_rewards.state_dict(),
                 "history": self.phases(), "best": self.best,
-                "best_trial": None if self.best_trial is None else list(self.best_trial)}
+                "best_trial": None if self.best_trial is None else list(self.best_trial),
+                "phase_best": None if self.phase_best is None else list(self.phase_best)}
 
     @classmethod
     def from_state(cls, state: Mapping[str, Any]) -> ESCARLA:
@@ -354,7 +364,9 @@ class ESCARLA(Learner):
         learner.history = [{k: v for k, v in rec.items() if k != "best"}
                            for rec in state["history"]]
         learner.best = None if state["best"] is None else int(state["best"])
-        bt = state.get("best_trial")  # absent from states written before it was kept
-        learner.best_trial = None if bt is None else (
-            {k: float(v) for k, v in bt[0].items()}, float(bt[1]))
+        # both absent from states written before they were kept
+        for key in ("best_trial", "phase_best"):
+            bt = state.get(key)
+            setattr(learner, key, None if bt is None else (
+                {k: float(v) for k, v in bt[0].items()}, float(bt[1])))
         return learner
