@@ -98,6 +98,8 @@ def test_bad_schedule_is_refused_by_name() -> None:
         BudgetCARLA(BOUNDS, seed=0, spread=0.1, spread_end=0.2)
     with pytest.raises(UsageError, match="settle"):
         BudgetCARLA(BOUNDS, seed=0, settle=0.0)
+    with pytest.raises(UsageError, match="baseline of 'kp' must be a number"):
+        make_learner("carla-budget", BOUNDS, seed=0, hints={"baseline": {"kp": "fast"}})
 
 
 def toy_reward(kp: float) -> float:

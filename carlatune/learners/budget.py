@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 from carlatune.errors import UsageError
 from carlatune.learners.automaton import Window
 from carlatune.learners.base import Bounds, Candidate, Learner
+from carlatune.learners.carla import FLAT_PEAK
 from carlatune.learners.options import (
     Option,
     boolean,
@@ -49,6 +50,7 @@ from carlatune.learners.options import (
     one_of,
     optional,
     positive,
+    resolve,
     unit_open,
 )
 from carlatune.learners.pending import check_reward, check_told
@@ -56,7 +58,6 @@ from carlatune.learners.rngstate import make_rng, rng_from_json, rng_to_json
 from carlatune.learners.space import Space
 
 STATE_VERSION = 1
-_FLAT = 1.5        # peak / mean density below which a policy counts as nearly flat
 _KEEP = 1000       # trials remembered for the recommendation's evidence
 
 BUDGET_OPTIONS: dict[str, Option] = {
@@ -114,8 +115,16 @@ class BudgetCARLA(Learner):
             if hints and hints.get(key) is not None and given.get(key) is None:
                 given[key] = hints[key]
         if isinstance(given.get("baseline"), Mapping):
-            given["baseline"] = {str(k): float(v) for k, v in given["baseline"].items()
-                                 if k in self.space.names}
+            base: dict[str, float] = {}
+            for k, v in given["baseline"].items():
+                if k not in self.space.names:
+                    continue
+                try:
+                    base[str(k)] = float(v)
+                except (TypeError, ValueError):
+                    raise UsageError(f"{self.kind}: baseline of {k!r} must be a number, "
+                                     f"got {v!r}") from None
+            given["baseline"] = base
         self.options = resolve_budget(given)
         self.rng = make_rng(seed)
         cells = self.options["cells"]
@@ -206,7 +215,7 @@ class BudgetCARLA(Learner):
     # -- recommendation --------------------------------------------------------------------
 
     def _flat(self) -> bool:
-        return all(float(f.max()) < _FLAT for f in self.dens)
+        return all(float(f.max()) < FLAT_PEAK for f in self.dens)
 
     def _mode_unit(self) -> list[float]:
         if self.options["recommend"] == "mean":
@@ -291,8 +300,6 @@ class BudgetCARLA(Learner):
 
 
 def resolve_budget(given: Mapping[str, Any]) -> dict[str, Any]:
-    from carlatune.learners.options import resolve
-
     out = resolve(BudgetCARLA.kind, BUDGET_OPTIONS, given)
     if out["spread_end"] > out["spread"]:
         raise UsageError(f"{BudgetCARLA.kind}: option 'spread_end' ({out['spread_end']}) must "
