@@ -2,9 +2,12 @@
 # section of the machine served over CAN (`carlatune serve`); regenerate with
 # `python -m carlatune.drivers.serve.profiles`, do not edit.
 # The linear motor of the dissertation (section 6.2.1), time task: punch the mass so that
-# it passes the sensor at t0 = 0.3 s after the start of the stroke.
+# it passes the sensor at t0 = 0.23 s after the start of the stroke. The thesis does not give
+# t0; 0.23 s makes the mass pass the sensor while still sliding fast (stroke about 0.58),
+# where the firing time depends gradually on the stroke and little on the friction (thesis
+# Fig 6.8: the time task's reward "changes more gradually around the optimal action").
 name: linear-motor-can
-description: Linear motor, time task (thesis 6.2.1) - stroke length so the mass passes the sensor at 0.3 s - over CAN
+description: Linear motor, time task (thesis 6.2.1) - stroke length so the mass passes the sensor at 0.23 s - over CAN
 machine: linear-motor
 driver:
   can:
@@ -30,10 +33,12 @@ reward:
   # r = exp(-c (t - t0)^2), c = 1000, t the first firing time (the window's length,
   # hence reward 0, when the sensor never fires)
   terms:
-    - {metric: final, signal: first_fire_time, transform: gaussian, target: 0.3, c: 1000}
+    - {metric: final, signal: first_fire_time, transform: gaussian, target: 0.23, c: 1000}
 learner:
-  type: carla
-  options: {alpha: 0.8, spread: 0.25}   # the thesis's settings for this machine
+  # the default learner: over 5 seeds of 150 trials its dry runs averaged a reward of 0.80
+  # while learning and 0.99-1.00 at the tuned stroke, the thesis's CARLA (type: carla,
+  # options {alpha: 0.8, spread: 0.25}) 0.09 and 0.14-0.93 (docs/performance.md, Peers)
+  type: carla-budget
 stop:
   trials: 150
 seed: 0

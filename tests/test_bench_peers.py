@@ -11,6 +11,7 @@ from click.testing import CliRunner
 from carlatune.bench import peers
 from carlatune.bench.peers import PEERS, ProblemRef, summarize
 from carlatune.cli import main
+from carlatune.profile import builtin_names, load_profile
 
 
 def bench(*args: str) -> Any:
@@ -49,8 +50,9 @@ def test_quick_run_prints_every_problem_and_method() -> None:
         for budget in ("20", "40"):
             rows = entry["budgets"][budget]
             expected = {"default", "CARLA+"} | {p for p in PEERS if have[p]}
-            if name in ("rho7", "rho8", "rho12"):
-                expected.add("ESCARLA")
+            if name in ("rho7", "rho8", "rho12") or (
+                    name in builtin_names() and len(load_profile(name).parameters) > 1):
+                expected.add("ESCARLA")  # only where there are several agents
             assert set(rows) == expected, name
             for row in rows.values():
                 assert 0.0 <= row["final"] <= 1.0

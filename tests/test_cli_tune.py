@@ -192,3 +192,14 @@ def test_killed_at_random_instants_and_resumed_equals_an_unbroken_run(
     assert proc.returncode == 0, err
     assert kills >= 2, "the run finished before it could be killed: make it slower"
     assert _strip(cut) == _strip(tmp_path / "whole")
+
+
+def test_profiles_list_show_and_derivations() -> None:
+    code, out, _ = invoke("profiles", "list")
+    assert code == 0 and "linear-motor " in out and "linear-motor-modbus" in out
+    code, out, _ = invoke("profiles", "show", "linear-motor")
+    assert code == 0 and "name: linear-motor" in out
+    code, out, _ = invoke("profiles", "derivations")
+    assert code == 0 and out.startswith("tractor-slip-gains")
+    r = carlatune("profiles", "list")
+    assert r.returncode == 0 and "tractor-pid" in r.stdout

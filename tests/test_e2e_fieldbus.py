@@ -23,7 +23,7 @@ from carlatune import session
 from tests.served import SOCAT, journal, profile_copy, pty_pair, run, serving, summary
 from tests.toy_plant import free_port
 
-SEED = 8            # a seed whose 40 trials converge in the dry run (many need 100 or more)
+SEED = 3            # a seed whose 40 trials converge in the dry run (most do with the default)
 TRIALS = 40
 TIME_SCALE = 20.0   # a 4 s stroke window takes 0.2 s
 pytestmark = pytest.mark.slow
@@ -36,9 +36,13 @@ def dry_run_stroke(tmp_path: Path, trials: int = TRIALS) -> float:
 
 
 def optimal_stroke() -> float:
+    """The model's optimal stroke for the target time the built-in profile asks for."""
+    from carlatune.profile import load_profile
+
+    target = load_profile("linear-motor").reward.terms[0].target
     plant = LinearMotor()
     plant.reset(seed=session.plant_seed(SEED))
-    return linear_motor_optimal_stroke(plant)
+    return linear_motor_optimal_stroke(plant, target_time=target)
 
 
 def tune(profile: Path, run_dir: Path, shown: str, trials: int = TRIALS) -> dict[str, Any]:

@@ -360,13 +360,13 @@ def problems(functions: int, seed: int, machines: Sequence[str]) -> list[Problem
 
 def simulated_profiles() -> list[str]:
     """Built-in profiles that a dry run can drive."""
-    from carlatune.drivers.sim.plant import PLANTS
     from carlatune.profile import builtin_names, load_profile
 
     out = []
     for name in builtin_names():
         p = load_profile(name)
-        if p.driver_kind == "sim" or p.machine in PLANTS:
+        # a field-bus twin (<machine>-modbus) is the same problem as its sim profile
+        if p.driver_kind == "sim":
             out.append(name)
     return out
 

@@ -41,3 +41,13 @@ def validate(files: tuple[str, ...]) -> None:
         plan = session.plan(f, mode=session.RUN)
         click.echo(f"{f}: ok ({plan.profile.name}: {len(plan.profile.parameters)} "
                    f"parameter(s), driver {plan.profile.driver_kind})")
+
+
+@profiles.command("derivations")
+def derivations() -> None:
+    """Derivations a profile's `derived:` section can use, with what they compute."""
+    from carlatune.derived import DERIVATIONS, derivation
+
+    for name in sorted(DERIVATIONS):
+        first = (derivation(name).__doc__ or "").strip().split("\n\n")[0]
+        click.echo(f"{name:<24} {' '.join(first.split())}")
