@@ -12,8 +12,8 @@ import importlib
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from carlatune.drivers.base import suggest
 from carlatune.errors import UsageError
+from carlatune.names import suggest
 
 #: f(parameters, options) -> {output name: value}
 Derivation = Callable[[Mapping[str, float], Mapping[str, float]], dict[str, float]]

@@ -195,7 +195,7 @@ def fixed(name: str) -> TestFunction:
     try:
         return FIXED[name]
     except KeyError:
-        from carlatune.drivers.base import suggest
+        from carlatune.names import suggest
 
         raise UsageError(f"unknown test function {name!r}{suggest(name, FIXED)}; "
                          f"known: {', '.join(FIXED)}") from None
@@ -209,7 +209,7 @@ def random_function(kind: str, rng: np.random.Generator) -> TestFunction:
     noisy rho10 and rho11) a reliability r in [0.75, 0.95].
     """
     if kind not in RANDOM_KINDS:
-        from carlatune.drivers.base import suggest
+        from carlatune.names import suggest
 
         raise UsageError(f"unknown random test function {kind!r}{suggest(kind, RANDOM_KINDS)}")
     dim = 2 if kind == "rho12" else 1

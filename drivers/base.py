@@ -11,18 +11,18 @@ and recorded signals onto them.
 
 from __future__ import annotations
 
-import difflib
 import logging
 import math
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Protocol
 
 from carlatune.errors import DriverError, UsageError
+from carlatune.names import suggest  # re-exported: plugins' drivers use it too
 
 log = logging.getLogger("carlatune.drivers")
 
@@ -62,12 +62,6 @@ class WallClock:
     def sleep(self, seconds: float) -> None:
         if seconds > 0:
             time.sleep(seconds)
-
-
-def suggest(name: str, choices: Iterable[str]) -> str:
-    """A ' (did you mean X?)' suffix for a misspelled name, or ''."""
-    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 class Driver(ABC):

@@ -10,9 +10,10 @@ from __future__ import annotations
 import importlib
 from importlib.metadata import entry_points
 
-from carlatune.drivers.base import Driver, suggest
+from carlatune.drivers.base import Driver
 
 from carlatune.errors import UsageError
+from carlatune.names import suggest
 
 BUILTIN: dict[str, str] = {
     "sim": "carlatune.drivers.sim.driver:SimDriver",

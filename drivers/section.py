@@ -12,9 +12,8 @@ from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import Any
 
-from carlatune.drivers.base import suggest
-
 from carlatune.errors import ProfileError
+from carlatune.names import suggest
 
 
 class Section:

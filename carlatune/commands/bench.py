@@ -8,8 +8,8 @@ from typing import Any
 import click
 
 from carlatune.bench import BENCHES
-from carlatune.drivers.base import suggest
 from carlatune.errors import NotBuiltError, UsageError
+from carlatune.names import suggest
 
 
 class BenchGroup(click.Group):

@@ -12,8 +12,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from carlatune.drivers.base import suggest
 from carlatune.errors import UsageError
+from carlatune.names import suggest
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from carlatune.drivers.base import suggest
 from carlatune.errors import UsageError
 from carlatune.learners.base import Learner
 from carlatune.learners.budget import BudgetCARLA
@@ -13,6 +12,7 @@ from carlatune.learners.cala import CALA
 from carlatune.learners.carla import CARLA
 from carlatune.learners.escarla import ESCARLA
 from carlatune.learners.hoo import HOO
+from carlatune.names import suggest
 
 LEARNERS: dict[str, type[Learner]] = {"carla-budget": BudgetCARLA, "carla": CARLA,
                                       "escarla": ESCARLA, "cala": CALA, "hoo": HOO}

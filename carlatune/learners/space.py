@@ -59,7 +59,7 @@ class Space:
         try:
             return self.names.index(name)
         except ValueError:
-            from carlatune.drivers.base import suggest
+            from carlatune.names import suggest
 
             raise UsageError(f"unknown parameter {name!r}{suggest(name, self.names)}; "
                              f"known: {', '.join(self.names)}") from None

@@ -9,9 +9,9 @@ from typing import Any
 
 import yaml
 
-from carlatune.drivers.base import suggest
 from carlatune.errors import ProfileError, UsageError
 from carlatune.metrics import METRICS
+from carlatune.names import suggest
 from carlatune.profile.model import (
     Derived,
     EndCondition,

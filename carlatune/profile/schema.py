@@ -14,8 +14,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from carlatune.drivers.base import suggest
 from carlatune.errors import ProfileError
+from carlatune.names import suggest
 from carlatune.profile.yamlpos import Path_
 
 _NO_DEFAULT: Any = object()

@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import can
-from carlatune.drivers.base import suggest
 
 from carlatune.errors import DriverError, UsageError
+from carlatune.names import suggest
 
 
 def interfaces() -> list[str]:

@@ -12,9 +12,10 @@ from pathlib import Path
 
 import cantools
 from cantools.database.can import Database, Message, Signal
-from carlatune.drivers.base import Channel, suggest
+from carlatune.drivers.base import Channel
 
 from carlatune.errors import ProfileError
+from carlatune.names import suggest
 
 
 def load_database(path: Path, key: str) -> Database:

@@ -5,9 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from urllib.parse import parse_qsl, urlsplit
 
-from carlatune.drivers.base import suggest
-
 from carlatune.errors import UsageError
+from carlatune.names import suggest
 
 SERIAL_OPTIONS = {"baudrate": 19200, "bytesize": 8, "parity": "N", "stopbits": 1}
 PARITIES = ("N", "E", "O")

@@ -11,10 +11,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from carlatune.drivers.base import Driver, suggest
+from carlatune.drivers.base import Driver
 from carlatune.drivers.sim.plant import Plant, make_plant
 
 from carlatune.errors import UsageError
+from carlatune.names import suggest
 
 
 class VirtualClock:
