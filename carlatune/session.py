@@ -44,18 +44,22 @@ def with_baseline(profile: Profile, baseline: Mapping[str, float] | None) -> Pro
 
 def build_driver(profile: Profile, mode: str, seed: int) -> Driver:
     """The driver a run uses. A dry run always gets a simulated plant: the profile's own
-    (``driver: {sim: ...}``) or, for a field-bus profile, the plant its ``machine`` names.
-    A dry run never opens a real bus."""
+    (``driver: {sim: ...}``) or, for a field-bus profile, what its ``machine`` names (a
+    simulated profile, with its plant options, before a plant: what ``carlatune serve``
+    serves under that name). A dry run never opens a real bus."""
+    from carlatune.drivers.serve.machine import resolve_machine
     from carlatune.drivers.sim.driver import SimDriver
-    from carlatune.drivers.sim.plant import PLANTS
 
     kind, config = profile.driver_kind, profile.driver_config
     if mode == DRY_RUN and kind != "sim":
-        if profile.machine not in PLANTS:
+        try:
+            machine = resolve_machine(profile.machine, near=profile.source.parent)
+        except UsageError as err:
             raise UsageError(f"{profile.source}: profile {profile.name!r} drives a real "
                              f"machine ({kind}) and its 'machine' ({profile.machine!r}) is "
-                             "not a simulated plant: nothing to dry-run against")
-        kind, config = "sim", {"plant": profile.machine}
+                             f"not a simulated one: nothing to dry-run against ({err})"
+                             ) from err
+        kind, config = "sim", machine.sim_config()
     cls = SimDriver if kind == "sim" else driver_class(kind)
     try:
         return cls.from_config(config, base_dir=profile.source.parent,

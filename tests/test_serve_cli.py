@@ -101,7 +101,7 @@ def test_serve_needs_exactly_one_medium() -> None:
 def test_serve_unknown_machine_is_bad_input() -> None:
     result = CliRunner().invoke(main, ["serve", "no-such-machine", "--modbus"])
     assert result.exit_code == 2
-    assert "unknown plant 'no-such-machine'" in result.output
+    assert "unknown machine 'no-such-machine'" in result.output
 
 
 @pytest.mark.timeout(30)

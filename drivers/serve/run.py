@@ -1,8 +1,10 @@
-"""Serve a registered plant over Modbus or CAN until Ctrl-C or SIGTERM.
+"""Serve a simulated machine over Modbus or CAN until Ctrl-C or SIGTERM.
 
-The register map, DBC and bus come from the machine's files in ``profiles/maps/`` (the same
-files its profiles read, so with no address given the server listens where the profile
-points); a registered plant without shipped files is served with the generator's maps.
+The machine is a simulated profile's plant with its options, or a bare plant
+(:mod:`carlatune.drivers.serve.machine` says which a name means). The register map, DBC
+and bus come from the plant's files in ``profiles/maps/`` (the same files its profiles read,
+so with no address given the server listens where the profile points); a registered plant
+without shipped files is served with the generator's maps.
 SIGTERM ends the serve normally (exit 0); Ctrl-C ends it as an interruption (exit 130).
 Either way the listener is closed and the bus shut down first.
 """
@@ -28,8 +30,9 @@ from carlatune.drivers.modbus.url import ModbusUrl, parse_url
 from carlatune.drivers.section import Section
 from carlatune.drivers.serve import maps
 from carlatune.drivers.serve.can import CanPlantServer
+from carlatune.drivers.serve.machine import resolve_machine
 from carlatune.drivers.serve.modbus import ModbusPlantDevice, serve_modbus
-from carlatune.drivers.sim.plant import Plant, make_plant
+from carlatune.drivers.sim.plant import Plant
 
 from carlatune.errors import UsageError
 
@@ -72,14 +75,16 @@ def _announce(text: str, on_ready: Callable[[str], None] | None) -> Callable[[],
 def serve_modbus_machine(machine: str, url_text: str | None, *, time_scale: float = 1.0,
                          seed: int | None = None,
                          on_ready: Callable[[str], None] | None = None) -> None:
-    plant = make_plant(machine)
-    mmap = machine_modbus_map(machine, plant)
+    served = resolve_machine(machine)
+    plant = served.build()
+    mmap = machine_modbus_map(served.plant, plant)
     url = modbus_address(mmap, url_text)
     device_id = mmap.device_id if mmap.device_id is not None else maps.DEFAULT_DEVICE_ID
     device = ModbusPlantDevice(plant, mmap, time_scale=time_scale, seed=seed,
                                device_id=device_id)
-    ready = _announce(f"serving {machine} over Modbus at {url} (device {device_id}, time "
-                      f"scale {time_scale:g}); Ctrl-C or SIGTERM stops", on_ready)
+    ready = _announce(f"serving {served.label(machine)} over Modbus at {url} (device "
+                      f"{device_id}, time scale {time_scale:g}); Ctrl-C or SIGTERM stops",
+                      on_ready)
 
     async def main() -> int | None:
         loop = asyncio.get_running_loop()
@@ -115,8 +120,9 @@ def can_bus(section: Section, spec: str | None) -> BusConfig:
 def serve_can_machine(machine: str, spec: str | None, *, time_scale: float = 1.0,
                       seed: int | None = None,
                       on_ready: Callable[[str], None] | None = None) -> None:
-    plant = make_plant(machine)
-    section, db = machine_can_files(machine, plant)
+    served = resolve_machine(machine)
+    plant = served.build()
+    section, db = machine_can_files(served.plant, plant)
     layout = CanLayout.build(db, [str(k) for k in section.mapping("commands")],
                              section.key("commands"))
     bus = can_bus(section, spec)
@@ -130,8 +136,8 @@ def serve_can_machine(machine: str, spec: str | None, *, time_scale: float = 1.0
     previous: dict[int, Any] = {s: signal.signal(s, handler)
                                 for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        server.serve(_announce(f"serving {machine} over CAN on {bus} (time scale "
-                               f"{time_scale:g}); Ctrl-C or SIGTERM stops", on_ready))
+        server.serve(_announce(f"serving {served.label(machine)} over CAN on {bus} (time "
+                               f"scale {time_scale:g}); Ctrl-C or SIGTERM stops", on_ready))
     finally:
         for signum, old in previous.items():
             signal.signal(signum, old)
