@@ -13,14 +13,19 @@ two float32 signals per frame into ``Command<k>`` frames (ids 0x100 + k, sent by
 tuner), outputs into ``Status<k>`` frames (ids 0x200 + k, sent by the plant every step).
 Every served machine listens at the same default address (one machine served at a time),
 written into its map files so that ``serve`` and the profile read it from one place.
+
+One map serves a plant under every option set its built-in profiles give it (``serve
+wire-winder-round`` reads ``wire-winder``'s files), so each channel's limits are the widest
+of the plant's defaults and of those option sets: round flanges move further than flat ones.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -57,10 +62,27 @@ def _limits(ch: Channel) -> dict[str, float]:
     return out
 
 
-def modbus_map_data(machine: str, plant: Plant) -> dict[str, Any]:
+def _widest(group: Mapping[str, Channel], others: Iterable[Mapping[str, Channel]]
+            ) -> dict[str, Channel]:
+    """``group``'s channels, in its order, with limits covering the same channels of
+    ``others`` (the same plant under other options)."""
+    out = dict(group)
+    for other in others:
+        for name, ch in other.items():
+            if name in out:
+                mine = out[name]
+                out[name] = dataclasses.replace(mine, low=min(mine.low, ch.low),
+                                                high=max(mine.high, ch.high))
+    return out
+
+
+def modbus_map_data(machine: str, plant: Plant, also: Sequence[Plant] = ()
+                    ) -> dict[str, Any]:
+    """``also``: the same plant under other options, whose channel limits the map covers."""
     channels: dict[str, Any] = {}
-    for table, group, access in (("holding", plant.inputs, "rw"),
-                                 ("input", plant.outputs, "r")):
+    inputs = _widest(plant.inputs, (p.inputs for p in also))
+    outputs = _widest(plant.outputs, (p.outputs for p in also))
+    for table, group, access in (("holding", inputs, "rw"), ("input", outputs, "r")):
         for i, ch in enumerate(group.values()):
             entry: dict[str, Any] = {"table": table, "address": 2 * i, "type": "float32",
                                      "word_order": "big", "byte_order": "big",
@@ -73,8 +95,9 @@ def modbus_map_data(machine: str, plant: Plant) -> dict[str, Any]:
             "channels": channels}
 
 
-def modbus_map_text(machine: str, plant: Plant) -> str:
-    return header(machine) + yaml.safe_dump(modbus_map_data(machine, plant), sort_keys=False)
+def modbus_map_text(machine: str, plant: Plant, also: Sequence[Plant] = ()) -> str:
+    return header(machine) + yaml.safe_dump(modbus_map_data(machine, plant, also),
+                                            sort_keys=False)
 
 
 def _chunks(channels: Iterable[Channel]) -> list[list[Channel]]:
@@ -102,10 +125,12 @@ def command_frames(plant: Plant) -> list[str]:
     return [f"Command{k + 1}" for k in range(len(_chunks(plant.inputs.values())))]
 
 
-def dbc_text(machine: str, plant: Plant) -> str:
+def dbc_text(machine: str, plant: Plant, also: Sequence[Plant] = ()) -> str:
     cycle = max(1, round(plant.dt * 1000))
-    messages = (_frames("Command", COMMAND_BASE_ID, plant.inputs.values(), "Tuner", None)
-                + _frames("Status", STATUS_BASE_ID, plant.outputs.values(), "Plant", cycle))
+    inputs = _widest(plant.inputs, (p.inputs for p in also))
+    outputs = _widest(plant.outputs, (p.outputs for p in also))
+    messages = (_frames("Command", COMMAND_BASE_ID, inputs.values(), "Tuner", None)
+                + _frames("Status", STATUS_BASE_ID, outputs.values(), "Plant", cycle))
     db = Database(messages, nodes=[Node("Tuner"), Node("Plant")])
     return str(db.as_dbc_string())
 
@@ -122,12 +147,21 @@ def can_map_text(machine: str, plant: Plant) -> str:
     return header(machine) + yaml.safe_dump(can_map_data(machine, plant), sort_keys=False)
 
 
+def option_variants(machine: str) -> list[Plant]:
+    """The plant as each built-in simulated profile builds it (options included)."""
+    from carlatune.drivers.serve.machine import profile_machines
+
+    return [m.build() for m in profile_machines(machine) if m.options]
+
+
 def generated_files(machine: str, plant: Plant | None = None) -> dict[str, str]:
-    """File name -> content of every map file of one machine."""
+    """File name -> content of every map file of one machine (``plant`` given: that plant
+    alone; else the registered plant with its defaults and its profiles' options)."""
     p = plant if plant is not None else make_plant(machine)
-    return {f"{machine}.modbus.yaml": modbus_map_text(machine, p),
+    also = option_variants(machine) if plant is None else []
+    return {f"{machine}.modbus.yaml": modbus_map_text(machine, p, also),
             f"{machine}.can.yaml": can_map_text(machine, p),
-            f"{machine}.dbc": dbc_text(machine, p)}
+            f"{machine}.dbc": dbc_text(machine, p, also)}
 
 
 def stale_files(directory: Path, machines: Sequence[str]) -> list[str]:

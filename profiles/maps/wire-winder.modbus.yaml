@@ -132,7 +132,7 @@ channels:
     unit: mm
     access: r
     low: 50.0
-    high: 50.0
+    high: 53.0
     description: distance from the centre to the left flange
   right_flange:
     table: input
@@ -145,7 +145,7 @@ channels:
     unit: mm
     access: r
     low: 50.0
-    high: 50.0
+    high: 53.0
     description: distance from the centre to the right flange
   done:
     table: input
