@@ -6,10 +6,10 @@
 # the rest of the 4 s window.
 name: linear-motor-position-can
 description: Linear motor, position task (thesis 6.2.1) - stroke length so the sensor fires as long as possible - over CAN
-machine: linear-motor
+machine: linear-motor-position
 driver:
   can:
-    map: maps/linear-motor.can.yaml   # `carlatune serve linear-motor --can` listens where it points
+    map: maps/linear-motor.can.yaml   # `carlatune serve linear-motor-position --can` listens where it points
 parameters:
   stroke:
     low: 0.0

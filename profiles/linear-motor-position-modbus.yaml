@@ -6,10 +6,10 @@
 # the rest of the 4 s window.
 name: linear-motor-position-modbus
 description: Linear motor, position task (thesis 6.2.1) - stroke length so the sensor fires as long as possible - over Modbus
-machine: linear-motor
+machine: linear-motor-position
 driver:
   modbus:
-    map: maps/linear-motor.modbus.yaml   # `carlatune serve linear-motor --modbus` listens where it points
+    map: maps/linear-motor.modbus.yaml   # `carlatune serve linear-motor-position --modbus` listens where it points
 parameters:
   stroke:
     low: 0.0

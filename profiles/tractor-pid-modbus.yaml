@@ -6,10 +6,10 @@
 # derivation avoids. The feed-forward keeps the machine's nominal slip.
 name: tractor-pid-modbus
 description: Tractor (thesis 6.2.2) - three agents tune Kp, Kd and Ki directly - over Modbus
-machine: tractor
+machine: tractor-pid
 driver:
   modbus:
-    map: maps/tractor.modbus.yaml   # `carlatune serve tractor --modbus` listens where it points
+    map: maps/tractor.modbus.yaml   # `carlatune serve tractor-pid --modbus` listens where it points
 parameters:
   # ranges around the eq 6.14 gains (slip 0.6: kp 0.5, kd 1.25, ki 0.067); the baseline is
   # the eq 6.14 tuning for the machine's nominal slip, 0.5

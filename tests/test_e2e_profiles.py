@@ -1,5 +1,6 @@
 """The field-bus profiles of the served machines: generated from the simulated ones, shipped
-up to date, loadable, and dry-runnable against the plant their ``machine`` names."""
+up to date, loadable, and dry-runnable against what their ``machine`` names (the simulated
+profile they come from, its plant options included)."""
 
 from __future__ import annotations
 
@@ -57,10 +58,13 @@ def test_shipped_fieldbus_profiles_match_the_generator(root: Path) -> None:
     directory = root / "profiles"
     assert gen.stale_files(directory) == []
     made = gen.generated_files(directory)
-    # every simulated profile with an option-free plant has its two field-bus profiles
-    for source in gen.sources(directory):
-        assert {f"{source.path.stem}-modbus.yaml", f"{source.path.stem}-can.yaml"} <= set(made)
-    assert "linear-motor-modbus.yaml" in made and "linear-motor-can.yaml" in made
+    # every simulated profile has its two field-bus profiles, plant options or not
+    sims = [p for p in directory.glob("*.yaml") if "sim" in yaml.safe_load(p.read_text())["driver"]]
+    assert {s.path for s in gen.sources(directory)} == set(sims)
+    for path in sims:
+        assert {f"{path.stem}-modbus.yaml", f"{path.stem}-can.yaml"} <= set(made)
+    for optioned in ("fopdt-pid", "wire-winder", "wire-winder-round"):
+        assert f"{optioned}-modbus.yaml" in made and f"{optioned}-can.yaml" in made
 
 
 def test_generated_profile_keeps_everything_but_the_driver(profiles_dir: Path) -> None:
@@ -69,7 +73,7 @@ def test_generated_profile_keeps_everything_but_the_driver(profiles_dir: Path) -
     data, original = yaml.safe_load(text), yaml.safe_load(src.read_text())
     assert data["driver"] == {"modbus": {"map": "maps/linear-motor.modbus.yaml"}}
     assert data["name"] == "motor-time-modbus"
-    assert data["machine"] == "linear-motor"  # added when the source has none
+    assert data["machine"] == "motor-time"  # the source profile, added when it names none
     assert data["description"] == "quoted: with a colon - over Modbus"
     for key in ("parameters", "signals", "trial", "reward", "stop"):
         assert data[key] == original[key]
@@ -81,11 +85,14 @@ def test_generator_writes_checks_and_reports_orphans(profiles_dir: Path) -> None
     sim_profile(profiles_dir, "motor-a")
     sim_profile(profiles_dir, "motor-b", options=", options: {friction: 0.4}")
     assert gen.stale_files(profiles_dir) == ["motor-a-can.yaml: missing",
-                                             "motor-a-modbus.yaml: missing"]
+                                             "motor-a-modbus.yaml: missing",
+                                             "motor-b-can.yaml: missing",
+                                             "motor-b-modbus.yaml: missing"]
     assert gen.main(["--dir", str(profiles_dir)]) == 0
-    # a plant with options cannot be served as such: no field-bus profiles for it
+    # a plant with options is served under its profile's name: it gets its twins too
     assert sorted(p.name for p in profiles_dir.glob("*.yaml")) == [
-        "motor-a-can.yaml", "motor-a-modbus.yaml", "motor-a.yaml", "motor-b.yaml"]
+        "motor-a-can.yaml", "motor-a-modbus.yaml", "motor-a.yaml",
+        "motor-b-can.yaml", "motor-b-modbus.yaml", "motor-b.yaml"]
     assert gen.main(["--dir", str(profiles_dir), "--check"]) == 0
     # generated files are never sources themselves, and edits or orphans are reported
     (profiles_dir / "motor-a-can.yaml").write_text(
@@ -111,7 +118,7 @@ def test_generated_profiles_load_and_dry_run_against_the_plant(
     gen.write_files(profiles_dir)
     path = profiles_dir / f"motor-{medium}.yaml"
     profile = load_profile(path)
-    assert profile.driver_kind == medium and profile.machine == "linear-motor"
+    assert profile.driver_kind == medium and profile.machine == "motor"
     # the run's driver reads its map (nothing opened) and has every channel the profile uses
     run_plan = session.plan(path, mode=session.RUN, out=tmp_path / "never")
     assert run_plan.driver.kind == medium

@@ -4,10 +4,12 @@ A machine's simulated profile (``profiles/<name>.yaml`` with ``driver: {sim: ...
 single source of its parameters, signals, trial, reward and learner. Its Modbus and CAN
 profiles are the same text with the driver section replaced by the served machine's map
 (``driver: {modbus: {map: maps/<plant>.modbus.yaml}}``, likewise ``can``), a name with the
-medium appended, and ``machine: <plant>`` kept, so that ``carlatune dry-run <name>-modbus``
-still runs against the plant and ``carlatune run <name>-modbus`` against ``carlatune serve
-<plant>``. The text is edited line by line rather than re-dumped, so the source's comments
-survive. Regenerate after editing a simulated profile::
+medium appended, and ``machine: <name>``, the simulated profile itself: ``carlatune dry-run
+<name>-modbus`` still runs against its plant with its ``options``, and ``carlatune run
+<name>-modbus`` against ``carlatune serve <name>``, which serves that same plant with those
+same options (:mod:`carlatune.drivers.serve.machine`). The text is edited line by line
+rather than re-dumped, so the source's comments survive. Regenerate after editing a simulated
+profile::
 
     python -m carlatune.drivers.serve.profiles          # write profiles/<name>-{modbus,can}.yaml
     python -m carlatune.drivers.serve.profiles --check  # exit 1 if a file is out of date
@@ -50,7 +52,7 @@ def header(source: Path, medium: str) -> str:
 
 def read_source(path: Path) -> Source | None:
     """The profile at ``path`` if field-bus profiles are generated from it: a simulated
-    profile whose plant takes no options (``serve`` runs a plant with its defaults)."""
+    profile (its plant options included: ``serve`` takes the profile's name)."""
     text = path.read_text(encoding="utf-8")
     if text.startswith(MARK):
         return None
@@ -61,8 +63,6 @@ def read_source(path: Path) -> Source | None:
     driver = data.get("driver") if isinstance(data, dict) else None
     sim = driver.get("sim") if isinstance(driver, dict) else None
     if not isinstance(sim, dict) or not isinstance(sim.get("plant"), str):
-        return None
-    if sim.get("options"):
         return None
     return Source(path, text, sim["plant"])
 
@@ -99,10 +99,11 @@ def fieldbus_text(source: Source, medium: str) -> str:
     data = yaml.safe_load(source.text)
     name = f"{data['name']}-{medium}"
     lines = source.text.splitlines()
+    served = source.path.stem
     lines = _replace_block(lines, "driver", [
         "driver:",
         f"  {medium}:",
-        f"    map: maps/{source.plant}.{medium}.yaml   # `carlatune serve {source.plant} "
+        f"    map: maps/{source.plant}.{medium}.yaml   # `carlatune serve {served} "
         f"--{medium}` listens where it points",
     ], source.path)
     lines = _replace_block(lines, "name", [_scalar("name", name)], source.path)
@@ -112,8 +113,9 @@ def fieldbus_text(source: Source, medium: str) -> str:
     if "description" in data:
         lines = _replace_block(lines, "description", [_scalar("description", described)],
                                source.path)
-    # dry-run of the generated profile runs against the plant its `machine` names
-    machine = _scalar("machine", source.plant)
+    # the machine `serve` serves, and the dry run simulates: the source profile, options and
+    # all (a plant's name alone would lose them)
+    machine = _scalar("machine", served)
     if "machine" in data:
         lines = _replace_block(lines, "machine", [machine], source.path)
     else:

@@ -1,0 +1,43 @@
+# generated from wire-winder.yaml by carlatune.drivers.serve.profiles, with the driver
+# section of the machine served over CAN (`carlatune serve`); regenerate with
+# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# The wire winding machine of the dissertation (section 6.2.3), flat flanges: two agents
+# learn the turning points of the traverse at the left and the right flange. Stationary.
+name: wire-winder-can
+description: Wire winder, flat flanges (thesis 6.2.3) - turning points at both flanges, a stationary optimum - over CAN
+machine: wire-winder
+driver:
+  can:
+    map: maps/wire-winder.can.yaml   # `carlatune serve wire-winder --can` listens where it points
+parameters:
+  # the thesis's action: the distance from the centre of the bobbin to the turning point;
+  # bounds from the flange position (50 mm) known to within a millimetre or two
+  left_turn: {low: 48.5, high: 51.5, baseline: 49.5, unit: mm, doc: turning point at the left flange}
+  right_turn: {low: 48.5, high: 51.5, baseline: 49.5, unit: mm, doc: turning point at the right flange}
+signals:
+  traverse: {unit: mm}
+  dp_left: {unit: mm}
+  dp_right: {unit: mm}
+  edge_left: {unit: mm}
+  edge_right: {unit: mm}
+  layer: {}
+  done: {}
+trial:
+  duration: 100.0        # one double stroke (two layers) takes about 40 s
+  sample_rate: 2         # the plant's step, 0.5 s
+  end_when:
+    - {signal: done, above: 0.5}
+reward:
+  # the thesis gives each agent r = -dp of its own flange; the two agents here share one
+  # reward, the sum of the two (a team with a common interest, section 5.4)
+  terms:
+    - {metric: final, signal: dp_left, weight: -1.0}
+    - {metric: final, signal: dp_right, weight: -1.0}
+learner:
+  type: carla
+  options:
+    spread_min: 0.02     # the spreading rate's lower bound: keep exploring once settled
+    bias: up             # once settled, explore towards larger actions (thesis 6.2.3.2)
+stop:
+  trials: 300            # one bobbin: 600 layers
+seed: 0
