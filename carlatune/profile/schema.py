@@ -83,7 +83,8 @@ TERM = Field("object", "One weighted term of the reward.", fields={
 PROFILE = Field("object", "A tuning job on one machine.", fields={
     "name": _str("Short name of the profile (used for run directories).", required=True),
     "description": _str("What this profile tunes and why.", default=""),
-    "machine": _str("The machine it drives (informative).", default=""),
+    "machine": _str("The simulated machine this profile stands for: a plant or a sim "
+                    "profile; `dry-run` of a field-bus profile runs against it.", default=""),
     "seed": Field("integer", "Seed of the learner (and of a simulated plant).", default=0,
                   minimum=0),
     "driver": Field("map", "Exactly one driver and its settings: `sim:`, `modbus:`, `can:` "
