@@ -4,11 +4,12 @@ live in the benchmark's own tables, docs/performance.md)."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
-from carlatune.bench.machines import CASES, aggregate, corner, run_case
+from carlatune.bench.machines import CASES, aggregate, corner, run_case, variant
 from carlatune.cli import main
 from carlatune.profile.load import builtin_names
 
@@ -83,3 +84,41 @@ def test_aggregate_numbers_and_categories() -> None:
     (0.5, 0.9, "interior"), (0.75, 0.75, "interior")])
 def test_corner_of_a_joint_action(t1: float, t2: float, expected: str) -> None:
     assert corner({"target1": t1, "target2": t2}) == expected
+
+
+def test_variant_replaces_only_the_learner(tmp_path: Path) -> None:
+    from carlatune.profile import load_profile
+
+    path = variant("dc-motor", {"type": "carla-budget", "options": {"spread_end": 0.01}},
+                   tmp_path)
+    own, varied = load_profile("dc-motor"), load_profile(path)
+    assert path.name == "dc-motor.yaml" and varied.name == own.name
+    assert varied.learner.type == "carla-budget"
+    assert varied.learner.options == {"spread_end": 0.01}
+    assert varied.parameters == own.parameters and varied.reward == own.reward
+
+
+def test_learner_override_runs_every_selected_machine_with_it() -> None:
+    code, out, err = invoke("--quick", "--only", "dc-motor", "--jobs", "1", "--json",
+                            "--learner", "carla-budget", "--learner-options",
+                            '{"spread_end": 0.01}')
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["settings"]["learner"] == {"type": "carla-budget",
+                                          "options": {"spread_end": 0.01}}
+    own = run_case("dc-motor", 0, CASES["dc-motor"].quick_trials)["scores"]
+    varied = doc["machines"]["dc-motor"]["runs"][0]["scores"]
+    assert varied["LQR cost"] == own["LQR cost"]  # the same plant ...
+    assert (varied["k1"], varied["k2"]) != (own["k1"], own["k2"])  # ... another learner
+
+
+@pytest.mark.parametrize(("args", "culprit"), [
+    (["--learner", "carla-bdget"], "carla-bdget"),
+    (["--learner", "carla-budget", "--learner-options", '{"sprd": 1}'], "sprd"),
+    (["--learner", "carla-budget", "--learner-options", "{spread"], "not JSON"),
+    (["--learner", "carla-budget", "--learner-options", "[1]"], "JSON object"),
+    (["--learner-options", "{}"], "needs --learner")])
+def test_bad_learner_override_is_one_clear_error(args: list[str], culprit: str) -> None:
+    code, _, err = invoke("--quick", "--only", "dc-motor", "--jobs", "1", *args)
+    assert code == 2, err
+    assert culprit in err and "Traceback" not in err

@@ -367,8 +367,37 @@ def run_case(name: str, seed: int, trials: int,
             "seconds": time.perf_counter() - start, "scores": scores}
 
 
-def _job(args: tuple[str, int, int]) -> dict[str, Any]:
+def _job(args: tuple[str, int, int, str | None]) -> dict[str, Any]:
     return run_case(*args)
+
+
+def variant(name: str, learner: Mapping[str, Any], directory: Path) -> Path:
+    """Built-in profile ``name`` with its ``learner`` section replaced, written into
+    ``directory`` under the same file name (so it is scored as the machine it varies)."""
+    import yaml
+
+    from carlatune.profile.load import resolve
+
+    doc = yaml.safe_load(resolve(name).read_text())
+    doc["learner"] = dict(learner)
+    path = directory / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    load_profile(path)  # a bad learner fails here, naming the file, before any worker starts
+    return path
+
+
+def _learner_override(kind: str | None, options: str | None) -> dict[str, Any] | None:
+    if kind is None:
+        if options is not None:
+            raise UsageError("--learner-options needs --learner")
+        return None
+    try:
+        opts = json.loads(options) if options is not None else {}
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"--learner-options: not JSON ({exc.msg}): {options!r}") from None
+    if not isinstance(opts, dict):
+        raise UsageError(f"--learner-options: a JSON object is needed, got {options!r}")
+    return {"type": kind, "options": opts}
 
 
 def aggregate(runs: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
@@ -422,9 +451,14 @@ def report(results: Mapping[str, Mapping[str, Any]]) -> str:
 @click.option("--quick", is_flag=True, help="A smoke test: 2 seeds, a few trials.")
 @click.option("--jobs", type=click.IntRange(1), default=2, show_default=True,
               help="Worker processes.")
+@click.option("--learner", "learner_kind", metavar="KIND", default=None,
+              help="Run every selected profile with this learner instead of its own.")
+@click.option("--learner-options", metavar="JSON", default=None,
+              help='Options of --learner, a JSON object (e.g. \'{"spread_end": 0.02}\').')
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
 def command(seeds: int | None, trials: int | None, only: tuple[str, ...], quick: bool,
-            jobs: int, as_json: bool) -> None:
+            jobs: int, learner_kind: str | None, learner_options: str | None,
+            as_json: bool) -> None:
     """Dry runs of every built-in simulated machine over seeds, scored against references."""
     from carlatune.drivers.base import suggest
 
@@ -436,15 +470,19 @@ def command(seeds: int | None, trials: int | None, only: tuple[str, ...], quick:
     n_seeds = seeds if seeds is not None else (2 if quick else 20)
     per = {n: trials if trials is not None else
            (CASES[n].quick_trials if quick else CASES[n].trials) for n in names}
+    override = _learner_override(learner_kind, learner_options)
     for n in names:
         load_profile(n)  # a broken profile fails here, once, before any worker starts
-    jobs_list = [(n, s, per[n]) for n in names for s in range(n_seeds)]
     started = time.perf_counter()
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            done = list(pool.map(_job, jobs_list))
-    else:
-        done = [_job(j) for j in jobs_list]
+    with tempfile.TemporaryDirectory(prefix="carlatune-variants-") as tmp:
+        sources = {n: str(variant(n, override, Path(tmp))) if override else None
+                   for n in names}
+        jobs_list = [(n, s, per[n], sources[n]) for n in names for s in range(n_seeds)]
+        if jobs > 1:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                done = list(pool.map(_job, jobs_list))
+        else:
+            done = [_job(j) for j in jobs_list]
     results: dict[str, dict[str, Any]] = {}
     for n in names:
         runs = [r for r in done if r["profile"] == n]
@@ -456,7 +494,7 @@ def command(seeds: int | None, trials: int | None, only: tuple[str, ...], quick:
     wall = time.perf_counter() - started
     if as_json:
         click.echo(json.dumps(_clean({"settings": {"seeds": n_seeds, "jobs": jobs,
-                                                    "quick": quick},
+                                                    "quick": quick, "learner": override},
                                       "wall_seconds": wall, "machines": results}), indent=1))
     else:
         click.echo(report(results))
