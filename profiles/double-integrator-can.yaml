@@ -30,8 +30,10 @@ reward:
   terms:
     - {metric: final, signal: cost, weight: -1.0}
 learner:
-  type: carla
-  options: {}
+  # the default learner: over 20 seeds the episode cost at 300 was 1.000 of the LQR's
+  # (quartiles 1.000-1.003), within 5 % in 20 of 20 runs; CARLA with its defaults
+  # (type: carla) 1.025, 18 of 20 (docs/performance.md, Machines)
+  type: carla-budget
 stop:
   trials: 300            # the benchmark's budget: within 5 % of the LQR cost by then
 seed: 0

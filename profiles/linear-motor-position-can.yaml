@@ -32,8 +32,12 @@ reward:
   terms:
     - {metric: final, signal: fire_fraction}
 learner:
-  type: carla
-  options: {alpha: 0.8, spread: 0.25}   # the thesis's settings for this machine
+  # the default learner: over 20 seeds of 300 trials (carlatune bench machines --learner
+  # carla-budget) its policy centred 0.001 from the optimal stroke with a spread of 0.006
+  # by trial 100, 40 % of the rewards of trials 101-300 high, verify reward 0.89; the
+  # thesis's CARLA (type: carla, options {alpha: 0.8, spread: 0.25}) stayed 0.11 off with a
+  # spread of 0.19, 1 % high rewards, verify reward 0.003 (docs/performance.md, Machines)
+  type: carla-budget
 stop:
   trials: 200
 seed: 0

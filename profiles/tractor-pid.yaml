@@ -28,8 +28,10 @@ reward:
   terms:
     - {metric: final, signal: cost, weight: -1.0}
 learner:
-  type: carla
-  options: {}
+  # the default learner: over 20 seeds of 200 turns the tuned gains, held, cost 1.66 times
+  # the best fixed slip's area per turn; CARLA with its defaults (type: carla) 1.94
+  # (docs/performance.md, Machines)
+  type: carla-budget
 stop:
   trials: 300
 seed: 0

@@ -36,8 +36,11 @@ reward:
   terms:
     - {metric: final, signal: cost, weight: -1.0}
 learner:
-  type: carla
-  options: {}            # the thesis's CARLA+ defaults (alpha 0.1, spread 0.2)
+  # the default learner: over 20 seeds of 100 turns the learned slip came within 0.056 of
+  # the true one and, held, cost 1.34 times the best fixed slip's area per turn; the
+  # thesis's CARLA+ defaults (type: carla, options {}: alpha 0.1, spread 0.2) 0.21 and 1.80
+  # (docs/performance.md, Machines)
+  type: carla-budget
 stop:
   trials: 100
 seed: 0
