@@ -83,3 +83,28 @@ def test_slip_derivation_names_a_bad_option() -> None:
         fn({"kp": 0.6}, {})
     with pytest.raises(UsageError, match="slip must be a positive"):
         fn({"slip": -1.0}, {})
+
+
+def test_machine_profiles_use_the_default_learner_unless_measured_otherwise() -> None:
+    # docs/performance.md, Machines: the default measured better on every machine but the
+    # DC motor (both meet its criterion); ESCARLA's reservoirs keep ESCARLA
+    kept = {"dc-motor": "carla", "reservoirs": "escarla"}
+    for name in MACHINE_PROFILES:
+        assert load_profile(name).learner.type == kept.get(name, "carla-budget"), name
+
+
+@pytest.mark.parametrize("name", ["wire-winder", "wire-winder-round"])
+def test_wire_winder_exploration_does_not_narrow_over_the_budget(name: str,
+                                                                 tmp_path: Path) -> None:
+    from carlatune.learners.budget import BudgetCARLA
+
+    p = plan(name, mode=DRY_RUN, trials=60, seed=2, out=tmp_path / "run")
+    learner = p.learner
+    assert isinstance(learner, BudgetCARLA)
+    start = learner.spread_now()
+    for _ in range(40):
+        cand = learner.ask()
+        learner.tell(cand, -abs(cand["left_turn"] - 50.0) - abs(cand["right_turn"] - 50.0))
+    # the round bobbin's optimum drifts: a schedule would narrow the spread to its end value
+    # by a quarter of the budget and stop following it
+    assert learner.spread_now() == start == pytest.approx(0.03)
