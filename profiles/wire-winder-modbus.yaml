@@ -34,10 +34,16 @@ reward:
     - {metric: final, signal: dp_left, weight: -1.0}
     - {metric: final, signal: dp_right, weight: -1.0}
 learner:
-  type: carla
+  # the default learner with a fixed spreading rate of 0.03 (no schedule: the optimum may
+  # move, so the exploration must not die out): over 20 seeds of 300 trials the turning
+  # points lay a median 0.40 / 0.42 mm (left / right) from the optimum in trials 101-300 and
+  # 4.5 % / 4.8 % of the turns inside the band; the thesis's settings (type: carla, options
+  # {spread_min: 0.02, bias: up}) 0.66 / 0.65 mm and 1 % / 1 %; carla-budget with its own
+  # schedule 0.60 / 0.59 mm (docs/performance.md, Machines)
+  type: carla-budget
   options:
-    spread_min: 0.02     # the spreading rate's lower bound: keep exploring once settled
-    bias: up             # once settled, explore towards larger actions (thesis 6.2.3.2)
+    schedule: false
+    spread: 0.03
 stop:
   trials: 300            # one bobbin: 600 layers
 seed: 0

@@ -3,7 +3,7 @@
 # `python -m carlatune.drivers.serve.profiles`, do not edit.
 # The wire winding machine of the dissertation (section 6.2.3), round flanges that bend
 # outwards as the bobbin fills: the best turning points drift (a non-stationary problem),
-# so the spreading rate keeps a floor and the exploration leans outwards once settled.
+# so the exploration keeps a fixed spreading rate instead of narrowing over the budget.
 name: wire-winder-round-can
 description: Wire winder, round bending flanges (thesis 6.2.3) - the optimal turning points drift as the bobbin fills - over CAN
 machine: wire-winder-round
@@ -35,10 +35,16 @@ reward:
     - {metric: final, signal: dp_left, weight: -1.0}
     - {metric: final, signal: dp_right, weight: -1.0}
 learner:
-  type: carla
+  # the default learner with a fixed spreading rate of 0.03 (no schedule: the optimum
+  # drifts, so the exploration must not die out): over 20 seeds of 300 trials the left
+  # turning point followed 1.37 mm of the optimum's 1.97 mm drift and lay a median 0.44 /
+  # 0.50 mm (left / right) from it; the thesis's settings (type: carla, options
+  # {spread_min: 0.02, bias: up}) 1.00 mm and 0.81 / 0.92 mm; carla-budget with its own
+  # schedule 0.09 mm and 1.31 / 1.42 mm (docs/performance.md, Machines)
+  type: carla-budget
   options:
-    spread_min: 0.02     # the spreading rate's lower bound: keep exploring once settled
-    bias: up             # once settled, explore towards larger actions (thesis 6.2.3.2)
+    schedule: false
+    spread: 0.03
 stop:
   trials: 300            # one bobbin: 600 layers
 seed: 0
