@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import shutil
-import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -12,6 +11,7 @@ import pytest
 from carlatune.drivers.modbus.driver import ModbusDriver
 
 from carlatune.errors import DriverTimeout
+from tests import served
 from tests.toy_plant import ServedModbus
 
 SOCAT = shutil.which("socat")
@@ -21,20 +21,8 @@ pytestmark = pytest.mark.skipif(SOCAT is None, reason="socat is not installed (.
 
 @pytest.fixture
 def pty_pair(tmp_path: Path) -> Iterator[tuple[Path, Path]]:
-    a, b = tmp_path / "ttyA", tmp_path / "ttyB"
-    assert SOCAT is not None
-    proc = subprocess.Popen([SOCAT, f"pty,raw,echo=0,link={a}", f"pty,raw,echo=0,link={b}"],
-                            stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 5
-        while not (a.exists() and b.exists()):
-            if time.monotonic() > deadline or proc.poll() is not None:
-                pytest.fail("socat made no pty pair")
-            time.sleep(0.01)
-        yield a, b
-    finally:
-        proc.terminate()
-        proc.wait(5)
+    with served.pty_pair(tmp_path) as pair:
+        yield pair
 
 
 def rtu_driver(tty: Path, tmp_path: Path, text: str, **keys: object) -> ModbusDriver:
