@@ -39,5 +39,5 @@ learner:
   # spread of 0.19, 1 % high rewards, verify reward 0.003 (docs/performance.md, Machines)
   type: carla-budget
 stop:
-  trials: 200
+  trials: 300            # as measured (carlatune bench machines)
 seed: 0

@@ -36,5 +36,5 @@ learner:
   # (docs/performance.md, Machines)
   type: carla-budget
 stop:
-  trials: 300
+  trials: 200            # as measured (carlatune bench machines)
 seed: 0
