@@ -191,7 +191,14 @@ def test_killed_at_random_instants_and_resumed_equals_an_unbroken_run(
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
     assert kills >= 2, "the run finished before it could be killed: make it slower"
-    assert _strip(cut) == _strip(tmp_path / "whole")
+    # a kill can land just after the run finished (its restore written): the resume that
+    # follows finds nothing left to do and restores once more, so compare the trials and
+    # check that both end restored
+    trials = lambda rs: [r for r in rs if r["kind"] != "restore"]  # noqa: E731
+    assert trials(_strip(cut)) == trials(_strip(tmp_path / "whole"))
+    for run_dir in (cut, tmp_path / "whole"):
+        last = _strip(run_dir)[-1]
+        assert last["kind"] == "restore" and last["status"] == "ok"
 
 
 def test_profiles_list_show_and_derivations() -> None:
