@@ -203,5 +203,5 @@ def _outside_envelope(profile: Profile, names: list[str], row: list[float]) -> s
     return None
 
 
-__all__ = ["ABORTED", "FAILED", "OK", "SafetyStop", "TrialResult", "run_trial", "score",
+__all__ = ["ABORTED", "FAILED", "OK", "TrialResult", "ramp", "run_trial", "score",
            "written_values"]

@@ -182,15 +182,22 @@ def stale_files(directory: Path, machines: Sequence[str]) -> list[str]:
     return problems
 
 
-def write_files(directory: Path, machines: Sequence[str]) -> list[Path]:
+def write_texts(directory: Path, files: Mapping[str, str]) -> list[Path]:
+    """Write generated files (name -> text) into ``directory``; return their paths."""
     directory.mkdir(parents=True, exist_ok=True)
     written = []
-    for machine in machines:
-        for name, text in generated_files(machine).items():
-            path = directory / name
-            path.write_text(text, encoding="utf-8")
-            written.append(path)
+    for name, text in files.items():
+        path = directory / name
+        path.write_text(text, encoding="utf-8")
+        written.append(path)
     return written
+
+
+def write_files(directory: Path, machines: Sequence[str]) -> list[Path]:
+    files: dict[str, str] = {}
+    for machine in machines:
+        files.update(generated_files(machine))
+    return write_texts(directory, files)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

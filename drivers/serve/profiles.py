@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from carlatune.drivers.serve.maps import write_texts
 
 from carlatune.errors import UsageError
 
@@ -151,12 +152,7 @@ def stale_files(directory: Path) -> list[str]:
 
 
 def write_files(directory: Path) -> list[Path]:
-    written = []
-    for name, text in generated_files(directory).items():
-        path = directory / name
-        path.write_text(text, encoding="utf-8")
-        written.append(path)
-    return written
+    return write_texts(directory, generated_files(directory))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
