@@ -31,12 +31,15 @@ def _clean(value: Any) -> Any:
     return value
 
 
-def append(path: Path, record: dict[str, Any]) -> None:
+def append(path: Path, record: dict[str, Any], *, durable: bool = True) -> None:
+    """Append one whole line; ``durable`` fsyncs it before returning (the journal's lines
+    must be; a report's statistics need not)."""
     line = json.dumps(_clean(record), sort_keys=True, allow_nan=False) + "\n"
     with open(path, "a", encoding="utf-8") as fh:
         fh.write(line)
         fh.flush()
-        os.fsync(fh.fileno())
+        if durable:
+            os.fsync(fh.fileno())
 
 
 def read_journal(path: Path, *, repair: bool = False) -> list[dict[str, Any]]:

@@ -6,15 +6,22 @@
       profile.yaml      exact copy of the profile text the run uses
       meta.json         mode, seed, trial budget, profile hash, tool version, times
       journal.jsonl     one line per trial, appended, flushed and fsynced
-      checkpoint.json   the learner's state after the last told trial (atomic replace)
+      checkpoint.json   the learner's state after a told trial (atomic replace; a cache
+                        of the journal, see below)
       policy.jsonl      the policy's mean, std and convergence after each learning trial
                         (for reports; after a resume the last line of an index counts)
       signals/NNNN.npz  the recorded signals of each trial
       gains.yaml        the export, written at the end
       lock              held (flock) by the process working on the run
 
-Every whole-file write goes to a temporary file in the same folder, is fsynced, and is
-renamed over the target, so a reader sees the old file or the new one, never half of one.
+Every whole-file write goes to a temporary file in the same folder and is renamed over the
+target, so a reader sees the old file or the new one, never half of one. The journal is
+the run's record and is fsynced line by line; the rest can be rebuilt from it or is only
+there for reports (the checkpoint: resume re-tells the journaled trials it had not seen;
+the signals and policy lines: a report notes what is missing), so those are not fsynced
+one by one: at a dry run's speed the fsyncs cost more than the trials. A kill -9 loses
+none of them (the page cache outlives the process); only a power cut can cost the last
+few seconds of signals.
 """
 
 from __future__ import annotations
@@ -22,14 +29,18 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import json
+import logging
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 
 from carlatune.errors import RunLocked, UsageError
+
+log = logging.getLogger("carlatune.rundir")
 
 
 def _umask() -> int:
@@ -38,8 +49,11 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write(path: Path, data: str | bytes) -> None:
-    """Write then rename: the target is either its old content or all of ``data``."""
+def atomic_write(path: Path, data: str | bytes, *, durable: bool = True) -> None:
+    """Write then rename: the target is either its old content or all of ``data``.
+
+    ``durable`` also fsyncs the file and its folder, so the new content survives a power
+    cut once this returns."""
     mode = "wb" if isinstance(data, bytes) else "w"
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -49,13 +63,15 @@ def atomic_write(path: Path, data: str | bytes) -> None:
         with os.fdopen(fd, mode) as fh:
             fh.write(data)
             fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
-    _fsync_dir(path.parent)
+    if durable:
+        _fsync_dir(path.parent)
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -119,8 +135,9 @@ class RunDir:
     def journal_path(self) -> Path:
         return self.path / "journal.jsonl"
 
-    def write_json(self, name: str, data: Any) -> None:
-        atomic_write(self.path / name, json.dumps(data, indent=1, sort_keys=True) + "\n")
+    def write_json(self, name: str, data: Any, *, durable: bool = True) -> None:
+        atomic_write(self.path / name, json.dumps(data, indent=1, sort_keys=True) + "\n",
+                     durable=durable)
 
     def read_json(self, name: str) -> Any:
         target = self.path / name
@@ -145,11 +162,17 @@ class RunDir:
 
         buf = io.BytesIO()
         np.savez_compressed(buf, **signals)  # type: ignore[arg-type]
-        atomic_write(self.path / "signals" / f"{trial:04d}.npz", buf.getvalue())
+        atomic_write(self.path / "signals" / f"{trial:04d}.npz", buf.getvalue(),
+                     durable=False)
 
     def load_signals(self, trial: int) -> dict[str, np.ndarray] | None:
         target = self.path / "signals" / f"{trial:04d}.npz"
         if not target.is_file():
             return None
-        with np.load(target) as data:
-            return {k: data[k] for k in data.files}
+        try:
+            with np.load(target) as data:
+                return {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+            # signals are not fsynced one by one: a power cut can leave a torn file
+            log.warning("%s: unreadable signals, left out (%s)", target, err)
+            return None

@@ -17,6 +17,7 @@ from __future__ import annotations
 import datetime as _dt
 import logging
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -36,6 +37,10 @@ BASELINE, LEARN, VERIFY, RESTORE = "baseline", "learn", "verify", "restore"
 #: n-th retry: one dropped reply must not leave a machine on untested values
 RESTORE_ATTEMPTS = 3
 RESTORE_BACKOFF = 0.5
+#: the checkpoint is a cache of the journal (resume re-tells the trials it had not seen),
+#: so it is rewritten at most this often (wall-clock seconds) and on every way out: on a
+#: machine every trial, on a simulated plant not a few hundred times a second
+CHECKPOINT_EVERY = 1.0
 
 
 @dataclass
@@ -80,6 +85,10 @@ class Tuner:
         #: the channel values the machine holds now (None: its own, before the first write)
         self.holding: dict[str, float] | None = None
         self._fresh = learner_factory
+        #: the wall clock the checkpoints are spaced by (injectable, as the driver's clock)
+        self.wall: Callable[[], float] = time.monotonic
+        self._checkpoint_told: int | None = None
+        self._checkpoint_at = -math.inf
 
     # -- bookkeeping -------------------------------------------------------------------------
     def learn_records(self) -> list[dict[str, Any]]:
@@ -104,6 +113,14 @@ class Tuner:
         measured = [r["measured_reward"] for r in self.records
                     if r["measured_reward"] is not None]
         return min(measured) if measured else 0.0
+
+    def _checkpoint_due(self, *, force: bool = False) -> None:
+        told = len(self.learn_records())
+        if told == self._checkpoint_told:
+            return
+        if force or self.wall() - self._checkpoint_at >= CHECKPOINT_EVERY:
+            self.checkpoint()
+            self._checkpoint_told, self._checkpoint_at = told, self.wall()
 
     def checkpoint(self) -> None:
         # the recommendation rides along so that export needs no learner to read a run
@@ -163,13 +180,13 @@ class Tuner:
         if kind == LEARN:
             assert told is not None and math.isfinite(told)
             self.learner.tell(candidate, told)
-            self.checkpoint()
+            self._checkpoint_due()
             # the policy after each trial, for reports (thesis Fig 6.9); journaled apart
             # from the trial line so that a trial is never held up by its statistics
             append(self.run.path / "policy.jsonl",
                    {"index": rec["index"], "trial": number,
                     "convergence": self.learner.convergence(),
-                    "policy": self.learner.policy()})
+                    "policy": self.learner.policy()}, durable=False)
             if result.reward is not None:
                 self.best_seen = (result.reward if self.best_seen is None
                                   else max(self.best_seen, result.reward))
@@ -205,10 +222,12 @@ class Tuner:
                 if consecutive >= self.profile.safety.max_failures:
                     raise DriverError(f"{consecutive} trials in a row failed; last: "
                                       f"{rec['error']}")
+            self._checkpoint_due(force=True)
             if stop.verify and not any(r["kind"] == VERIFY for r in self.records):
                 self._one(VERIFY, len(self.learn_records()), self.learner.recommend())
         except CarlatuneError as err:
             restored = self.restore()
+            self._last_checkpoint()
             if not restored:
                 # a machine left on untested values outranks whatever stopped the run
                 raise SafetyStop(f"{err}; and the baseline values could not be written back: "
@@ -216,9 +235,18 @@ class Tuner:
             raise
         except BaseException:
             self.restore()
+            self._last_checkpoint()
             raise
         restored = self.restore()
         return self.summary(stopped_by, restored)
+
+    def _last_checkpoint(self) -> None:
+        """On the way out of a stopped run, after the restore: bring the checkpoint up to
+        date for export, without letting a failing write hide why the run stopped."""
+        try:
+            self._checkpoint_due(force=True)
+        except Exception as err:  # the journal has every trial; resume rebuilds from it
+            log.warning("could not write the checkpoint on the way out: %s", err)
 
     def restore(self) -> bool:
         """Write the baseline values back, read them back where the medium can, and

@@ -2,6 +2,8 @@ from __future__ import annotations
 
 import base64
 import json
+import logging
+import shutil
 import sys
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -177,6 +179,22 @@ def test_a_checkpoint_the_learner_cannot_read_costs_only_the_policy_plots(
     assert "density.png" not in out and "report.html" in out
     page = (run / "report" / "report.html").read_text()
     assert "The learner could not be rebuilt from checkpoint.json" in page
+
+
+def test_a_torn_signals_file_leaves_its_trace_out_of_the_response(
+        density_report: tuple[Path, str], tmp_path: Path,
+        caplog: pytest.LogCaptureFixture) -> None:
+    # signals are not fsynced trial by trial: after a power cut one may be cut short
+    run = tmp_path / "run"
+    shutil.copytree(density_report[0], run)
+    data = load_run(run)
+    baseline_index = next(r["index"] for r in data.records if r["kind"] == "baseline")
+    target = run / "signals" / f"{baseline_index:04d}.npz"
+    target.write_bytes(target.read_bytes()[:40])
+    with caplog.at_level(logging.WARNING, logger="carlatune.rundir"):
+        labels = [label for label, _ in response_traces(data)]
+    assert labels == ["verification (recommended)"]
+    assert "unreadable signals" in caplog.text and target.name in caplog.text
 
 
 def test_the_response_compares_baseline_and_verification(density_report: tuple[Path, str]

@@ -1,8 +1,11 @@
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 from carlatune.drivers.sim.driver import SimDriver
@@ -13,7 +16,7 @@ from carlatune.profile import parse_profile
 from carlatune.profile.model import Profile
 from carlatune.rundir import RunDir
 from carlatune.trial import run_trial, written_values
-from carlatune.tuner import Tuner
+from carlatune.tuner import CHECKPOINT_EVERY, ProgressFn, Tuner
 from tests.toys import LAG_PROFILE, LagPlant, RandomSearch
 
 
@@ -22,12 +25,17 @@ def profile(text: str = LAG_PROFILE) -> Profile:
 
 
 def tune(run_path: Path, *, trials: int = 10, plant: LagPlant | None = None,
-         text: str = LAG_PROFILE, resume: bool = False) -> Tuner:
+         text: str = LAG_PROFILE, resume: bool = False,
+         wall: Callable[[], float] | None = None,
+         progress: ProgressFn | None = None) -> Tuner:
     prof = profile(text)
     driver = SimDriver(plant or LagPlant(noise=0.01), seed=5)
     run = RunDir.existing(run_path) if resume else RunDir.create(run_path, prof.text, {})
     with run, driver:
-        tuner = Tuner(prof, driver, RandomSearch(prof.bounds, seed=1), run, trials=trials)
+        tuner = Tuner(prof, driver, RandomSearch(prof.bounds, seed=1), run, trials=trials,
+                      progress=progress)
+        if wall is not None:
+            tuner.wall = wall
         if resume:
             tuner.load_previous()
         tuner.summary_result = tuner.tune()  # type: ignore[attr-defined]
@@ -95,22 +103,70 @@ def _journal(path: Path) -> list[dict[str, object]]:
             for r in read_journal(path / "journal.jsonl")]
 
 
-@pytest.mark.parametrize("cut", [1, 4, 7])
-def test_resume_after_a_crash_gives_the_unbroken_journal(tmp_path: Path, cut: int) -> None:
+@pytest.mark.parametrize(("cut", "told"), [(1, 0), (4, 3), (7, 6), (7, 1)])
+def test_resume_after_a_crash_gives_the_unbroken_journal(tmp_path: Path, cut: int,
+                                                         told: int) -> None:
     tune(tmp_path / "whole", trials=8)
     tune(tmp_path / "broken", trials=8)
-    # a crash after `cut` learning trials: later lines gone, the checkpoint one trial behind
+    # a crash after `cut` learning trials: later lines gone, the checkpoint `told` trials in
+    # (checkpoints are spaced in time, so it may be several trials behind the journal)
     path = tmp_path / "broken/journal.jsonl"
     lines = path.read_text().splitlines(keepends=True)
     path.write_text("".join(lines[: cut + 1]) + lines[cut + 1][:17])  # torn last line
     ckpt = json.loads((tmp_path / "broken/checkpoint.json").read_text())
     replay = RandomSearch(profile().bounds, seed=1)
-    for rec in read_journal(path)[1:cut]:
+    for rec in read_journal(path)[1:told + 1]:
         replay.tell(replay.ask(), float(rec["reward"]))
-    ckpt.update(told=cut - 1, learner=replay.state_dict())
+    ckpt.update(told=told, learner=replay.state_dict())
     (tmp_path / "broken/checkpoint.json").write_text(json.dumps(ckpt))
     tune(tmp_path / "broken", trials=8, resume=True)
     assert _journal(tmp_path / "broken") == _journal(tmp_path / "whole")
+
+
+class _Counting:
+    """Counts the checkpoints a tuner writes, by the number of trials each had seen."""
+
+    def __init__(self) -> None:
+        self.told: list[int] = []
+
+    def wrap(self, tuner: Tuner) -> None:
+        write = tuner.checkpoint
+
+        def counted() -> None:
+            write()
+            self.told.append(len(tuner.learn_records()))
+        tuner.checkpoint = counted  # type: ignore[method-assign]
+
+
+def _counted_tune(path: Path, wall: Callable[[], float], trials: int = 10,
+                  stop_after: int | None = None) -> list[int]:
+    counter = _Counting()
+
+    def progress(rec: dict[str, Any], tuner: Tuner) -> None:
+        if rec["kind"] == "baseline":  # before any learning trial
+            counter.wrap(tuner)
+        if rec["kind"] == "learn" and rec["trial"] == stop_after:
+            raise KeyboardInterrupt  # as a Ctrl-C between two trials
+
+    with contextlib.suppress(KeyboardInterrupt):
+        tune(path, trials=trials, wall=wall, progress=progress)
+    return counter.told
+
+
+def test_checkpoints_are_spaced_in_wall_time_and_written_on_the_way_out(
+        tmp_path: Path) -> None:
+    # a clock that never moves: the first learning trial's checkpoint, then the final one
+    assert _counted_tune(tmp_path / "frozen", lambda: 0.0) == [1, 10]
+    # a clock a whole interval further on at every look: every trial
+    ticks = iter(range(1000))
+    assert _counted_tune(tmp_path / "slow",
+                         lambda: next(ticks) * CHECKPOINT_EVERY) == list(range(1, 11))
+    # interrupted after trial 6: the checkpoint catches up on the way out, and it matches
+    # the journal, so export and resume see all six trials
+    assert _counted_tune(tmp_path / "stopped", lambda: 0.0, stop_after=6) == [1, 6]
+    ckpt = json.loads((tmp_path / "stopped/checkpoint.json").read_text())
+    assert ckpt["told"] == 6
+    assert read_journal(tmp_path / "stopped/journal.jsonl")[-1]["kind"] == "restore"
 
 
 def test_a_second_process_is_refused(tmp_path: Path) -> None:
