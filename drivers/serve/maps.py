@@ -21,7 +21,6 @@ of the plant's defaults and of those option sets: round flanges move further tha
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import sys
@@ -33,6 +32,7 @@ import yaml
 from cantools.database.can import Database, Message, Node, Signal
 from cantools.database.conversion import BaseConversion
 from carlatune.drivers.base import Channel
+from carlatune.drivers.serve.generated import differences, generator_main, write_texts
 from carlatune.drivers.sim.plant import Plant, builtin_plants, make_plant
 
 DEFAULT_MODBUS_URL = "tcp://127.0.0.1:5020"
@@ -169,28 +169,11 @@ def stale_files(directory: Path, machines: Sequence[str]) -> list[str]:
     expected: dict[str, str] = {}
     for machine in machines:
         expected.update(generated_files(machine))
-    problems = []
-    for name, text in sorted(expected.items()):
-        path = directory / name
-        if not path.is_file():
-            problems.append(f"{name}: missing")
-        elif path.read_bytes() != text.encode("utf-8"):  # DBC files end lines with CRLF
-            problems.append(f"{name}: differs from the generator")
+    problems = differences(directory, expected)
     for path in sorted(directory.glob("*")):
         if path.suffix in (".yaml", ".dbc") and path.name not in expected:
             problems.append(f"{path.name}: no registered plant generates it")
     return problems
-
-
-def write_texts(directory: Path, files: Mapping[str, str]) -> list[Path]:
-    """Write generated files (name -> text) into ``directory``; return their paths."""
-    directory.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, text in files.items():
-        path = directory / name
-        path.write_text(text, encoding="utf-8")
-        written.append(path)
-    return written
 
 
 def write_files(directory: Path, machines: Sequence[str]) -> list[Path]:
@@ -201,20 +184,11 @@ def write_files(directory: Path, machines: Sequence[str]) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m carlatune.drivers.serve.maps",
-                                     description=__doc__.split("\n\n")[0])
-    parser.add_argument("--check", action="store_true", help="only report stale files")
-    parser.add_argument("--dir", type=Path, default=MAPS_DIR)
-    args = parser.parse_args(argv)
     machines = builtin_plants()
-    if args.check:
-        problems = stale_files(args.dir, machines)
-        for line in problems:
-            print(line, file=sys.stderr)
-        return 1 if problems else 0
-    for path in write_files(args.dir, machines):
-        print(path)
-    return 0
+    return generator_main(argv, prog="python -m carlatune.drivers.serve.maps", doc=__doc__,
+                          default_dir=MAPS_DIR,
+                          stale=lambda d: stale_files(d, machines),
+                          write=lambda d: write_files(d, machines))
 
 
 if __name__ == "__main__":

@@ -17,7 +17,6 @@ profile::
 
 from __future__ import annotations
 
-import argparse
 import re
 import sys
 from collections.abc import Sequence
@@ -26,7 +25,11 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from carlatune.drivers.serve.maps import write_texts
+from carlatune.drivers.serve.generated import (
+    differences,
+    generator_main,
+    write_texts,
+)
 
 from carlatune.errors import UsageError
 
@@ -138,13 +141,7 @@ def stale_files(directory: Path) -> list[str]:
     """Generated profiles that differ from the generator, are missing, or whose source is
     gone."""
     expected = generated_files(directory)
-    problems = []
-    for name, text in sorted(expected.items()):
-        path = directory / name
-        if not path.is_file():
-            problems.append(f"{name}: missing")
-        elif path.read_text(encoding="utf-8") != text:
-            problems.append(f"{name}: differs from the generator")
+    problems = differences(directory, expected)
     for path in sorted(directory.glob("*.yaml")):
         if path.name not in expected and path.read_text(encoding="utf-8").startswith(MARK):
             problems.append(f"{path.name}: no simulated profile generates it")
@@ -156,23 +153,9 @@ def write_files(directory: Path) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m carlatune.drivers.serve.profiles",
-                                     description=__doc__.split("\n\n")[0])
-    parser.add_argument("--check", action="store_true", help="only report stale files")
-    parser.add_argument("--dir", type=Path, default=PROFILES_DIR)
-    args = parser.parse_args(argv)
-    try:
-        if args.check:
-            problems = stale_files(args.dir)
-            for line in problems:
-                print(line, file=sys.stderr)
-            return 1 if problems else 0
-        for path in write_files(args.dir):
-            print(path)
-    except UsageError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    return 0
+    return generator_main(argv, prog="python -m carlatune.drivers.serve.profiles",
+                          doc=__doc__, default_dir=PROFILES_DIR, stale=stale_files,
+                          write=write_files)
 
 
 if __name__ == "__main__":
