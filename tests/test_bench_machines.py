@@ -122,3 +122,5 @@ def test_bad_learner_override_is_one_clear_error(args: list[str], culprit: str) 
     code, _, err = invoke("--quick", "--only", "dc-motor", "--jobs", "1", *args)
     assert code == 2, err
     assert culprit in err and "Traceback" not in err
+    # the variant is a temporary copy: the line names the profile, not the copy's path
+    assert "carlatune-variants" not in err and len(err.strip().splitlines()) == 1

@@ -42,7 +42,7 @@ from carlatune.drivers.sim.plant import Plant
 from carlatune.errors import UsageError
 from carlatune.profile import Profile, load_profile
 from carlatune.rundir import RunDir
-from carlatune.session import DRY_RUN, plan, plant_seed
+from carlatune.session import DRY_RUN, build_learner, plan, plant_seed
 from carlatune.trial import run_trial, written_values
 from carlatune.tuner import LEARN, VERIFY, Tuner
 
@@ -382,7 +382,12 @@ def variant(name: str, learner: Mapping[str, Any], directory: Path) -> Path:
     doc["learner"] = dict(learner)
     path = directory / f"{name}.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
-    load_profile(path)  # a bad learner fails here, naming the file, before any worker starts
+    try:  # a bad learner fails here, before any worker starts
+        build_learner(load_profile(path), seed=0)
+    except UsageError as err:
+        # the file is a temporary copy: name what the user typed and the profile instead
+        detail = str(err).removeprefix(f"{path}: ").removeprefix(f"{path}:")
+        raise UsageError(f"--learner {learner.get('type')} on {name}: {detail}") from None
     return path
 
 
