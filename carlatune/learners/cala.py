@@ -17,12 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import norm
 
-from carlatune.learners.base import Bounds, Candidate, Learner
-from carlatune.learners.carla import STATE_VERSION, check_state
-from carlatune.learners.options import Option, non_negative, positive, resolve
+from carlatune.learners.base import Bounds, Candidate
+from carlatune.learners.box import BoxLearner
+from carlatune.learners.options import Option, non_negative, positive
 from carlatune.learners.pending import check_reward, check_told
-from carlatune.learners.rngstate import make_rng, rng_from_json, rng_to_json
-from carlatune.learners.space import Space
 
 CALA_OPTIONS: dict[str, Option] = {
     "alpha": Option(0.01, positive, "a positive float", "step size"),
@@ -34,24 +32,19 @@ CALA_OPTIONS: dict[str, Option] = {
 }
 
 
-class CALA(Learner):
+class CALA(BoxLearner):
     """Continuous action learning automata, one per parameter, sharing the reward."""
 
     kind: ClassVar[str] = "cala"
     OPTIONS: ClassVar[dict[str, Option]] = CALA_OPTIONS
 
     def __init__(self, bounds: Bounds, *, seed: int | None = None, **options: Any) -> None:
-        self.space = Space(bounds)
-        self.options = resolve(self.kind, self.OPTIONS, options)
-        self.rng = make_rng(seed)
+        super().__init__(bounds, seed=seed, **options)
         n = len(self.space)
         self.mu = [float(self.options["mu0"])] * n
         self.sigma = [float(self.options["sigma0"])] * n
         self.stage = "mean"               # which half of the pair is asked next
         self.reward_mean: float | None = None
-        self.pending: Candidate | None = None
-        self.pending_unit: list[float] | None = None
-        self.trials = 0
 
     def ask(self) -> Candidate:
         if self.pending is None:
@@ -111,22 +104,14 @@ class CALA(Learner):
         return min(1.0, max(0.0, min(1.0 - 12 ** 0.5 * max(sl, s) for s in self.sigma)))
 
     def state_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "version": STATE_VERSION, "bounds": self.space.as_dict(),
-                "options": dict(self.options), "rng": rng_to_json(self.rng), "mu": self.mu,
-                "sigma": self.sigma, "stage": self.stage, "reward_mean": self.reward_mean,
-                "pending": self.pending, "pending_unit": self.pending_unit,
-                "trials": self.trials}
+        return self.common_state(mu=self.mu, sigma=self.sigma, stage=self.stage,
+                                 reward_mean=self.reward_mean)
 
     @classmethod
     def from_state(cls, state: Mapping[str, Any]) -> CALA:
-        check_state(cls.kind, state)
-        learner = cls(state["bounds"], seed=0, **state["options"])
-        learner.rng = rng_from_json(state["rng"])
+        learner = cls.restore_common(state)
         learner.mu = [float(v) for v in state["mu"]]
         learner.sigma = [float(v) for v in state["sigma"]]
         learner.stage = str(state["stage"])
         learner.reward_mean = state["reward_mean"]
-        learner.pending = None if state["pending"] is None else dict(state["pending"])
-        learner.pending_unit = state["pending_unit"]
-        learner.trials = int(state["trials"])
         return learner

@@ -15,34 +15,26 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from carlatune.errors import UsageError
 from carlatune.learners.automaton import CARLA_OPTIONS, Automaton
-from carlatune.learners.base import Bounds, Candidate, Learner
-from carlatune.learners.options import Option, resolve
+from carlatune.learners.base import Bounds, Candidate
+from carlatune.learners.box import BoxLearner
+from carlatune.learners.options import Option
 from carlatune.learners.pending import check_reward, check_told
-from carlatune.learners.rngstate import make_rng, rng_from_json, rng_to_json
-from carlatune.learners.space import Space
 
-STATE_VERSION = 1
 #: peak density (the uniform's is 1) below which a policy is nearly flat: its mode then
 #: means nothing, and the best trial measured so far is recommended instead
 FLAT_PEAK = 1.5
 
 
-class CARLA(Learner):
+class CARLA(BoxLearner):
     """A team of independent CARLAs, one per parameter, sharing the reward."""
 
     kind: ClassVar[str] = "carla"
     OPTIONS: ClassVar[dict[str, Option]] = CARLA_OPTIONS
 
     def __init__(self, bounds: Bounds, *, seed: int | None = None, **options: Any) -> None:
-        self.space = Space(bounds)
-        self.options = resolve(self.kind, self.OPTIONS, options)
-        self.rng = make_rng(seed)
+        super().__init__(bounds, seed=seed, **options)
         self.agents = [Automaton(self.options) for _ in self.space.names]
-        self.pending: Candidate | None = None
-        self.pending_unit: list[float] | None = None
-        self.trials = 0
         self.best: tuple[Candidate, float] | None = None
 
     # -- protocol --------------------------------------------------------------------------
@@ -96,31 +88,17 @@ class CARLA(Learner):
     # -- state -----------------------------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "version": STATE_VERSION, "bounds": self.space.as_dict(),
-                "options": dict(self.options), "rng": rng_to_json(self.rng),
-                "agents": [a.state_dict() for a in self.agents], "pending": self.pending,
-                "pending_unit": self.pending_unit, "trials": self.trials,
-                "best": None if self.best is None else [self.best[0], self.best[1]]}
+        return self.common_state(
+            agents=[a.state_dict() for a in self.agents],
+            best=None if self.best is None else [self.best[0], self.best[1]])
 
     @classmethod
     def from_state(cls, state: Mapping[str, Any]) -> CARLA:
-        check_state(cls.kind, state)
-        learner = cls(state["bounds"], seed=0, **state["options"])
-        learner.rng = rng_from_json(state["rng"])
+        learner = cls.restore_common(state)
         learner.agents = [Automaton.from_state(learner.options, a) for a in state["agents"]]
-        learner.pending = None if state["pending"] is None else dict(state["pending"])
-        learner.pending_unit = state["pending_unit"]
-        learner.trials = int(state["trials"])
         best = state.get("best")  # absent from states written before it was kept
         learner.best = None if best is None else (
             {k: float(v) for k, v in best[0].items()}, float(best[1]))
         return learner
 
 
-def check_state(kind: str, state: Mapping[str, Any]) -> None:
-    if not isinstance(state, Mapping) or state.get("kind") != kind:
-        got = state.get("kind") if isinstance(state, Mapping) else type(state).__name__
-        raise UsageError(f"learner state: expected a {kind!r} state, got {got!r}")
-    if state.get("version") != STATE_VERSION:
-        raise UsageError(f"learner state: version {state.get('version')!r} of {kind!r} is not "
-                         f"supported (expected {STATE_VERSION})")

@@ -30,13 +30,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from carlatune.learners.automaton import CARLA_OPTIONS, Automaton, Window
-from carlatune.learners.base import Bounds, Candidate, Learner
-from carlatune.learners.carla import FLAT_PEAK, STATE_VERSION, check_state
+from carlatune.learners.base import Bounds, Candidate
+from carlatune.learners.box import BoxLearner
+from carlatune.learners.carla import FLAT_PEAK
 from carlatune.learners.exclusion import ExclusionMap
-from carlatune.learners.options import Option, count, optional, resolve, unit_open
+from carlatune.learners.options import Option, count, optional, unit_open
 from carlatune.learners.pending import check_reward, check_told
-from carlatune.learners.rngstate import make_rng, rng_from_json, rng_to_json
-from carlatune.learners.space import Space
 
 ESCARLA_OPTIONS: dict[str, Option] = {
     **CARLA_OPTIONS,
@@ -172,7 +171,7 @@ class Agent:
         return a
 
 
-class ESCARLA(Learner):
+class ESCARLA(BoxLearner):
     """Exploring selfish CARLA: one agent per parameter, phases of exploration, best kept."""
 
     kind: ClassVar[str] = "escarla"
@@ -181,19 +180,14 @@ class ESCARLA(Learner):
 
     def __init__(self, bounds: Bounds, *, seed: int | None = None,
                  hints: Mapping[str, Any] | None = None, **options: Any) -> None:
-        self.space = Space(bounds)
-        self.options = resolve(self.kind, self.OPTIONS, options)
+        super().__init__(bounds, seed=seed, **options)
         budget = hints.get("trials") if hints else None
         if self.options["max_phase_trials"] is None and isinstance(budget, int) and budget > 0:
             # phases rarely reach conv_stp in a run's budget: end each after an equal share,
             # keeping one share to exploit the best phase (as the games bench does)
             self.options["max_phase_trials"] = max(10, budget // (self.options["max_phases"]
                                                                   + 1))
-        self.rng = make_rng(seed)
         self.agents = [Agent(self.options) for _ in self.space.names]
-        self.pending: Candidate | None = None
-        self.pending_unit: list[float] | None = None
-        self.trials = 0
         self.phase_trials = 0
         self.phase_rewards = Window(self.options["cov_window"])
         self.history: list[dict[str, Any]] = []
@@ -340,25 +334,17 @@ class ESCARLA(Learner):
     # -- state -----------------------------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "version": STATE_VERSION, "bounds": self.space.as_dict(),
-                "options": dict(self.options), "rng": rng_to_json(self.rng),
-                "agents": [a.state_dict() for a in self.agents], "pending": self.pending,
-                "pending_unit": self.pending_unit, "trials": self.trials,
-                "phase_trials": self.phase_trials,
-                "phase_rewards": self.phase_rewards.state_dict(),
-                "history": self.phases(), "best": self.best,
-                "best_trial": None if self.best_trial is None else list(self.best_trial),
-                "phase_best": None if self.phase_best is None else list(self.phase_best)}
+        return self.common_state(
+            agents=[a.state_dict() for a in self.agents], phase_trials=self.phase_trials,
+            phase_rewards=self.phase_rewards.state_dict(), history=self.phases(),
+            best=self.best,
+            best_trial=None if self.best_trial is None else list(self.best_trial),
+            phase_best=None if self.phase_best is None else list(self.phase_best))
 
     @classmethod
     def from_state(cls, state: Mapping[str, Any]) -> ESCARLA:
-        check_state(cls.kind, state)
-        learner = cls(state["bounds"], seed=0, **state["options"])
-        learner.rng = rng_from_json(state["rng"])
+        learner = cls.restore_common(state)
         learner.agents = [Agent.from_state(learner.options, a) for a in state["agents"]]
-        learner.pending = None if state["pending"] is None else dict(state["pending"])
-        learner.pending_unit = state["pending_unit"]
-        learner.trials = int(state["trials"])
         learner.phase_trials = int(state["phase_trials"])
         learner.phase_rewards = Window.from_state(state["phase_rewards"])
         learner.history = [{k: v for k, v in rec.items() if k != "best"}

@@ -14,12 +14,10 @@ import math
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
-from carlatune.learners.base import Bounds, Candidate, Learner
-from carlatune.learners.carla import STATE_VERSION, check_state
-from carlatune.learners.options import Option, positive, resolve, unit_open
+from carlatune.learners.base import Bounds, Candidate
+from carlatune.learners.box import BoxLearner
+from carlatune.learners.options import Option, positive, unit_open
 from carlatune.learners.pending import check_reward, check_told
-from carlatune.learners.rngstate import make_rng, rng_from_json, rng_to_json
-from carlatune.learners.space import Space
 
 HOO_OPTIONS: dict[str, Option] = {
     "v1": Option(1.0, positive, "a positive float", "v_1 of Alg 2.4 (Table 6.1)"),
@@ -29,16 +27,14 @@ HOO_OPTIONS: dict[str, Option] = {
 _INF = float("inf")
 
 
-class HOO(Learner):
+class HOO(BoxLearner):
     """Hierarchical optimistic optimization over the unit box of the parameters."""
 
     kind: ClassVar[str] = "hoo"
     OPTIONS: ClassVar[dict[str, Option]] = HOO_OPTIONS
 
     def __init__(self, bounds: Bounds, *, seed: int | None = None, **options: Any) -> None:
-        self.space = Space(bounds)
-        self.options = resolve(self.kind, self.OPTIONS, options)
-        self.rng = make_rng(seed)
+        super().__init__(bounds, seed=seed, **options)
         d = len(self.space)
         # node arrays; node 0 is the root (the whole box)
         self.lo: list[list[float]] = [[0.0] * d]
@@ -49,10 +45,7 @@ class HOO(Learner):
         self.count = [0]
         self.mean = [0.0]
         self.bound = [_INF]
-        self.pending: Candidate | None = None
         self.pending_path: list[int] | None = None
-        self.pending_unit: list[float] | None = None
-        self.trials = 0
 
     def _child_cell(self, node: int, side: int) -> tuple[list[float], list[float]]:
         lo, hi = list(self.lo[node]), list(self.hi[node])
@@ -136,20 +129,16 @@ class HOO(Learner):
         return len(self.count)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "version": STATE_VERSION, "bounds": self.space.as_dict(),
-                "options": dict(self.options), "rng": rng_to_json(self.rng),
-                "lo": self.lo, "hi": self.hi, "depth": self.depth, "parent": self.parent,
-                "children": self.children, "count": self.count, "mean": self.mean,
-                # JSON has no infinity: an unvisited bound travels as null
-                "bound": [None if math.isinf(b) else b for b in self.bound],
-                "pending": self.pending, "pending_path": self.pending_path,
-                "pending_unit": self.pending_unit, "trials": self.trials}
+        return self.common_state(
+            lo=self.lo, hi=self.hi, depth=self.depth, parent=self.parent,
+            children=self.children, count=self.count, mean=self.mean,
+            # JSON has no infinity: an unvisited bound travels as null
+            bound=[None if math.isinf(b) else b for b in self.bound],
+            pending_path=self.pending_path)
 
     @classmethod
     def from_state(cls, state: Mapping[str, Any]) -> HOO:
-        check_state(cls.kind, state)
-        h = cls(state["bounds"], seed=0, **state["options"])
-        h.rng = rng_from_json(state["rng"])
+        h = cls.restore_common(state)
         h.lo = [list(map(float, x)) for x in state["lo"]]
         h.hi = [list(map(float, x)) for x in state["hi"]]
         h.depth = list(map(int, state["depth"]))
@@ -158,8 +147,5 @@ class HOO(Learner):
         h.count = list(map(int, state["count"]))
         h.mean = list(map(float, state["mean"]))
         h.bound = [_INF if b is None else float(b) for b in state["bound"]]
-        h.pending = None if state["pending"] is None else dict(state["pending"])
         h.pending_path = None if state["pending_path"] is None else list(state["pending_path"])
-        h.pending_unit = state["pending_unit"]
-        h.trials = int(state["trials"])
         return h

@@ -1,0 +1,63 @@
+"""What the learners over a box of parameters share: declared options, a random stream of
+their own, the one pending candidate between ask and tell, and that part of their state.
+
+A subclass sets up its own policy after ``super().__init__`` and puts its own fields into
+:meth:`BoxLearner.common_state` / takes them from :meth:`BoxLearner.restore_common`; the
+rest of the state round-trip (the version check, the random stream, the pending candidate)
+is here once.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar, Self
+
+from carlatune.errors import UsageError
+from carlatune.learners.base import Bounds, Candidate, Learner
+from carlatune.learners.options import Option, resolve
+from carlatune.learners.rngstate import make_rng, rng_from_json, rng_to_json
+from carlatune.learners.space import Space
+
+STATE_VERSION = 1
+
+
+def check_state(kind: str, state: Mapping[str, Any]) -> None:
+    if not isinstance(state, Mapping) or state.get("kind") != kind:
+        got = state.get("kind") if isinstance(state, Mapping) else type(state).__name__
+        raise UsageError(f"learner state: expected a {kind!r} state, got {got!r}")
+    if state.get("version") != STATE_VERSION:
+        raise UsageError(f"learner state: version {state.get('version')!r} of {kind!r} is not "
+                         f"supported (expected {STATE_VERSION})")
+
+
+class BoxLearner(Learner):
+    """A learner over the box ``bounds`` with the options ``OPTIONS`` declares."""
+
+    OPTIONS: ClassVar[dict[str, Option]] = {}
+
+    def __init__(self, bounds: Bounds, *, seed: int | None = None, **options: Any) -> None:
+        self.space = Space(bounds)
+        self.options = resolve(self.kind, self.OPTIONS, options)
+        self.rng = make_rng(seed)
+        self.pending: Candidate | None = None
+        self.pending_unit: list[float] | None = None
+        self.trials = 0
+
+    def common_state(self, **own: Any) -> dict[str, Any]:
+        """The state every box learner has, plus the subclass's ``own`` fields."""
+        return {"kind": self.kind, "version": STATE_VERSION, "bounds": self.space.as_dict(),
+                "options": dict(self.options), "rng": rng_to_json(self.rng),
+                "pending": self.pending, "pending_unit": self.pending_unit,
+                "trials": self.trials, **own}
+
+    @classmethod
+    def restore_common(cls, state: Mapping[str, Any]) -> Self:
+        """A learner built from ``state``'s bounds and options with its random stream,
+        pending candidate and trial count restored; the subclass restores the rest."""
+        check_state(cls.kind, state)
+        learner = cls(state["bounds"], seed=0, **state["options"])
+        learner.rng = rng_from_json(state["rng"])
+        learner.pending = None if state["pending"] is None else dict(state["pending"])
+        learner.pending_unit = state["pending_unit"]
+        learner.trials = int(state["trials"])
+        return learner
