@@ -291,22 +291,58 @@ def test_optimal_turns_wind_flat_on_flat_flanges() -> None:
     plant.reset(seed=0)
     opt = wire_winder_optimum(plant)
     last = _wind(plant, (opt["left_turn"], opt["right_turn"]), 120)
-    assert all(abs(o["edge_left"]) < 1.0 and abs(o["edge_right"]) < 1.0 for o in last)
+    edges = [abs(o[f"edge_{side}"]) for o in last for side in ("left", "right")]
+    # the acceptance band is half a wire diameter; only the tension noise moves the edges
+    assert max(edges) < plant.wire
+    assert sum(e < 0.5 * plant.wire for e in edges) >= 0.95 * len(edges)
 
 
 def test_turning_beyond_the_flange_makes_a_hill_that_the_sensor_sees() -> None:
     plant = WireWinder()
     plant.reset(seed=0)
     last = _wind(plant, (51.0, 51.0), 30)[-1]
-    assert last["edge_left"] > 2.0 and last["dp_left"] > 2.0
+    assert last["edge_left"] > plant.wire and last["dp_left"] > plant.wire
 
 
 def test_turning_early_makes_a_valley_the_sensor_hardly_sees() -> None:
     plant = WireWinder()
     plant.reset(seed=0)
     last = _wind(plant, (46.0, 46.0), 30)[-1]
-    assert last["edge_left"] < -5.0
+    assert last["edge_left"] < -3 * plant.wire
     assert abs(last["dp_left"]) < abs(last["edge_left"]) / 4
+
+
+def _impulse_response(plant: WireWinder, error: float, trials: int) -> list[float]:
+    """The left edge after one double stroke ``error`` mm long, then at the optimum."""
+    plant.reset(seed=0)
+    opt = wire_winder_optimum(plant)
+    turns = (opt["left_turn"], opt["right_turn"])
+    base = _wind(plant, turns, 20)[-1]["edge_left"]
+    _wind(plant, (turns[0] + error, turns[1] + error), 1)
+    return [o["edge_left"] - base for o in _wind(plant, turns, trials)]
+
+
+def test_an_edge_defect_heals_over_a_few_layers() -> None:
+    quiet = {"sensor_noise": 0.0, "tension_noise": 0.0}
+    healed = _impulse_response(WireWinder(**quiet), 0.5, 6)
+    # one double stroke 0.5 mm long leaves a hill that each double stroke shrinks by carry^2
+    assert healed[0] > 0.1
+    ratios = [b / a for a, b in itertools.pairwise(healed)]
+    assert ratios == pytest.approx([0.8 ** 2] * len(ratios), abs=0.03)
+    # a winding that never heals (carry 1) keeps the hill for good
+    kept = _impulse_response(WireWinder(carry=1.0, **quiet), 0.5, 6)
+    assert min(kept) > 0.1 and kept[-1] >= kept[0]
+
+
+def test_a_constant_turning_error_settles_to_a_proportional_defect() -> None:
+    plant = WireWinder(sensor_noise=0.0, tension_noise=0.0)
+    opt = wire_winder_optimum(plant)["left_turn"]
+    defects = {}
+    for error in (-0.3, 0.3):
+        plant.reset(seed=0)
+        defects[error] = _wind(plant, (opt + error, opt + error), 40)[-1]["edge_left"]
+    assert defects[0.3] == pytest.approx(-defects[-0.3], rel=0.05)
+    assert 0.1 < defects[0.3] < 0.3
 
 
 def test_round_flanges_bend_and_move_the_optimum() -> None:
@@ -314,10 +350,34 @@ def test_round_flanges_bend_and_move_the_optimum() -> None:
     plant.reset(seed=0)
     start = wire_winder_optimum(plant, 0)["left_turn"]
     assert wire_winder_optimum(plant, 300)["left_turn"] > start + 1.0
-    # a turning point that was right at the start leaves a valley as the flange bends out
+    # a turning point that was right at the start leaves a valley as the flange bends out,
+    # and turns too short to see it
     last = _wind(plant, (start, start), 150)[-1]
     assert last["left_flange"] > plant.half_width + 1.0
-    assert last["edge_left"] < -5.0
+    assert last["edge_left"] < -2 * plant.wire
+    assert abs(last["dp_left"]) < abs(last["edge_left"]) / 4
+
+
+def test_following_the_drifting_optimum_winds_flat_on_round_flanges() -> None:
+    # the strip a bending flange uncovers lies on the flange's slope: no pit at the flange
+    plant = WireWinder(flange="round")
+    plant.reset(seed=0)
+    worst, layer = 0.0, 0.0
+    for _ in range(300):
+        opt = wire_winder_optimum(plant, layer)
+        last = _wind(plant, (opt["left_turn"], opt["right_turn"]), 1)[-1]
+        worst = max(worst, abs(last["edge_left"]), abs(last["edge_right"]))
+        layer = last["layer"]
+    assert worst < plant.wire
+
+
+def test_the_sensor_sees_the_surface_before_the_wire_lands() -> None:
+    plant = WireWinder(sensor_noise=0.0, tension_noise=0.0)
+    plant.reset(seed=0)
+    opt = wire_winder_optimum(plant)["left_turn"]
+    # a turn that reaches the flange reports the true flatness of the edge it turns at
+    for o in _wind(plant, (opt + 0.2, opt + 0.2), 10):
+        assert o["dp_left"] == pytest.approx(o["edge_left"], abs=1e-9)
 
 
 # -- reservoirs ---------------------------------------------------------------------------------

@@ -6,16 +6,20 @@ of the traverse lays one layer, a wire diameter high, between the two turning po
 the traverse slows down to turn it lays ``dwell`` mm^2 more just inside the turning point;
 wire sent beyond a flange piles up against it (a hill); a turn short of the flange leaves
 the strip beyond it bare (a valley). The wire settles sideways a little every layer
-(diffusion). The sensor rides on the traverse, ``sensor_lead`` mm ahead of the wire guide,
-and only sees the surface it passes: the ``sensor_zone`` mm up to that point, so a turn well
-short of the flange sees little wrong ("if the traversing system turns too fast, problems
-close to the flange position will not be detected"). It reports ``dp``, the mean height
-there minus the mean height at the centre, in mm, with noise: positive is a hill, negative
-a valley (Fig 6.17). The thesis's reward for each side's agent is ``-dp``.
+(diffusion), and the edges heal: each layer keeps only the fraction ``carry`` of the
+unevenness of the layer below (the wire tension presses a hill down and pulls the next
+layer's wire into a valley), so an edge defect is the turning errors of the last few layers,
+not of the whole bobbin. The sensor rides on the traverse, ``sensor_lead`` mm ahead of the
+wire guide, and sees the surface the wire is about to lie on: the ``sensor_zone`` mm up to
+that point, so a turn short of the flange sees little wrong ("if the traversing system turns
+too fast, problems close to the flange position will not be detected"). It reports ``dp``,
+the mean height there minus the mean height at the centre, in mm, with noise: positive is a
+hill, negative a valley (Fig 6.17). The thesis's reward for each side's agent is ``-dp``.
 
 Flat flanges stay ``half_width`` mm from the centre. Round flanges bend outwards as the
 bobbin fills (``bend`` mm over a bobbin, the right flange ``right_bend_ratio`` as much), so
-the best turning points drift. A full bobbin is replaced by an empty one.
+the best turning points drift; the strip a bending flange uncovers lies on the flange's
+slope, level with the wire beside it. A full bobbin is replaced by an empty one.
 """
 
 from __future__ import annotations
@@ -35,9 +39,9 @@ FLANGE_KINDS = ("flat", "round")
 
 @functools.cache
 def _settling_offset(half_width: float, wire: float, dwell: float, dwell_width: float,
-                     settling: float, resolution: float) -> float:
+                     settling: float, carry: float, resolution: float) -> float:
     twin = WireWinder(half_width=half_width, wire=wire, dwell=dwell, dwell_width=dwell_width,
-                      settling=settling, resolution=resolution, sensor_noise=0.0,
+                      settling=settling, carry=carry, resolution=resolution, sensor_noise=0.0,
                       tension_noise=0.0, action_range=(half_width - 5.0, half_width + 5.0))
     base = half_width - dwell / (2.0 * wire)
 
@@ -62,7 +66,8 @@ class WireWinder(Plant):
 
     def __init__(self, *, flange: str = "flat", half_width: float = 50.0, wire: float = 0.5,
                  dwell: float = 0.5, dwell_width: float = 2.0, settling: float = 0.2,
-                 sensor_zone: float = 3.0, sensor_lead: float = 1.0,
+                 carry: float = 0.8,
+                 sensor_zone: float = 3.0, sensor_lead: float = 0.5,
                  sensor_noise: float = 0.05,
                  tension_noise: float = 0.02, bend: float | None = None,
                  right_bend_ratio: float = 0.7, layers_per_bobbin: int = 600,
@@ -81,6 +86,7 @@ class WireWinder(Plant):
                            ("right_bend_ratio", right_bend_ratio)):
             require(value >= 0, self.name, f"{key} must be >= 0, got {value!r}")
         require(0 <= settling <= 0.5, self.name, "settling must be in [0, 0.5] (stability)")
+        require(0 <= carry <= 1, self.name, f"carry must be in [0, 1], got {carry!r}")
         require(layers_per_bobbin >= 1, self.name, "layers_per_bobbin must be >= 1")
         lo, hi = action_range
         require(0 < lo < half_width < hi, self.name,
@@ -91,10 +97,11 @@ class WireWinder(Plant):
         require(flange == "round" or bend == 0, self.name, "flat flanges do not bend")
         self.flange_kind, self.half_width, self.wire = flange, half_width, wire
         self.dwell, self.dwell_width, self.settling = dwell, dwell_width, settling
+        self.carry = carry
         self.sensor_zone, self.sensor_noise, self.tension_noise = (sensor_zone, sensor_noise,
                                                                    tension_noise)
         self.sensor_lead = sensor_lead
-        self._options = (half_width, wire, dwell, dwell_width, settling, resolution)
+        self._options = (half_width, wire, dwell, dwell_width, settling, carry, resolution)
         self.bend, self.right_bend_ratio = bend, right_bend_ratio
         self.layers_per_bobbin, self.traverse_speed = layers_per_bobbin, traverse_speed
         self.resolution, self.action_range = resolution, (lo, hi)
@@ -114,9 +121,9 @@ class WireWinder(Plant):
             Channel("dp_left", "mm", -depth, depth, "sensed flatness at the left turn (Fig 6.17)"),
             Channel("dp_right", "mm", -depth, depth, "sensed flatness at the right turn"),
             Channel("edge_left", "mm", -depth, depth,
-                    "true flatness of the last sensor_zone mm at the left flange"),
+                    "true flatness of the last sensor_zone mm at the left flange, at its turn"),
             Channel("edge_right", "mm", -depth, depth,
-                    "true flatness of the last sensor_zone mm at the right flange"),
+                    "true flatness of the last sensor_zone mm at the right flange, at its turn"),
             Channel("layer", "", 0.0, float(layers_per_bobbin), "layers wound on this bobbin"),
             Channel("left_flange", "mm", half_width, half_width + bend,
                     "distance from the centre to the left flange"),
@@ -141,7 +148,7 @@ class WireWinder(Plant):
         """The turning points that keep the profile flat at ``layer``: one turn's extra wire
         fills the strip between the turn and the flange that the two passes of a double
         stroke leave bare (``dwell / (2 wire)`` mm wide), corrected by the little that
-        settling carries out of the edge zone (:meth:`settling_offset`)."""
+        settling and healing carry out of the edge zone (:meth:`settling_offset`)."""
         gap = self.dwell / (2.0 * self.wire) - self.settling_offset()
         left, right = self.flanges(layer)
         return left - gap, right - gap
@@ -171,15 +178,16 @@ class WireWinder(Plant):
         self._h = np.zeros(self._n)
         self._layer = 0.0
         self._flange = self.flanges(0.0)
-        self._measure_edges()
+        self._edges = (0.0, 0.0)
 
-    def _measure_edges(self) -> None:
-        """The true flatness at both flanges; the profile only changes at a turn."""
+    def _measure_edge(self, side: int) -> None:
+        """The true flatness of the last ``sensor_zone`` mm at one flange."""
         depth = self.wire * self.layers_per_bobbin
-        left_f, right_f = self._flange
-        self._edges = (
-            min(depth, max(-depth, self._flatness(0, left_f - self.sensor_zone, left_f))),
-            min(depth, max(-depth, self._flatness(1, right_f - self.sensor_zone, right_f))))
+        flange = self._flange[side]
+        edges = list(self._edges)
+        edges[side] = min(depth, max(-depth, self._flatness(side, flange - self.sensor_zone,
+                                                             flange)))
+        self._edges = (edges[0], edges[1])
 
     def step(self, inputs: Mapping[str, float]) -> dict[str, float]:
         if self._edge(inputs.get("start", 0.0)):
@@ -202,9 +210,10 @@ class WireWinder(Plant):
 
     def _turn_here(self) -> None:
         side = 1 if self._dir > 0 else 0
-        self._lay_pass(self._pass_from, self._pos, side)
-        self._measure_edges()
+        # the sensor and the profilometer see the surface the wire is about to lie on
+        self._measure_edge(side)
         self._dp[side] = self._sense(side)
+        self._lay_pass(self._pass_from, self._pos, side)
         self._need.discard(side)
         self._pass_from = self._pos
         self._dir = -self._dir
@@ -236,12 +245,23 @@ class WireWinder(Plant):
             edge = inside & ((flange - np.abs(x)) <= 1.0) & (x * sign > 0)
             self._h[edge] += volume / max(1, int(edge.sum())) / self.resolution
         self._settle(inside)
+        self._heal(inside)
         # one pass lays one layer of wire side by side
         self._layer += 1.0
         if self._layer >= self.layers_per_bobbin:
             self._new_bobbin()
         else:
-            self._flange = self.flanges(self._layer)
+            self._move_flanges(inside)
+
+    def _move_flanges(self, inside: np.ndarray) -> None:
+        """A bending flange leans outwards with the radius: the strip it uncovers lies on the
+        flange's own slope, level with the wire beside it, not down at the core."""
+        self._flange = self.flanges(self._layer)
+        left_f, right_f = self._flange
+        now = (self._x >= -left_f) & (self._x <= right_f)
+        for i in np.flatnonzero(now & ~inside):
+            inner = i + 1 if self._x[i] < 0 else i - 1
+            self._h[i] = self._h[inner]
 
     def _settle(self, inside: np.ndarray) -> None:
         h = np.where(inside, self._h, 0.0)
@@ -251,6 +271,11 @@ class WireWinder(Plant):
         left = np.where(np.roll(inside, 1), left, h)
         right = np.where(np.roll(inside, -1), right, h)
         self._h = np.where(inside, h + self.settling * (left + right - 2.0 * h), 0.0)
+
+    def _heal(self, inside: np.ndarray) -> None:
+        # about the mean level, so that no wire is lost: what a hill loses the layer takes up
+        level = float(self._h[inside].mean())
+        self._h = np.where(inside, level + self.carry * (self._h - level), 0.0)
 
     def _zone_mean(self, lo: float, hi: float) -> float:
         zone = (self._x >= lo) & (self._x <= hi)

@@ -94,7 +94,8 @@ channels:
     access: r
     low: -300.0
     high: 300.0
-    description: true flatness of the last sensor_zone mm at the left flange
+    description: true flatness of the last sensor_zone mm at the left flange, at its
+      turn
   edge_right:
     table: input
     address: 8
@@ -107,7 +108,8 @@ channels:
     access: r
     low: -300.0
     high: 300.0
-    description: true flatness of the last sensor_zone mm at the right flange
+    description: true flatness of the last sensor_zone mm at the right flange, at
+      its turn
   layer:
     table: input
     address: 10
