@@ -11,8 +11,8 @@ references of :mod:`carlatune.drivers.sim.references`:
 - tractor: learned slip against the plant's true one; area between path and reference per
   turn after learning against the best fixed slip factor's (the same plant, same seed);
 - wire winder (flat, round): share of turns whose true edge flatness lies inside the
-  acceptance band, per flange, and how far the turning points are from the flat-winding
-  ones as they drift;
+  acceptance band (half a wire diameter; one diameter shown too), per flange, and how far
+  the turning points are from the flat-winding ones as they drift;
 - reservoirs: the joint action each ESCARLA phase converged to, and which corner it is;
 - double integrator, DC motor: the tuned gains' episode cost over the LQR's;
 - FOPDT loop: the tuned PID's reward against SIMC and Ziegler-Nichols on the profile's
@@ -175,7 +175,13 @@ def _tractor(direct: bool) -> Callable[[Profile, Plant, Observed, int], dict[str
 
 
 # -- wire winder ---------------------------------------------------------------------------------
-BAND = 1.0  # mm: acceptance band of the edges' flatness (two wire diameters)
+# The acceptance band of the edges' flatness, in wire diameters (docs/machines/wire-winder.md):
+# a precision winding keeps each layer's edge within half a wire of the centre's level, beyond
+# which the next layer's wire at the flange no longer lies in the groove of the one below and
+# climbs a hill or drops into a valley; one whole diameter (a turn missing or doubled at the
+# flange) is shown too.
+BAND_WIRES = 0.5
+LOOSE_BAND_WIRES = 1.0
 
 
 def _wire_winder(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[str, Value]:
@@ -185,9 +191,12 @@ def _wire_winder(profile: Profile, plant: Plant, obs: Observed, trials: int) -> 
     settled = trials // 3 + 1
     late = obs.readings[settled - 1:]
     out: dict[str, Value] = {}
-    for side in ("left", "right"):
-        out[f"in band, {side} (trials {settled}-{trials})"] = _share(
-            [r[f"edge_{side}"] for r in late], lambda e: abs(e) < BAND)
+    for wires in (BAND_WIRES, LOOSE_BAND_WIRES):
+        band = wires * plant.wire
+        for side in ("left", "right"):
+            edges = [r[f"edge_{side}"] for r in late]
+            out[f"in +-{band:g} mm, {side} (trials {settled}-{trials})"] = float(
+                np.mean([abs(e) < band for e in edges])) if edges else math.nan
     gaps: dict[str, list[float]] = {"left": [], "right": []}
     for cand, r in zip(obs.candidates[settled - 1:], late, strict=True):
         left, right = plant.optimal_turns(r["layer"])
