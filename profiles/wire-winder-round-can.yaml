@@ -35,16 +35,19 @@ reward:
     - {metric: final, signal: dp_left, weight: -1.0}
     - {metric: final, signal: dp_right, weight: -1.0}
 learner:
-  # the default learner with a fixed spreading rate of 0.03 (no schedule: the optimum
-  # drifts, so the exploration must not die out): over 20 seeds of 300 trials the left
-  # turning point followed 1.37 mm of the optimum's 1.97 mm drift and lay a median 0.44 /
-  # 0.50 mm (left / right) from it; the thesis's settings (type: carla, options
-  # {spread_min: 0.02, bias: up}) 1.00 mm and 0.81 / 0.92 mm; carla-budget with its own
-  # schedule 0.09 mm and 1.31 / 1.42 mm (docs/performance.md, Machines)
+  # the default learner with a fixed spreading rate (no schedule: the optimum drifts, so the
+  # exploration must not die out) and a learning rate of 1.0, which moves the policy fast
+  # enough to follow: over 20 seeds of 300 trials 82 % / 86 % (left / right) of the turns in
+  # trials 101-300 left the edge inside +-0.25 mm (half a wire), the turning points lay a
+  # median 0.24 / 0.26 mm from the optimum and the left one followed 1.76 mm of its 1.97 mm
+  # drift; the default's alpha 0.6: 54 % / 76 %, 0.41 / 0.32 mm, 1.48 mm; the thesis's
+  # settings (type: carla, options {spread_min: 0.02, bias: up}): 35 % / 46 %, 0.97 /
+  # 1.02 mm, 1.02 mm (docs/machines/wire-winder.md)
   type: carla-budget
   options:
     schedule: false
     spread: 0.03
+    alpha: 1.0
 stop:
   trials: 300            # one bobbin: 600 layers
 seed: 0

@@ -32,16 +32,18 @@ reward:
     - {metric: final, signal: dp_left, weight: -1.0}
     - {metric: final, signal: dp_right, weight: -1.0}
 learner:
-  # the default learner with a fixed spreading rate of 0.03 (no schedule: the optimum may
-  # move, so the exploration must not die out): over 20 seeds of 300 trials the turning
-  # points lay a median 0.40 / 0.42 mm (left / right) from the optimum in trials 101-300 and
-  # 4.5 % / 4.8 % of the turns inside the band; the thesis's settings (type: carla, options
-  # {spread_min: 0.02, bias: up}) 0.66 / 0.65 mm and 1 % / 1 %; carla-budget with its own
-  # schedule 0.60 / 0.59 mm (docs/performance.md, Machines)
+  # the default learner with a fixed spreading rate (no schedule: the optimum may move, so the
+  # exploration must not die out) and a learning rate of 1.0: over 20 seeds of 300 trials
+  # 86 % / 89 % (left / right) of the turns in trials 101-300 left the edge inside +-0.25 mm
+  # (half a wire) and the turning points lay a median 0.20 / 0.22 mm from the optimum; the
+  # default's alpha 0.6: 84 % / 77 %, 0.24 / 0.23 mm; the thesis's settings (type: carla,
+  # options {spread_min: 0.02, bias: up}): 60 % / 57 %, 0.66 / 0.63 mm
+  # (docs/machines/wire-winder.md)
   type: carla-budget
   options:
     schedule: false
     spread: 0.03
+    alpha: 1.0
 stop:
   trials: 300            # one bobbin: 600 layers
 seed: 0
