@@ -122,3 +122,25 @@ def test_bad_learner_override_is_one_clear_error(args: list[str], culprit: str) 
     code, _, err = invoke("--quick", "--only", "dc-motor", "--jobs", "1", *args)
     assert code == 2, err
     assert culprit in err and "Traceback" not in err
+
+
+def test_wire_winder_band_is_half_the_plants_wire_on_the_true_edges() -> None:
+    from carlatune.bench.machines import Observed, _wire_winder
+    from carlatune.drivers.sim.wire_winder import WireWinder
+    from carlatune.profile import load_profile
+
+    plant = WireWinder(wire=1.0)
+    opt = plant.optimal_turns(0.0)
+    obs = Observed()
+    # 3 settling trials are not scored; then edges of 0.4 and 0.6 mm (inside half of a 1 mm
+    # wire, outside it) with a noisy dp that would say otherwise
+    for k, edge in enumerate([5.0, 5.0, 5.0, 0.4, 0.6, -0.4, -0.6, 0.45, 0.9]):
+        obs.candidates.append({"left_turn": opt[0] + 0.1, "right_turn": opt[1] - 0.2})
+        obs.readings.append({"edge_left": edge, "edge_right": -edge, "layer": 2.0 * k,
+                             "dp_left": 0.0, "dp_right": 0.0})
+    scores = _wire_winder(load_profile("wire-winder"), plant, obs, 9)
+    assert scores["in +-0.5 mm, left (trials 4-9)"] == pytest.approx(3 / 6)
+    assert scores["in +-0.5 mm, right (trials 4-9)"] == pytest.approx(3 / 6)
+    assert scores["in +-1 mm, left (trials 4-9)"] == pytest.approx(1.0)
+    assert scores["turn - optimum, left (mm, median)"] == pytest.approx(0.1)
+    assert scores["|turn - optimum|, right (mm, median)"] == pytest.approx(0.2)
