@@ -125,8 +125,9 @@ def test_bad_learner_override_is_one_clear_error(args: list[str], culprit: str) 
 
 
 def test_wire_winder_band_is_half_the_plants_wire_on_the_true_edges() -> None:
-    from carlatune.bench.machines import Observed, _wire_winder
     from carlatune.drivers.sim.wire_winder import WireWinder
+
+    from carlatune.bench.machines import Observed, _wire_winder
     from carlatune.profile import load_profile
 
     plant = WireWinder(wire=1.0)
