@@ -158,7 +158,11 @@ def test_one_trial_is_one_turn_and_steering_stays_within_35_degrees() -> None:
     params = {**tractor_gains_from_slip(0.6), "slip": 0.6}
     trace = run_trial(plant, params)
     duration = len(trace) * plant.dt
-    assert duration == pytest.approx(2 * math.pi * plant.radius / plant.speed, rel=0.05)
+    # one turn of the eight: a straight, the loop between the straights' tangent points, a
+    # straight back to the origin
+    r, straight = plant.radius, plant.straight
+    loop = r * (2 * math.pi - 2 * math.atan2(straight, r))
+    assert duration == pytest.approx((2 * straight + loop) / plant.speed, rel=0.05)
     assert max(abs(o["steer"]) for o in trace) <= 35.0
     # a badly wrong slip factor saturates the steering, still within its limit
     wild = run_trial(plant, {**tractor_gains_from_slip(0.1), "slip": 0.1})

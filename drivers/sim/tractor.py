@@ -8,12 +8,16 @@ measures the lateral error ``y`` (GPS), its rate ``v sin(phi)`` and its integral
 
     theta = atan(LT / (kT_hat R)) + Kp y + Kd y_dot + Ki y_int      (eq 6.13 + eq 6.14)
 
-where ``kT_hat`` is the ``slip`` input and ``R`` the radius of the reference at that point.
-The reference is an eight of two circles of radius ``radius`` touching at the origin, where
-the curvature flips (the thesis's Fig 6.11 shows an eight but not its size). One trial is
-one turn: from the origin round one circle and back (thesis: "starting in the x-axis origin,
-turning, and crossing the x-axis origin again"). A positive ``y`` lies left of the path; a
-positive steering angle turns the tractor right, as in eq 6.12.
+where ``kT_hat`` is the ``slip`` input and ``R`` the radius of the reference at that point
+(none on a straight). The reference is an eight as a field's headlands give one: two loops of
+radius ``radius`` joined by two straights that cross at the origin (the thesis's Fig 6.11
+shows an eight but not its size; its chapter 7 has the tractor "going straight" between the
+turns). One trial is one turn: from the origin along a straight, round one loop and back
+along the other straight (thesis: "starting in the x-axis origin, turning, and crossing the
+x-axis origin again"), so each trial begins where the path is straight and the previous
+turn's error has died away. ``straight = 0`` gives two circles touching at the origin.
+A positive ``y`` lies left of the path; a positive steering angle turns the tractor right,
+as in eq 6.12.
 """
 
 from __future__ import annotations
@@ -75,15 +79,59 @@ def _wrap(angle: float) -> float:
     return (angle + math.pi) % TWO_PI - math.pi
 
 
+class EightPath:
+    """One turn of the eight, in the frame of a left turn (the right turn is its mirror image,
+    y -> -y): a straight of length ``straight`` from the origin, the loop of radius ``radius``
+    round the centre ``(0, d)``, and the straight back to the origin, which the next turn
+    continues. The two straights cross at the origin at the angle ``2 beta``; with
+    ``straight = 0`` the eight is two circles touching at the origin."""
+
+    def __init__(self, radius: float, straight: float) -> None:
+        self.radius, self.straight = radius, straight
+        self.centre = math.hypot(radius, straight)
+        self.beta = math.atan2(straight, radius)
+        cb, sb = math.cos(self.beta), math.sin(self.beta)
+        self.sweep = TWO_PI - 2.0 * self.beta
+        self.arc_start = self.beta - math.pi / 2.0
+        # (origin, direction) of the two straights
+        self.lines = (((0.0, 0.0), (cb, sb)), ((-straight * cb, straight * sb), (cb, -sb)))
+        self.length = 2.0 * straight + radius * self.sweep
+
+    def line_track(self, index: int, x: float, y: float, psi: float) -> tuple[float, float, float]:
+        """Distance driven along straight ``index``, lateral error (left positive) and
+        heading error of the pose ``(x, y, psi)``."""
+        (ax, ay), (ux, uy) = self.lines[index]
+        s = (x - ax) * ux + (y - ay) * uy
+        lateral = ux * (y - ay) - uy * (x - ax)
+        return s, lateral, _wrap(psi - math.atan2(uy, ux))
+
+    def arc_angle(self, x: float, y: float) -> float:
+        return math.atan2(y - self.centre, x)
+
+    def arc_track(self, x: float, y: float, psi: float) -> tuple[float, float]:
+        """Lateral and heading errors relative to the loop (counter-clockwise)."""
+        lateral = self.radius - math.hypot(x, y - self.centre)
+        return lateral, _wrap(psi - (self.arc_angle(x, y) + math.pi / 2.0))
+
+    def point(self, segment: int, along: float) -> tuple[float, float, float]:
+        """The pose on the path ``along`` metres into ``segment`` (0, 1 the loop, 2)."""
+        if segment == 1:
+            angle = self.arc_start + along / self.radius
+            return (self.radius * math.cos(angle), self.centre + self.radius * math.sin(angle),
+                    _wrap(angle + math.pi / 2.0))
+        (ax, ay), (ux, uy) = self.lines[segment // 2]
+        return ax + along * ux, ay + along * uy, math.atan2(uy, ux)
+
+
 class Tractor(Plant):
     name = "tractor"
     dt = 0.2
 
     def __init__(self, *, slip: float = 0.6, speed: float = SPEED, wheelbase: float = WHEELBASE,
-                 radius: float = 15.0, steer_lag: float = 0.3, gps_noise: float = 0.01,
-                 heading_noise: float = 0.002, slip_drift: float = 0.0,
-                 integral_limit: float = 20.0, max_error: float = 10.0,
-                 start_window: float = 1.0, substeps: int = 4,
+                 radius: float = 15.0, straight: float = 60.0, steer_lag: float = 0.1,
+                 gps_noise: float = 0.01, heading_noise: float = 0.002,
+                 slip_drift: float = 0.0, integral_limit: float = 20.0,
+                 max_error: float = 10.0, start_window: float = 1.0, substeps: int = 4,
                  nominal_slip: float = 0.5) -> None:
         super().__init__()
         require(0 < slip <= 1.5, self.name, f"slip must be in (0, 1.5], got {slip!r}")
@@ -91,22 +139,24 @@ class Tractor(Plant):
                            ("integral_limit", integral_limit), ("max_error", max_error),
                            ("nominal_slip", nominal_slip)):
             require(value > 0, self.name, f"{key} must be > 0, got {value!r}")
-        for key, value in (("steer_lag", steer_lag), ("gps_noise", gps_noise),
-                           ("heading_noise", heading_noise), ("slip_drift", slip_drift),
-                           ("start_window", start_window)):
+        for key, value in (("straight", straight), ("steer_lag", steer_lag),
+                           ("gps_noise", gps_noise), ("heading_noise", heading_noise),
+                           ("slip_drift", slip_drift), ("start_window", start_window)):
             require(value >= 0, self.name, f"{key} must be >= 0, got {value!r}")
         require(substeps >= 1, self.name, "substeps must be >= 1")
         self.true_slip, self.speed, self.wheelbase, self.radius = slip, speed, wheelbase, radius
+        self.straight = straight
         self.steer_lag, self.gps_noise, self.heading_noise = steer_lag, gps_noise, heading_noise
         self.slip_drift, self.integral_limit, self.max_error = slip_drift, integral_limit, max_error
         self.start_window, self.substeps, self.nominal_slip = (start_window, substeps,
                                                                nominal_slip)
-        self.turn_time = TWO_PI * radius / speed
+        self.path = EightPath(radius, straight)
+        self.turn_time = self.path.length / speed
         # waiting for the origin (at most one turn), the turn itself, and slack
         self.trial_time = 2.0 * self.turn_time + 10.0
         self._timeout = self.trial_time
-        # never farther than max_error from one of the circles centred at (0, +-radius)
-        reach_x, reach_y = radius + max_error, 2.0 * radius + max_error
+        # never farther than max_error from the loops centred at (0, +-centre) or the straights
+        reach_x, reach_y = radius + max_error, self.path.centre + radius + max_error
         self.inputs = channels(
             Channel("kp", "rad/m", 0.0, 5.0, "proportional gain on the lateral error"),
             Channel("kd", "rad s/m", 0.0, 10.0, "derivative gain on the error's rate"),
@@ -125,14 +175,17 @@ class Tractor(Plant):
             Channel("heading_error", "rad", -math.pi, math.pi, "heading relative to the path"),
             Channel("steer", "deg", -35.0, 35.0, "front wheel angle, positive to the right"),
             Channel("steer_command", "deg", -35.0, 35.0, "the controller's steering command"),
-            Channel("turn", "", -1.0, 1.0, "+1 on the left circle of the eight, -1 on the right"),
+            Channel("turn", "", -1.0, 1.0, "+1 on the left loop of the eight, -1 on the right"),
             Channel("progress", "", 0.0, 1.0, "fraction of the current turn driven"),
             Channel("cost", "m", -max_error, max_error,
                     "mean |error| of the trial minus |error| at its beginning (-eq 6.15)"),
             Channel("area", "m^2", 0.0, math.inf, "area between path and reference this trial"),
             Channel("recoveries", "", 0.0, math.inf,
                     "times the tractor was brought back after leaving max_error"),
-            DONE)
+            DONE,
+            # last, so that the registers and frames of the channels above keep their places
+            Channel("curvature", "1/m", -1.0 / radius, 1.0 / radius,
+                    "curvature of the reference here, positive to the left"))
         self._edge = StartEdge()
         self.reset(seed=None)
 
@@ -147,14 +200,14 @@ class Tractor(Plant):
         self._rng = make_rng(seed)
         self._edge.reset()
         self._slip = self.true_slip
-        # on the path at the origin, heading east, about to turn left
-        self._px = self._py = 0.0
-        self._psi = 0.0
+        # on the path at the origin, about to drive the left turn
+        self._turn = 1.0
+        self._px, self._py, self._psi = self.path.point(0, 0.0)
         self._delta = 0.0
         self._cmd = 0.0
-        self._turn = 1.0
-        self._sweep = 0.0
-        self._beta = self._angle_on(self._turn)
+        self._segment = 0
+        self._along = 0.0
+        self._beta = 0.0
         gains = self.defaults()
         self._gains = (gains["kp"], gains["kd"], gains["ki"], gains["slip"])
         self._pending: tuple[float, float, float, float] | None = None
@@ -168,20 +221,31 @@ class Tractor(Plant):
         self._area = 0.0
         self._trial_t = 0.0
         self._recoveries = 0
+        self._advance_reference()
         self._y, self._phi = self._track()
         return self._outputs()
 
-    def _angle_on(self, turn: float) -> float:
-        return math.atan2(self._py - turn * self.radius, self._px)
+    def _local(self) -> tuple[float, float, float]:
+        """The pose in the frame of a left turn (mirrored for a right one)."""
+        return self._px, self._turn * self._py, self._turn * self._psi
 
     def _track(self) -> tuple[float, float]:
-        """True lateral and heading errors relative to the current circle."""
-        cy = self._turn * self.radius
-        d = math.hypot(self._px, self._py - cy)
-        y = self._turn * (self.radius - d)
-        beta = math.atan2(self._py - cy, self._px)
-        phi = _wrap(self._psi - (beta + self._turn * math.pi / 2.0))
-        return y, phi
+        """True lateral and heading errors relative to the current segment of the path."""
+        x, y, psi = self._local()
+        if self._segment == 1:
+            lateral, phi = self.path.arc_track(x, y, psi)
+        else:
+            _, lateral, phi = self.path.line_track(self._segment // 2, x, y, psi)
+        return self._turn * lateral, self._turn * phi
+
+    def _distance(self) -> float:
+        """Metres of the current turn driven (the projection on the path)."""
+        p = self.path
+        if self._segment == 0:
+            return self._along
+        if self._segment == 1:
+            return p.straight + self._along * p.radius
+        return p.straight + p.radius * p.sweep + self._along
 
     def step(self, inputs: Mapping[str, float]) -> dict[str, float]:
         if self._edge(inputs.get("start", 0.0)):
@@ -190,7 +254,7 @@ class Tractor(Plant):
             self._armed_at = self._t
             self._in_trial = False
             self._started = True
-            if self._sweep * self.radius <= self.start_window * self.speed:
+            if self._distance() <= self.start_window * self.speed:
                 self._begin()
         self._control()
         self._drive()
@@ -227,6 +291,9 @@ class Tractor(Plant):
         self._area = 0.0
         self._trial_t = 0.0
 
+    def _curvature(self) -> float:
+        return self._turn / self.radius if self._segment == 1 else 0.0
+
     def _control(self) -> None:
         kp, kd, ki, slip_hat = self._gains
         y_meas = self._y + self.gps_noise * self._rng.gauss(0.0, 1.0)
@@ -234,8 +301,9 @@ class Tractor(Plant):
         ydot = self.speed * math.sin(phi_meas)
         self._yint = min(self.integral_limit,
                          max(-self.integral_limit, self._yint + y_meas * self.dt))
-        # eq 6.13: a left turn (turn = +1) needs a negative (leftward) angle
-        feed_forward = -self._turn * math.atan(self.wheelbase / (slip_hat * self.radius))
+        # eq 6.13 with the radius of the reference here (none on a straight); a left turn
+        # (curvature > 0) needs a negative (leftward) angle
+        feed_forward = -math.atan(self.wheelbase * self._curvature() / slip_hat)
         cmd = feed_forward + kp * y_meas + kd * ydot + ki * self._yint
         self._cmd = min(STEER_LIMIT, max(-STEER_LIMIT, cmd))
 
@@ -253,25 +321,42 @@ class Tractor(Plant):
             self._psi = _wrap(self._psi + omega * h)
 
     def _advance_reference(self) -> bool:
-        """Move the reference point along; True when the tractor passes the origin."""
-        beta = self._angle_on(self._turn)
-        self._sweep += self._turn * _wrap(beta - self._beta)
-        self._beta = beta
-        if self._sweep < TWO_PI:
-            return False
-        self._turn = -self._turn
-        self._beta = self._angle_on(self._turn)
-        self._sweep = self._turn * _wrap(self._beta + self._turn * math.pi / 2.0)
-        self._sweep = max(0.0, self._sweep)
-        return True
+        """Move the reference point along, segment by segment; True when the tractor passes
+        the origin (the end of a turn)."""
+        p = self.path
+        crossed = False
+        for _ in range(4):  # at most: the rest of a straight, a zero-length one, a new turn
+            x, y, psi = self._local()
+            if self._segment == 1:
+                angle = p.arc_angle(x, y)
+                self._along += _wrap(angle - self._beta)
+                self._beta = angle
+                if self._along < p.sweep:
+                    break
+                self._segment, self._along = 2, 0.0
+                continue
+            along, _, _ = p.line_track(self._segment // 2, x, y, psi)
+            self._along = max(0.0, along)
+            if along < p.straight:
+                break
+            if self._segment == 0:
+                self._segment = 1
+                self._beta = p.arc_angle(x, y)
+                self._along = max(0.0, _wrap(self._beta - p.arc_start))
+                continue
+            self._turn = -self._turn
+            self._segment, self._along = 0, 0.0
+            crossed = True
+        return crossed
 
     def _recover(self) -> None:
         """The operator puts a lost tractor back on the path where it left it."""
-        cy = self._turn * self.radius
-        beta = self._angle_on(self._turn)
-        self._px = self.radius * math.cos(beta)
-        self._py = cy + self.radius * math.sin(beta)
-        self._psi = _wrap(beta + self._turn * math.pi / 2.0)
+        p = self.path
+        along = self._along * p.radius if self._segment == 1 else self._along
+        x, y, psi = p.point(self._segment, along)
+        self._px, self._py, self._psi = x, self._turn * y, _wrap(self._turn * psi)
+        if self._segment == 1:
+            self._beta = p.arc_angle(x, y)
         self._delta = self._cmd = 0.0
         self._yint = 0.0
         self._recoveries += 1
@@ -294,7 +379,8 @@ class Tractor(Plant):
             "steer": math.degrees(self._delta),
             "steer_command": math.degrees(self._cmd),
             "turn": self._turn,
-            "progress": min(1.0, max(0.0, self._sweep / TWO_PI)),
+            "progress": min(1.0, max(0.0, self._distance() / self.path.length)),
+            "curvature": self._curvature(),
             "cost": cost if self._started else 0.0,
             "area": self._area,
             "recoveries": float(self._recoveries),

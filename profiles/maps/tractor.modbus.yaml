@@ -92,8 +92,8 @@ channels:
     offset: 0.0
     unit: m
     access: r
-    low: -40.0
-    high: 40.0
+    low: -86.8465843842649
+    high: 86.8465843842649
     description: north position (GPS)
   heading:
     table: input
@@ -198,7 +198,7 @@ channels:
     access: r
     low: -1.0
     high: 1.0
-    description: +1 on the left circle of the eight, -1 on the right
+    description: +1 on the left loop of the eight, -1 on the right
   progress:
     table: input
     address: 20
@@ -262,3 +262,16 @@ channels:
     low: 0.0
     high: 1.0
     description: 1 once the current trial is over (0 before the first)
+  curvature:
+    table: input
+    address: 30
+    type: float32
+    word_order: big
+    byte_order: big
+    scale: 1.0
+    offset: 0.0
+    unit: 1/m
+    access: r
+    low: -0.06666666666666667
+    high: 0.06666666666666667
+    description: curvature of the reference here, positive to the left

@@ -1,0 +1,135 @@
+"""The tractor's eight (thesis 6.2.2): its geometry, where a trial begins, and why eq 6.15
+can tell the true slip factor from its neighbours there."""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections.abc import Mapping
+
+import pytest
+from carlatune.drivers.sim.tractor import EightPath, Tractor, tractor_gains_from_slip
+
+from carlatune.bench import machines
+from carlatune.errors import UsageError
+from carlatune.profile import load_profile
+
+
+def run_turn(plant: Tractor, slip: float) -> list[dict[str, float]]:
+    """One trial with the eq 6.14 gains of ``slip``: the start edge, every output until done."""
+    params = {**tractor_gains_from_slip(slip), "slip": slip}
+    plant.step({**params, "start": 0.0})
+    running = {**params, "start": 1.0}
+    trace = [plant.step(running)]
+    while trace[-1]["done"] < 1.0:
+        trace.append(plant.step(running))
+    return trace
+
+
+@pytest.mark.parametrize("straight", [0.0, 20.0, 60.0])
+def test_the_eight_is_one_smooth_path_through_the_origin(straight: float) -> None:
+    path = EightPath(15.0, straight)
+    arc = path.radius * path.sweep
+    joints = [(path.point(0, 0.0), None), (path.point(0, straight), path.point(1, 0.0)),
+              (path.point(1, arc), path.point(2, 0.0)), (path.point(2, straight), None)]
+    for a, b in joints[1:3]:
+        assert b is not None
+        assert a == pytest.approx(b, abs=1e-9)  # position and heading join
+    start, end = joints[0][0], joints[3][0]
+    assert start[:2] == pytest.approx((0.0, 0.0), abs=1e-9)
+    assert end[:2] == pytest.approx((0.0, 0.0), abs=1e-9)
+    # the next turn (the mirror image, y -> -y) leaves the origin the way this one came in
+    assert start[2] == pytest.approx(-end[2], abs=1e-9)
+    assert path.length == pytest.approx(2 * straight + arc)
+    # the straights are tangent to the loop: the joint lies on the circle, square to its radius
+    x, y, heading = path.point(0, straight)
+    radial = (x, y - path.centre)
+    assert math.hypot(*radial) == pytest.approx(path.radius)
+    assert radial[0] * math.cos(heading) + radial[1] * math.sin(heading) == pytest.approx(
+        0.0, abs=1e-9)
+
+
+def test_without_straights_the_eight_is_two_circles_touching_at_the_origin() -> None:
+    path = EightPath(15.0, 0.0)
+    assert path.centre == pytest.approx(15.0) and path.sweep == pytest.approx(2 * math.pi)
+    plant = Tractor(straight=0.0)
+    plant.reset(seed=0)
+    trace = run_turn(plant, 0.6)
+    assert len(trace) * plant.dt == pytest.approx(2 * math.pi * 15.0 / plant.speed, rel=0.05)
+    assert all(o["curvature"] != 0.0 for o in trace)
+
+
+def test_feed_forward_only_where_the_reference_turns() -> None:
+    plant = Tractor(gps_noise=0.0, heading_noise=0.0)
+    plant.reset(seed=0)
+    trace = run_turn(plant, 0.6)
+    curvatures = [o["curvature"] for o in trace]
+    assert curvatures[0] == 0.0 and curvatures[-1] == 0.0  # a trial starts and ends straight
+    assert {abs(c) for c in curvatures} == {0.0, 1.0 / plant.radius}
+    on_loop = sum(c != 0.0 for c in curvatures) / len(curvatures)
+    path = plant.path
+    assert on_loop == pytest.approx(path.radius * path.sweep / path.length, abs=0.02)
+    # on a straight with no error the wheels point straight ahead
+    assert abs(trace[0]["steer_command"]) < 0.5
+
+
+def test_a_trial_begins_where_the_previous_turns_error_has_died_away() -> None:
+    """Why eq 6.15 works on this eight: y_k0 is read on the straight, after the loop's
+    transient, where the error hardly moves for a second, so neither the previous turn's
+    error nor the start edge's timing sets it. On two circles touching at the origin it is
+    read inside the transient of the curvature flip."""
+    first_second: dict[float, list[float]] = {}
+    for straight in (60.0, 0.0):
+        plant = Tractor(straight=straight, gps_noise=0.0, heading_noise=0.0)
+        plant.reset(seed=0)
+        run_turn(plant, 0.6)
+        bad = run_turn(plant, 0.45)  # a poor slip, far off the path in its loop
+        nxt = run_turn(plant, 0.6)
+        first_second[straight] = [o["error"] for o in nxt[:5]]
+        if straight:
+            assert abs(nxt[0]["error"]) < 0.05 * max(abs(o["error"]) for o in bad)
+    swing = {k: max(v) - min(v) for k, v in first_second.items()}
+    assert swing[60.0] < 0.002 < 0.02 < swing[0.0]
+
+
+def test_eq_6_15_ranks_the_true_slip_above_its_neighbours() -> None:
+    rewards: dict[float, float] = {}
+    areas: dict[float, float] = {}
+    for slip in (0.5, 0.6, 0.7):
+        plant = Tractor()
+        plant.reset(seed=3)
+        turns = [run_turn(plant, slip) for _ in range(6)]
+        rewards[slip] = statistics.median(-t[-1]["cost"] for t in turns[2:])
+        areas[slip] = statistics.median(t[-1]["area"] for t in turns[2:])
+    assert rewards[0.6] > rewards[0.5] and rewards[0.6] > rewards[0.7]
+    assert areas[0.6] < areas[0.5] and areas[0.6] < areas[0.7]
+
+
+def test_recovery_puts_the_tractor_back_on_the_segment_it_left() -> None:
+    plant = Tractor(max_error=1.0)
+    plant.reset(seed=0)
+    trace = run_turn(plant, 0.1)  # a slip far too small: the loop is driven much too wide
+    assert trace[-1]["recoveries"] >= 1
+    assert max(abs(o["error"]) for o in trace) <= 1.0
+
+
+def test_straight_must_not_be_negative() -> None:
+    with pytest.raises(UsageError, match="straight"):
+        Tractor(straight=-1.0)
+
+
+# -- the benchmark's best fixed slip ---------------------------------------------------------------
+def test_best_fixed_slip_refines_the_coarse_grid(monkeypatch: pytest.MonkeyPatch) -> None:
+    tried: list[float] = []
+
+    def area(profile: object, seed: int, candidate: Mapping[str, float]) -> float:
+        tried.append(candidate["slip"])
+        return 1.0 + (candidate["slip"] - 0.647) ** 2
+
+    monkeypatch.setattr(machines, "_held_area", area)
+    best, areas = machines.best_fixed_slip(load_profile("tractor"), 0)
+    assert best == pytest.approx(0.64)  # between the coarse grid's 0.6 and 0.7
+    assert set(machines.COARSE_SLIPS) <= set(areas)
+    fine = sorted(s for s in areas if s not in machines.COARSE_SLIPS)
+    assert fine[0] == pytest.approx(0.52) and fine[-1] == pytest.approx(0.68)
+    assert len(tried) == len(set(tried))  # no slip driven twice
