@@ -30,7 +30,7 @@ signals:
   area: {unit: "m^2"}
   done: {}
 trial:
-  duration: 150.0        # one turn takes 47 s; a lost tractor ends the trial after two
+  duration: 200.0        # one turn takes 87 s; a lost tractor ends the trial after two
   sample_rate: 5         # the thesis's sampling time, 0.2 s
   end_when:
     - {signal: done, above: 0.5}
@@ -39,11 +39,13 @@ reward:
   terms:
     - {metric: final, signal: cost, weight: -1.0}
 learner:
-  # the default learner: over 20 seeds of 100 turns the learned slip came within 0.056 of
-  # the true one and, held, cost 1.34 times the best fixed slip's area per turn; the
-  # thesis's CARLA+ defaults (type: carla, options {}: alpha 0.1, spread 0.2) 0.21 and 1.80
-  # (docs/performance.md, Machines)
+  # the default learner with a wider final spread: over 20 seeds of 200 turns the learned
+  # slip came within 0.008 of the true one (median) and, held, drove 0.97 times the best
+  # fixed slip's area per turn (docs/machines/tractor.md); with spread_end 0.005 (the
+  # default) 0.008 and 0.99, with 100 turns 0.011 and 1.00. The thesis's CARLA+ defaults:
+  # type: carla, options {}
   type: carla-budget
+  options: {spread_end: 0.01}
 stop:
-  trials: 100
+  trials: 200            # as measured (carlatune bench machines)
 seed: 0

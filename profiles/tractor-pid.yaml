@@ -20,7 +20,7 @@ signals:
   area: {unit: "m^2"}
   done: {}
 trial:
-  duration: 150.0
+  duration: 200.0
   sample_rate: 5
   end_when:
     - {signal: done, above: 0.5}

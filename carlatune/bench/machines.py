@@ -122,7 +122,10 @@ def _linear_motor(task: str) -> Callable[[Profile, Plant, Observed, int], dict[s
 
 
 # -- tractor -------------------------------------------------------------------------------------
-FIXED_SLIPS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0)
+#: the coarse grid of fixed slip factors, then a fine one around the best of it: a learner that
+#: lands between two coarse points must beat the best slip a careful manual search would find
+COARSE_SLIPS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+FINE_STEP, FINE_SPAN = 0.02, 0.1
 FIXED_TURNS = 12
 
 
@@ -142,6 +145,27 @@ def _fixed_areas(profile: Profile, seed: int, candidate: Mapping[str, float],
     return areas
 
 
+def _held_area(profile: Profile, seed: int, candidate: Mapping[str, float]) -> float:
+    """Median area per turn with ``candidate`` held, the first two turns left out while the
+    tractor comes onto the path."""
+    return float(np.median(_fixed_areas(profile, seed, candidate, FIXED_TURNS)[2:]))
+
+
+def best_fixed_slip(profile: Profile, seed: int) -> tuple[float, dict[float, float]]:
+    """The fixed slip factor with the least area per turn on this seed's plant: the best of
+    the coarse grid, then of a grid of ``FINE_STEP`` within ``FINE_SPAN`` of it; and the
+    area of every slip tried."""
+    areas = {s: _held_area(profile, seed, {"slip": s}) for s in COARSE_SLIPS}
+    coarse = min(areas, key=lambda s: areas[s])
+    low, high = profile.parameters["slip"].low, profile.parameters["slip"].high
+    steps = round(FINE_SPAN / FINE_STEP)
+    for k in range(-steps, steps + 1):
+        s = round(coarse + k * FINE_STEP, 6)
+        if low <= s <= high and s not in areas:
+            areas[s] = _held_area(profile, seed, {"slip": s})
+    return min(areas, key=lambda s: areas[s]), areas
+
+
 def _tractor(direct: bool) -> Callable[[Profile, Plant, Observed, int], dict[str, Value]]:
     from carlatune.drivers.sim.tractor import Tractor
 
@@ -150,22 +174,22 @@ def _tractor(direct: bool) -> Callable[[Profile, Plant, Observed, int], dict[str
         area = [r["area"] for r in obs.readings]
         after = _block(area, trials // 2 + 1, trials)
         # the best fixed slip factor on this seed's plant (the slip profile with the slip
-        # held: feed-forward and eq 6.14 gains), the first two turns left out while the
-        # tractor comes onto the path
-        slip_profile = load_profile("tractor")
-        fixed = {s: float(np.median(_fixed_areas(slip_profile, obs.seed, {"slip": s},
-                                                 FIXED_TURNS)[2:]))
-                 for s in FIXED_SLIPS}
-        best_slip = min(fixed, key=lambda s: fixed[s])
+        # held: feed-forward and eq 6.14 gains)
+        best_slip, fixed = best_fixed_slip(load_profile("tractor"), obs.seed)
         out: dict[str, Value] = {"true slip": plant.true_slip}
         if not direct:
-            out["learned slip"] = obs.recommended[-1]["slip"]
-            out["|learned - true|"] = abs(obs.recommended[-1]["slip"] - plant.true_slip)
+            learned_slip = obs.recommended[-1]["slip"]
+            out["learned slip"] = learned_slip
+            out["|learned - true|"] = abs(learned_slip - plant.true_slip)
+            out["|learned - best fixed|"] = abs(learned_slip - best_slip)
         # after learning: the recommended values held for as many turns as the fixed slips
-        learned = float(np.median(_fixed_areas(profile, obs.seed, obs.recommended[-1],
-                                               FIXED_TURNS)[2:]))
+        learned = _held_area(profile, obs.seed, obs.recommended[-1])
         out[f"area per turn, trials {trials // 2 + 1}-{trials} (m^2)"] = float(np.median(after))
         out["area per turn, learned values held (m^2)"] = learned
+        true_key = round(plant.true_slip, 6)
+        out["area per turn, true slip held (m^2)"] = (
+            fixed[true_key] if true_key in fixed
+            else _held_area(load_profile("tractor"), obs.seed, {"slip": plant.true_slip}))
         out["area per turn, best fixed slip (m^2)"] = fixed[best_slip]
         out["best fixed slip"] = best_slip
         out["area ratio learned / best fixed"] = learned / fixed[best_slip]
@@ -301,7 +325,7 @@ CASES: dict[str, Case] = {c.profile: c for c in (
          "optimal stroke", _linear_motor("time"), policy_at=(50, 100, 150)),
     Case("linear-motor-position", 300, 20, "converges too, slower",
          _linear_motor("position"), policy_at=(100, 200, 300)),
-    Case("tractor", 100, 6, "learned slip near the true one; area per turn no worse than the "
+    Case("tractor", 200, 6, "learned slip near the true one; area per turn no worse than the "
          "best fixed slip's", _tractor(direct=False), channels=("area",)),
     Case("tractor-pid", 200, 6, "area per turn against the best fixed slip's eq 6.14 gains",
          _tractor(direct=True), channels=("area",)),
