@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from carlatune.errors import UsageError
 from carlatune.learners import CARLA, ESCARLA, make_learner
-from carlatune.learners.budget import BudgetCARLA
+from carlatune.learners.budget import RULES, BudgetCARLA
 from carlatune.testfunctions import FIXED
 
 BOUNDS = {"kp": (0.0, 20.0)}
@@ -215,3 +215,39 @@ def test_escarla_phase_too_short_to_learn_keeps_its_best_trial_not_a_bound() -> 
     action = learner.phases()[0]["action"]
     assert action == pytest.approx(best[0])
     assert learner.recommend() == pytest.approx(best[0])
+
+
+def test_recommendation_rules_read_the_same_run_without_changing_its_draws() -> None:
+    fn = FIXED["rho5"]
+    reading = BudgetCARLA({"u": (0.0, 1.0)}, seed=4, trials=60)
+    plain = BudgetCARLA({"u": (0.0, 1.0)}, seed=4, trials=60)
+    noise = np.random.default_rng(0)
+    for k in range(60):
+        c = reading.ask()
+        assert c == plain.ask()
+        r = fn.sample(c["u"], noise, k)
+        reading.tell(c, r)
+        plain.tell(c, r)
+        recs = {rule: reading.recommend_by(rule)["u"] for rule in RULES}
+        assert all(0.0 <= v <= 1.0 for v in recs.values())
+    assert reading.recommend() == reading.recommend_by("mode") == plain.recommend()
+    with pytest.raises(UsageError, match="no recommendation rule 'median'"):
+        reading.recommend_by("median")
+    with pytest.raises(UsageError, match="'recommend'"):
+        BudgetCARLA(BOUNDS, seed=0, recommend="median")
+
+
+def test_smoothed_and_local_rules_prefer_broad_mass_to_one_narrow_spike() -> None:
+    learner = BudgetCARLA(BOUNDS, seed=0)
+    near = [14.0 + 0.1 * k for k in range(-6, 6)]
+    _told(learner, [4.0, *near], [0.1, *([0.5, 0.6] * 6)])
+    c = learner.centres
+    # one tall narrow bell at kp 4 against a broad hill at kp 14: the mode takes the spike
+    f = 0.1 + 3.0 * np.exp(-0.5 * ((c - 0.2) / 0.002) ** 2) \
+        + 1.0 * np.exp(-0.5 * ((c - 0.7) / 0.05) ** 2)
+    learner.dens = [f / f.mean()]
+    assert learner.recommend_by("mode")["kp"] == pytest.approx(4.0, abs=0.05)
+    assert learner.recommend_by("smooth-sd")["kp"] == pytest.approx(14.0, abs=1.0)
+    # the trials were near kp 14: the recent interval excludes the spike
+    assert learner.recommend_by("recent")["kp"] == pytest.approx(14.0, abs=0.3)
+    assert learner.recommend_by("recent-median")["kp"] == pytest.approx(14.0, abs=1.0)

@@ -38,6 +38,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import gaussian_filter1d
 
 from carlatune.errors import UsageError
 from carlatune.learners.automaton import Window
@@ -59,6 +60,12 @@ from carlatune.learners.space import Space
 
 STATE_VERSION = 1
 _KEEP = 1000       # trials remembered for the recommendation's evidence
+#: recommendation rules (``recommend``), each a function of the densities, the trials and
+#: the spreading rate only: none changes what the automaton asks
+RULES = ("mode", "mean", "smooth", "smooth-sd", "local-mean", "core-mean", "recent",
+         "recent-median")
+RECENT = 0.1       # share of the trials the "recent" rules look at (at least 10)
+RECENT_MASS = 0.8  # share of those trials the "recent" interval holds
 
 BUDGET_OPTIONS: dict[str, Option] = {
     "alpha": Option(0.6, lambda v: positive(v) and v < 2, "a float in (0, 2)",
@@ -82,7 +89,7 @@ BUDGET_OPTIONS: dict[str, Option] = {
     "warm_width": Option(0.05, positive, "a positive float",
                          "width of the warm-start bell, a fraction of the range"),
     "horizon": Option(20, count(2), "an integer >= 2", "rewards kept to standardize"),
-    "recommend": Option("mode", one_of("mode", "mean"), "'mode' or 'mean'",
+    "recommend": Option("mode", one_of(*RULES), " or ".join(repr(r) for r in RULES),
                         "what recommend() reads off the density"),
     "check": Option(False, boolean, "true or false",
                     "recommend the best trial instead of the mode when the trials say the "
@@ -98,6 +105,21 @@ BUDGET_OPTIONS: dict[str, Option] = {
 
 def _bell(centres: NDArray[np.float64], at: float, width: float) -> NDArray[np.float64]:
     return np.asarray(np.exp(-0.5 * ((centres - at) / width) ** 2))
+
+
+def _sd(f: NDArray[np.float64], centres: NDArray[np.float64]) -> float:
+    w = f / f.sum()
+    m = float(np.dot(w, centres))
+    return math.sqrt(float(np.dot(w, (centres - m) ** 2)))
+
+
+def _shortest_interval(xs: NDArray[np.float64], share: float) -> tuple[float, float]:
+    """The shortest interval holding ``share`` of the values ``xs``."""
+    v = np.sort(xs)
+    k = max(1, math.ceil(share * len(v)))
+    widths = v[k - 1:] - v[:len(v) - k + 1]
+    j = int(np.argmin(widths))
+    return float(v[j]), float(v[j + k - 1])
 
 
 class BudgetCARLA(Learner):
@@ -217,13 +239,43 @@ class BudgetCARLA(Learner):
     def _flat(self) -> bool:
         return all(float(f.max()) < FLAT_PEAK for f in self.dens)
 
-    def _mode_unit(self) -> list[float]:
-        if self.options["recommend"] == "mean":
-            return [float(np.dot(f, self.centres) / f.sum()) for f in self.dens]
-        return [float(self.centres[int(np.argmax(f))]) for f in self.dens]
+    def _recent(self, i: int) -> NDArray[np.float64]:
+        n = max(10, int(RECENT * len(self.seen)))
+        return np.asarray([x[i] for x, _ in self.seen[-n:]], dtype=float)
 
-    def _recommend_unit(self) -> list[float]:
-        mode = self._mode_unit()
+    def _read(self, i: int, rule: str) -> float:
+        """Parameter ``i``'s recommended unit value under ``rule``."""
+        f, c = self.dens[i], self.centres
+        if rule == "mean":
+            return float(np.dot(f, c) / f.sum())
+        if rule in ("smooth", "smooth-sd"):
+            # the mode of the density seen through a bell of the current spreading width
+            # (or of the policy's own spread): one lucky narrow bell no longer wins alone
+            w = self.spread_now() if rule == "smooth" else _sd(f, c)
+            # reflected at the bounds, so that smoothing does not pull a mode off an edge
+            sm = gaussian_filter1d(f, max(1.0, w * len(c)), mode="reflect")
+            return float(c[int(np.argmax(sm))])
+        mode = float(c[int(np.argmax(f))])
+        if rule in ("local-mean", "core-mean"):
+            w = self.spread_now() if rule == "local-mean" else _sd(f, c)
+            near = np.abs(c - mode) <= max(w, 1.0 / len(c))
+            return float(np.dot(f[near], c[near]) / f[near].sum())
+        if rule in ("recent", "recent-median") and self.seen:
+            xs = self._recent(i)
+            if rule == "recent-median":
+                return float(np.median(xs))
+            lo, hi = _shortest_interval(xs, RECENT_MASS)
+            inside = (c >= lo - 0.5 / len(c)) & (c <= hi + 0.5 / len(c))
+            if inside.any():
+                return float(c[inside][int(np.argmax(f[inside]))])
+        return mode
+
+    def _mode_unit(self, rule: str | None = None) -> list[float]:
+        rule = rule or self.options["recommend"]
+        return [self._read(i, rule) for i in range(len(self.dens))]
+
+    def _recommend_unit(self, rule: str | None = None) -> list[float]:
+        mode = self._mode_unit(rule)
         if not self.seen:
             return mode
         best_x, best_r = max(self.seen, key=lambda t: t[1])
@@ -240,11 +292,20 @@ class BudgetCARLA(Learner):
         return mode
 
     def recommend(self) -> Candidate:
-        """The density's mode (or mean), unless the measured trials say it is worse."""
+        """The density's mode (or what ``recommend`` names), unless the measured trials say
+        it is worse."""
+        return self.recommend_by(self.options["recommend"])
+
+    def recommend_by(self, rule: str) -> Candidate:
+        """The recommendation under ``rule`` (one of :data:`RULES`), whatever the option: a
+        benchmark reads every rule off one run."""
+        if rule not in RULES:
+            raise UsageError(f"{self.kind}: no recommendation rule {rule!r}; known: "
+                             f"{', '.join(RULES)}")
         if not self.seen and self.options["baseline"] is not None and \
                 all(n in self.options["baseline"] for n in self.space.names):
             return {n: float(self.options["baseline"][n]) for n in self.space.names}
-        unit = self._recommend_unit()
+        unit = self._recommend_unit(rule)
         return {n: self.space.from_unit(i, x)
                 for i, (n, x) in enumerate(zip(self.space.names, unit, strict=True))}
 
