@@ -9,7 +9,8 @@ import pytest
 from click.testing import CliRunner
 
 from carlatune.bench import peers
-from carlatune.bench.peers import PEERS, ProblemRef, summarize
+from carlatune.bench.peers import PEERS, REC_RULES, ProblemRef, has_own_learner, summarize
+from carlatune.bench.peers_machines import REFERENCES, MachineEvaluator, reference_score
 from carlatune.cli import main
 from carlatune.profile import builtin_names, load_profile
 
@@ -38,25 +39,96 @@ def test_summarize_normalizes_and_takes_ratios_to_the_best_peer() -> None:
     assert out["rho1"]["group"] == "smooth"
 
 
+def _expected_methods(name: str, have: dict[str, bool]) -> set[str]:
+    expected = {"default", "CARLA+"} | {p for p in PEERS if have[p]}
+    machine = name in builtin_names()
+    if name in ("rho7", "rho8", "rho12") or (machine and len(load_profile(name).parameters) > 1):
+        expected.add("ESCARLA")  # only where there are several agents
+    if machine and has_own_learner(ProblemRef("machine", name)):
+        expected.add("profile")
+    return expected
+
+
 def test_quick_run_prints_every_problem_and_method() -> None:
     have = peers.peers_available()
-    res: Any = bench("--quick", "--skip-missing", "--jobs", "1", "--json")
+    # the test functions and two machines: one parameter with a known optimum, and two
+    # agents of an ESCARLA profile without one (every machine: the next tests)
+    res: Any = bench("--quick", "--skip-missing", "--jobs", "1", "--json", "--only", "rho1",
+                     "--only", "rho8", "--only", "rho9", "--only", "rho12",
+                     "--only", "linear-motor", "--only", "reservoirs")
     assert res.exit_code == 0, res.output
     data = json.loads(res.output)
     assert data["settings"]["missing"] == [p for p in PEERS if not have[p]]
+    assert data["settings"]["machines"] == ["linear-motor", "reservoirs"]
     probs = data["problems"]
-    assert {"rho1", "rho8", "rho9", "rho12", "linear-motor"} <= set(probs)
+    assert set(probs) == {"rho1", "rho8", "rho9", "rho12", "linear-motor", "reservoirs"}
     for name, entry in probs.items():
         for budget in ("20", "40"):
             rows = entry["budgets"][budget]
-            expected = {"default", "CARLA+"} | {p for p in PEERS if have[p]}
-            if name in ("rho7", "rho8", "rho12") or (
-                    name in builtin_names() and len(load_profile(name).parameters) > 1):
-                expected.add("ESCARLA")  # only where there are several agents
-            assert set(rows) == expected, name
+            assert set(rows) == _expected_methods(name, have), name
             for row in rows.values():
                 assert 0.0 <= row["final"] <= 1.0
                 assert 0.0 <= row["cumulative"] <= int(budget)
+    motor, tanks = probs["linear-motor"]["range"], probs["reservoirs"]["range"]
+    assert motor["lo"] < motor["hi"] and tanks["lo"] < tanks["hi"]
+    # the known optimum's reward bounds the range from above; the reservoirs have none
+    assert motor["reference"] is not None and motor["hi"] >= motor["reference"] > 0.99
+    assert tanks["reference"] is None
+
+
+def test_no_functions_runs_the_machines_alone_with_the_rules_read_off_one_run() -> None:
+    res: Any = bench("--quick", "--skip-missing", "--jobs", "1", "--json", "--no-functions",
+                     "--only", "double-integrator", "--rules")
+    assert res.exit_code == 0, res.output
+    probs = json.loads(res.output)["problems"]
+    assert list(probs) == ["double-integrator"]
+    rows = probs["double-integrator"]["budgets"]["40"]
+    for rule in REC_RULES:
+        # the same trials as the default's, another final answer
+        assert rows[f"rec={rule}"]["cumulative"] == rows["default"]["cumulative"]
+        assert 0.0 <= rows[f"rec={rule}"]["final"] <= 1.0
+    assert probs["double-integrator"]["seconds"] > 0.0
+
+
+def test_only_refuses_an_unknown_problem_by_name() -> None:
+    res: Any = bench("--quick", "--only", "linear-motr")
+    assert res.exit_code == 2
+    assert "--only: no problem 'linear-motr'" in res.stderr and "linear-motor" in res.stderr
+    res = bench("--quick", "--skip-missing", "--no-machines", "--only", "linear-motor")
+    assert res.exit_code == 2 and "nothing to run" in res.stderr
+
+
+@pytest.mark.parametrize("name", peers.simulated_profiles())
+def test_every_simulated_machine_is_a_joint_problem_scored_on_a_copy(name: str) -> None:
+    profile = load_profile(name)
+    ev = MachineEvaluator(name, 3)
+    twin = MachineEvaluator(name, 3)
+    try:
+        assert list(ev.bounds) == list(profile.parameters)   # every agent: one joint action
+        lows = {n: lo for n, (lo, _) in ev.bounds.items()}
+        highs = {n: hi for n, (_, hi) in ev.bounds.items()}
+        first = ev.observe(lows, 0)
+        assert first == twin.observe(lows, 0)
+        # scoring a recommendation leaves the run's plant as it was
+        ev.score(highs)
+        assert ev.observe(dict(ev.baseline or lows), 1) == \
+            twin.observe(dict(twin.baseline or lows), 1)
+        ref = ev.reference()
+        assert (ref is None) == (name not in REFERENCES)
+        if ref is not None:
+            assert all(lows[n] <= v <= highs[n] for n, v in ref.items())
+    finally:
+        ev.close()
+        twin.close()
+    if name in ("linear-motor", "double-integrator"):
+        # a model-computed optimum beats the baseline on its own plant
+        base = MachineEvaluator(name, 3)
+        try:
+            baseline = base.score(dict(base.baseline or {}))
+        finally:
+            base.close()
+        score = reference_score(name, 3)
+        assert score is not None and score > baseline
 
 
 def test_missing_peers_fail_with_one_line_or_are_skipped_with_a_note(

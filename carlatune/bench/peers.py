@@ -8,17 +8,21 @@ from the budget hint), against Optuna's TPE and CMA-ES samplers and pycma's CMA-
 (optional: ``pip install 'carlatune[peers]'``). Every method sees the same problems with
 the same seeds (learner seed, noise stream, plant seed) in one run.
 
-Scoring. Rewards are normalized to [0, 1] per problem: ``(r - lo) / (hi - lo)``. For a
-test function ``lo``/``hi`` are the minimum and maximum of its noise-free expectation over
-the domain (a dense grid), and every trial is scored by that expectation at its action
-(noise moves what the learner is told, not the score). For a machine, ``hi``/``lo`` are
-the largest and smallest reward measured by any method, any seed, or a scan of the range
-(a grid, for up to two parameters), and a trial is scored by its measured reward. Regret of
-a trial is ``1 - normalized reward``; per budget B a method gets the cumulative regret of
-its first B trials and the final regret of its recommendation after B trials (a noise-free
-expectation, or one more dry-run trial at the recommended values). The project's learners
-are run once per budget (their schedule depends on it); the peers, whose behaviour does
-not depend on the budget, run once for the largest budget and are read at each budget.
+Scoring. Rewards are normalized to [0, 1] per problem: ``(r - lo) / (hi - lo)``. For a test
+function ``lo``/``hi`` are the minimum and maximum of its noise-free expectation over the
+domain (a dense grid), and every trial is scored by that expectation at its action
+(noise moves what the learner is told, not the score). For a machine (any number of
+parameters: :mod:`carlatune.bench.peers_machines`), ``lo`` is the smallest trial reward
+measured by any method and seed, ``hi`` the largest reward measured by any method, seed or
+recommendation, or by the machine's known optimum (drivers/sim/references.py) where it has
+one; a trial is scored by its measured reward. Regret of a trial is ``1 - normalized
+reward``; per budget B a method gets the cumulative regret of its first B trials and the
+final regret of its recommendation after B trials (a noise-free expectation, or the mean of
+a few dry-run trials at the recommended values on a copy of the plant). The project's
+learners are run once per budget (their schedule depends on it); the peers, whose behaviour
+does not depend on the budget, run once for the largest budget and are read at each budget.
+With ``--rules`` the default learner's run is also read with every recommendation rule of
+``carla-budget`` (``rec=RULE`` rows: the same trials, another final answer).
 
 Peers. TPE: ``TPESampler(seed)``; Optuna CMA-ES: ``CmaEsSampler(seed, x0)``; pycma:
 ``CMAEvolutionStrategy(x0, 0.25, bounds [0, 1])`` asked and told one solution at a time,
@@ -39,14 +43,17 @@ import time
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import click
 import numpy as np
 
 from carlatune.bench.learners import run_jobs, table
+from carlatune.bench.peers_machines import MachineEvaluator, reference_score
 from carlatune.errors import UsageError
 from carlatune.learners import make_learner
+from carlatune.learners.budget import RULES, BudgetCARLA
+from carlatune.names import suggest
 from carlatune.testfunctions import FIXED, RANDOM_KINDS, TestFunction, random_functions
 
 BUDGETS = (50, 100, 300)
@@ -57,10 +64,14 @@ OURS: dict[str, tuple[str, dict[str, Any]]] = {
     "-warm": ("carla-budget", {"warm_start": False}),
     "-penalty": ("carla-budget", {"penalty": False}),
     "-schedule": ("carla-budget", {"schedule": False}),
-    "mean-rec": ("carla-budget", {"recommend": "mean"}),
     "CARLA+": ("carla", {}),
     "ESCARLA": ("escarla", {}),
+    # a machine's own learner and options, where its profile sets other than the default's
+    "profile": ("", {}),
 }
+#: the default learner's final answer read with each other recommendation rule (--rules)
+REC_RULES = tuple(r for r in RULES if r != BudgetCARLA.OPTIONS["recommend"].default)
+MACHINE_SEEDS = 5
 #: problem groups, as the issue names them
 GROUPS = {"rho1": "smooth", "rho2": "smooth", "rho3": "smooth", "rho4": "noisy",
           "rho5": "noisy", "rho6": "noisy", "rho7": "game", "rho8": "game", "rho9": "smooth",
@@ -97,7 +108,7 @@ class ProblemRef:
         return "machine" if self.family == "machine" else GROUPS[self.name]
 
 
-class Evaluator:
+class Evaluator(Protocol):
     """One problem for one seed: bounds, baseline, and a reward for a candidate."""
 
     bounds: dict[str, tuple[float, float]]
@@ -105,22 +116,20 @@ class Evaluator:
 
     def observe(self, cand: Mapping[str, float], k: int) -> tuple[float, float]:
         """(reward told to the method, score of the trial)."""
-        raise NotImplementedError
 
     def score(self, cand: Mapping[str, float]) -> float:
         """Score of a recommendation."""
-        raise NotImplementedError
 
     def close(self) -> None:
-        return None
+        """Release what the problem holds (a machine's driver)."""
 
 
-class FunctionEvaluator(Evaluator):
+class FunctionEvaluator:
     def __init__(self, fn: TestFunction, seed: int) -> None:
         self.fn = fn
         self.names = ["u"] if fn.dim == 1 else ["u1", "u2"]
         self.bounds = {n: (0.0, 1.0) for n in self.names}
-        self.baseline = None
+        self.baseline: dict[str, float] | None = None
         self.noise = np.random.default_rng(seed + 7919)
 
     def _u(self, cand: Mapping[str, float]) -> Any:
@@ -133,45 +142,8 @@ class FunctionEvaluator(Evaluator):
     def score(self, cand: Mapping[str, float]) -> float:
         return float(self.fn.expected(self._u(cand), 0))
 
-
-class MachineEvaluator(Evaluator):
-    """A dry run's trials outside the tuner: the same driver, trial and score."""
-
-    def __init__(self, profile_name: str, seed: int) -> None:
-        from carlatune.profile import load_profile
-        from carlatune.session import DRY_RUN, build_driver
-
-        self.profile = load_profile(profile_name)
-        self.bounds = dict(self.profile.bounds)
-        self.baseline = dict(self.profile.baseline)
-        self.driver = build_driver(self.profile, DRY_RUN, seed)
-        self.driver.open()
-        self.holding: dict[str, float] | None = None
-        self.measured: list[float] = []
-
-    def _trial(self, cand: Mapping[str, float]) -> float:
-        from carlatune.trial import OK, run_trial, written_values
-
-        values = written_values(self.profile, cand)
-        result = run_trial(self.driver, self.profile, values, self.holding)
-        self.holding = values
-        if result.status == OK and result.reward is not None:
-            self.measured.append(result.reward)
-            return float(result.reward)
-        # the tuner's rule for a failed trial: the profile's penalty or the worst seen
-        if self.profile.reward.failed is not None:
-            return float(self.profile.reward.failed)
-        return min(self.measured) if self.measured else 0.0
-
-    def observe(self, cand: Mapping[str, float], k: int) -> tuple[float, float]:
-        r = self._trial(cand)
-        return r, r
-
-    def score(self, cand: Mapping[str, float]) -> float:
-        return self._trial(cand)
-
     def close(self) -> None:
-        self.driver.close()
+        return None
 
 
 def evaluator(ref: ProblemRef, seed: int) -> Evaluator:
@@ -196,30 +168,26 @@ def function_range(ref: ProblemRef) -> tuple[float, float]:
     return float(np.min(vals)), max(float(np.max(vals)), fn.maximum())
 
 
-def machine_scan(name: str, seed: int, points: int) -> list[float]:
-    """Rewards over a grid of the range (one or two parameters), for the normalization."""
-    ev = MachineEvaluator(name, seed)
-    try:
-        names = list(ev.bounds)
-        if len(names) > 2:
-            return []
-        n = points if len(names) == 1 else max(3, int(math.sqrt(points)))
-        axes = [np.linspace(lo, hi, n) for lo, hi in ev.bounds.values()]
-        grid = np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=-1)
-        return [ev.score(dict(zip(names, map(float, row), strict=True))) for row in grid]
-    finally:
-        ev.close()
-
-
 # -- methods ----------------------------------------------------------------------------------
 
 Trace = dict[str, Any]   # {"scores": [...], "recommended": {budget: score}}
 
 
-def run_ours(label: str, ref: ProblemRef, seed: int, budget: int) -> Trace:
+def learner_spec(label: str, ev: Evaluator) -> tuple[str, dict[str, Any]]:
+    if label == "profile":
+        assert isinstance(ev, MachineEvaluator)
+        return ev.profile.learner.type, dict(ev.profile.learner.options)
     kind, options = OURS[label]
+    return kind, dict(options)
+
+
+def run_ours(label: str, ref: ProblemRef, seed: int, budget: int,
+             rules: Sequence[str] = ()) -> Trace:
+    """One run of a project learner; with ``rules`` (the default learner only) its final
+    answer is also scored under each of those recommendation rules."""
     ev = evaluator(ref, seed)
     try:
+        kind, options = learner_spec(label, ev)
         hints = {"trials": budget, "baseline": ev.baseline}
         learner = make_learner(kind, ev.bounds, seed=seed, hints=hints, **options)
         scores = []
@@ -228,7 +196,11 @@ def run_ours(label: str, ref: ProblemRef, seed: int, budget: int) -> Trace:
             told, scored = ev.observe(cand, k)
             learner.tell(cand, told)
             scores.append(scored)
-        return {"scores": scores, "recommended": {budget: ev.score(learner.recommend())}}
+        trace: Trace = {"scores": scores, "recommended": {budget: ev.score(learner.recommend())}}
+        if rules:
+            assert isinstance(learner, BudgetCARLA)
+            trace["by_rule"] = {r: ev.score(learner.recommend_by(r)) for r in rules}
+        return trace
     finally:
         ev.close()
 
@@ -337,25 +309,41 @@ def run_peer(label: str, ref: ProblemRef, seed: int, budgets: Sequence[int]) -> 
         ev.close()
 
 
-Job = tuple[str, ProblemRef, int, tuple[int, ...]]
+Job = tuple[str, ProblemRef, int, tuple[int, ...], bool]
+Result = tuple[str, str, int, tuple[int, ...], Trace]
 
 
-def _job(job: Job) -> tuple[str, str, int, tuple[int, ...], Trace]:
-    label, ref, seed, budgets = job
+def _job(job: Job) -> list[Result]:
+    """One job's results: one, or with ``rules`` one more per recommendation rule (same
+    trials, another final answer). Each trace carries the job's seconds."""
+    label, ref, seed, budgets, rules = job
+    start = time.perf_counter()
     trace = run_peer(label, ref, seed, budgets) if label in PEERS else \
-        run_ours(label, ref, seed, budgets[0])
-    return label, ref.label, seed, budgets, trace
+        run_ours(label, ref, seed, budgets[0], REC_RULES if rules else ())
+    trace["seconds"] = time.perf_counter() - start
+    out: list[Result] = [(label, ref.label, seed, budgets, trace)]
+    for rule, score in trace.pop("by_rule", {}).items():
+        b = budgets[0]
+        out.append((f"rec={rule}", ref.label, seed, budgets,
+                    {"scores": trace["scores"], "recommended": {b: score}, "seconds": 0.0}))
+    return out
 
 
 # -- the run ----------------------------------------------------------------------------------
 
-def problems(functions: int, seed: int, machines: Sequence[str]) -> list[ProblemRef]:
-    out = [ProblemRef("fixed", n) for n in ("rho1", "rho2", "rho3", "rho4", "rho5", "rho6",
-                                            "rho7", "rho8")]
-    out += [ProblemRef("random", k, i, functions, seed) for k in RANDOM_KINDS
-            for i in range(functions)]
+FIXED_NAMES = ("rho1", "rho2", "rho3", "rho4", "rho5", "rho6", "rho7", "rho8")
+
+
+def problems(functions: int, seed: int, machines: Sequence[str],
+             with_functions: bool = True, only: Sequence[str] = ()) -> list[ProblemRef]:
+    """The problems of a run; ``only`` keeps those named (a function or a machine)."""
+    out: list[ProblemRef] = []
+    if with_functions:
+        out += [ProblemRef("fixed", n) for n in FIXED_NAMES]
+        out += [ProblemRef("random", k, i, functions, seed) for k in RANDOM_KINDS
+                for i in range(functions)]
     out += [ProblemRef("machine", m) for m in machines]
-    return out
+    return [r for r in out if not only or r.name in only]
 
 
 def simulated_profiles() -> list[str]:
@@ -371,9 +359,21 @@ def simulated_profiles() -> list[str]:
     return out
 
 
+def has_own_learner(ref: ProblemRef) -> bool:
+    """Whether a machine's profile asks for another learner than the default's settings."""
+    if ref.family != "machine":
+        return False
+    from carlatune.profile import load_profile
+
+    spec = load_profile(ref.name).learner
+    kind, options = OURS["default"]
+    return (spec.type, dict(spec.options)) != (kind, options)
+
+
 def methods_for(ref: ProblemRef, dim: int, ours: Sequence[str],
                 peers: Sequence[str]) -> list[str]:
-    return [m for m in ours if m != "ESCARLA" or dim > 1] + list(peers)
+    return [m for m in ours if (m != "ESCARLA" or dim > 1)
+            and (m != "profile" or has_own_learner(ref))] + list(peers)
 
 
 def dim_of(ref: ProblemRef) -> int:
@@ -386,33 +386,55 @@ def dim_of(ref: ProblemRef) -> int:
     return len(load_profile(ref.name).bounds)
 
 
+def _cost(job: Job) -> float:
+    """A job's rough cost, to start the longest first (so two workers finish together)."""
+    label, ref, _, budgets, _ = job
+    return max(budgets) * (3 if ref.family == "machine" else 1) * (4 if label == "TPE" else 1)
+
+
 def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int, workers: int,
           machines: Sequence[str], ours: Sequence[str], peers: Sequence[str],
-          scan: int) -> dict[str, Any]:
-    refs = problems(functions, seed, machines)
+          machine_seeds: int | None = None, with_functions: bool = True,
+          only: Sequence[str] = (), rules: bool = False) -> dict[str, Any]:
+    refs = problems(functions, seed, machines, with_functions, only)
+    n_seeds = {ref.label: machine_seeds if ref.family == "machine" and machine_seeds
+               else seeds for ref in refs}
     jobs: list[Job] = []
     for ref in refs:
         for label in methods_for(ref, dim_of(ref), ours, peers):
-            for s in range(seed, seed + seeds):
+            for s in range(seed, seed + n_seeds[ref.label]):
                 if label in PEERS:
-                    jobs.append((label, ref, s, tuple(budgets)))
+                    jobs.append((label, ref, s, tuple(budgets), False))
                 else:
-                    jobs.extend((label, ref, s, (b,)) for b in budgets)
-    # longest first, so that two workers finish together
-    jobs.sort(key=lambda j: -(max(j[3]) * (3 if j[1].family == "machine" else 1)
-                              * (4 if j[0] == "TPE" else 1)))
-    results = run_jobs(_job, jobs, workers)
+                    jobs.extend((label, ref, s, (b,), rules and label == "default")
+                                for b in budgets)
+    jobs.sort(key=lambda j: -_cost(j))
+    results = [r for batch in run_jobs(_job, jobs, workers) for r in batch]
     ranges: dict[str, tuple[float, float]] = {}
+    references: dict[str, list[float]] = {}
     for ref in refs:
         if ref.family == "machine":
-            seen = [v for s in range(seed, seed + seeds) for v in machine_scan(ref.name, s, scan)]
+            refs_scored = [reference_score(ref.name, s)
+                           for s in range(seed, seed + n_seeds[ref.label])]
+            known = [v for v in refs_scored if v is not None]
+            references[ref.label] = known
+            lows, highs = [], list(known)
             for _label, name, _, _, tr in results:
                 if name == ref.label:
-                    seen += tr["scores"] + list(tr["recommended"].values())
-            ranges[ref.label] = (min(seen), max(seen))
+                    lows += tr["scores"]
+                    highs += tr["scores"] + list(tr["recommended"].values())
+            ranges[ref.label] = (min(lows), max(highs))
         else:
             ranges[ref.label] = function_range(ref)
-    return summarize(refs, results, ranges, budgets, ours, peers)
+    out = summarize(refs, results, ranges, budgets, ours, peers)
+    for ref in refs:
+        if ref.family == "machine":
+            entry = out[ref.label]
+            lo, hi = ranges[ref.label]
+            entry["range"] = {"lo": lo, "hi": hi, "reference": (
+                float(np.mean(references[ref.label])) if references[ref.label] else None)}
+            entry["seeds"] = n_seeds[ref.label]
+    return out
 
 
 def summarize(refs: Sequence[ProblemRef], results: Sequence[Any],
@@ -429,12 +451,16 @@ def summarize(refs: Sequence[ProblemRef], results: Sequence[Any],
         regret = [min(1.0, max(0.0, (hi - v) / span)) for v in tr["scores"]]
         for b in bset:
             key = (pool[name], label, b)
-            a = acc.setdefault(key, {"cum": [], "final": []})
+            a = acc.setdefault(key, {"cum": [], "final": [], "seconds": []})
             a["cum"].append(float(np.sum(regret[:b])))
+            a["seconds"].append(float(tr.get("seconds", 0.0)))
             a["final"].append(min(1.0, max(0.0, (hi - tr["recommended"][b]) / span)))
     out: dict[str, Any] = {}
     for (prob, label, b), a in acc.items():
-        entry = out.setdefault(prob, {"group": group[prob], "budgets": {}})
+        entry = out.setdefault(prob, {"group": group[prob], "budgets": {}, "seconds": 0.0})
+        # a peer's one run serves every budget: count its time once
+        entry["seconds"] += float(np.sum(a["seconds"])) if label not in PEERS or \
+            b == max(budgets) else 0.0
         entry["budgets"].setdefault(str(b), {})[label] = {
             "cumulative": float(np.mean(a["cum"])), "final": float(np.mean(a["final"])),
             "runs": len(a["cum"])}
@@ -476,9 +502,27 @@ def render(results: Mapping[str, Any], budgets: Sequence[int], settings: Mapping
     return "\n".join(lines)
 
 
+def render_cost(results: Mapping[str, Any]) -> str:
+    """Worker seconds per machine (every method, seed and budget), to plan a re-run."""
+    body = [[name, str(e["seeds"]), f"{e['seconds']:.1f}",
+             "" if e["range"]["reference"] is None else f"{e['range']['reference']:.4g}",
+             f"{e['range']['lo']:.4g}", f"{e['range']['hi']:.4g}"]
+            for name, e in results.items() if e["group"] == "machine"]
+    if not body:
+        return ""
+    return table("Machines: cost (worker seconds, all methods) and normalization range",
+                 ["machine", "seeds", "seconds", "known optimum (mean)", "lo", "hi"], body)
+
+
+def _known_problems() -> list[str]:
+    return [*FIXED_NAMES, *RANDOM_KINDS, *simulated_profiles()]
+
+
 @click.command("peers")
 @click.option("--seeds", type=click.IntRange(1), default=10, show_default=True,
               help="Seeds per problem and method.")
+@click.option("--machine-seeds", type=click.IntRange(1), default=MACHINE_SEEDS,
+              show_default=True, help="Seeds per machine (its dry runs are the slow part).")
 @click.option("--functions", type=click.IntRange(1), default=10, show_default=True,
               help="Random functions per kind (rho9-rho12).")
 @click.option("--seed", type=int, default=0, show_default=True)
@@ -486,17 +530,26 @@ def render(results: Mapping[str, Any], budgets: Sequence[int], settings: Mapping
               help="Trial budgets, comma-separated.")
 @click.option("--jobs", type=click.IntRange(1), default=2, show_default=True,
               help="Worker processes.")
+@click.option("--only", multiple=True, metavar="NAME",
+              help="Only this problem: a machine profile or a function, rho1-rho12 "
+              "(repeatable).")
+@click.option("--no-functions", is_flag=True,
+              help="Leave out the test functions rho1-rho12 (machines only).")
 @click.option("--machines/--no-machines", default=True, show_default=True,
-              help="Also the dry runs of the built-in profiles.")
+              help="The dry runs of the built-in simulated profiles.")
 @click.option("--ablations/--no-ablations", default=True, show_default=True,
               help="Also the default learner with one idea switched off.")
+@click.option("--rules", is_flag=True,
+              help="Also score the default's final answer under each recommendation rule.")
 @click.option("--skip-missing", is_flag=True,
               help="Leave out the peers whose library is not installed (with a note).")
 @click.option("--quick", is_flag=True, help="A smoke test: 1 seed, 1 function per kind, "
-              "budgets 20 and 40, no ablations, machines without the scan.")
+              "budgets 20 and 40, no ablations.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of tables.")
-def command(seeds: int, functions: int, seed: int, budgets: str, jobs: int, machines: bool,
-            ablations: bool, skip_missing: bool, quick: bool, as_json: bool) -> None:
+def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: str,
+            jobs: int, only: tuple[str, ...], no_functions: bool, machines: bool,
+            ablations: bool, rules: bool, skip_missing: bool, quick: bool,
+            as_json: bool) -> None:
     """The default learner, CARLA+ and ESCARLA against Optuna (TPE, CMA-ES) and pycma."""
     try:
         bset = tuple(sorted({int(b) for b in budgets.split(",") if b.strip()}))
@@ -505,28 +558,43 @@ def command(seeds: int, functions: int, seed: int, budgets: str, jobs: int, mach
                          f"{budgets!r}") from None
     if not bset or bset[0] < 2:
         raise UsageError(f"--budgets: each budget must be at least 2, got {budgets!r}")
+    with_functions = not no_functions
+    known = _known_problems()
+    for name in only:
+        if name not in known:
+            raise UsageError(f"--only: no problem {name!r}{suggest(name, known)}; known: "
+                             f"{', '.join(known)}")
     if quick:
-        seeds, functions, bset, ablations = 1, 1, (20, 40), False
+        seeds, machine_seeds, functions, bset, ablations = 1, 1, 1, (20, 40), False
     have = peers_available()
     missing = [p for p in PEERS if not have[p]]
     if missing and not skip_missing:
         raise UsageError(MISSING)
     peers = [p for p in PEERS if have[p]]
-    ours = [m for m in OURS if ablations or m in ("default", "CARLA+", "ESCARLA")]
+    ours = [m for m in OURS if ablations or m in ("default", "CARLA+", "ESCARLA", "profile")]
     machine_names = simulated_profiles() if machines else []
     logging.getLogger("carlatune").setLevel(logging.ERROR)
     start = time.perf_counter()
     results = bench(seeds, functions, bset, seed, jobs, machine_names, ours, peers,
-                  scan=0 if quick else 101)
-    settings = {"seed": seed, "seeds": seeds, "functions": functions, "budgets": list(bset),
-                "jobs": jobs, "machines": machine_names, "peers": peers,
-                "missing": missing, "seconds": round(time.perf_counter() - start, 1)}
+                    machine_seeds=machine_seeds, with_functions=with_functions, only=only,
+                    rules=rules)
+    if not results:
+        raise UsageError("nothing to run: --only names no problem that "
+                         "--no-functions/--no-machines leave in")
+    settings = {"seed": seed, "seeds": seeds, "machine_seeds": machine_seeds,
+                "functions": functions if with_functions else 0, "budgets": list(bset),
+                "jobs": jobs, "machines": [m for m in machine_names if m in results],
+                "peers": peers, "missing": missing, "rules": rules,
+                "seconds": round(time.perf_counter() - start, 1)}
     if as_json:
         click.echo(json.dumps({"settings": settings, "problems": results}, indent=1))
         return
     if missing:
         click.echo(f"note: left out (not installed): {', '.join(missing)}")
     click.echo(render(results, bset, settings))
+    cost = render_cost(results)
+    if cost:
+        click.echo(cost + "\n")
     click.echo(render_summary(results, bset, peers))
 
 
