@@ -44,7 +44,7 @@ def _expected_methods(name: str, have: dict[str, bool]) -> set[str]:
     machine = name in builtin_names()
     if name in ("rho7", "rho8", "rho12") or (machine and len(load_profile(name).parameters) > 1):
         expected.add("ESCARLA")  # only where there are several agents
-    if machine and has_own_learner(ProblemRef("machine", name)):
+    if machine and has_own_learner(ProblemRef("machine", name), ["default", "CARLA+"]):
         expected.add("profile")
     return expected
 

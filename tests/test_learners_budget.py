@@ -247,7 +247,7 @@ def test_smoothed_and_local_rules_prefer_broad_mass_to_one_narrow_spike() -> Non
         + 1.0 * np.exp(-0.5 * ((c - 0.7) / 0.05) ** 2)
     learner.dens = [f / f.mean()]
     assert learner.recommend_by("mode")["kp"] == pytest.approx(4.0, abs=0.05)
-    assert learner.recommend_by("smooth-sd")["kp"] == pytest.approx(14.0, abs=1.0)
+    assert learner.recommend_by("smooth")["kp"] == pytest.approx(14.0, abs=0.3)
     # the trials were near kp 14: the recent interval excludes the spike
     assert learner.recommend_by("recent")["kp"] == pytest.approx(14.0, abs=0.3)
     assert learner.recommend_by("recent-median")["kp"] == pytest.approx(14.0, abs=1.0)

@@ -1,10 +1,14 @@
 """``carlatune bench peers``: the project's learners against Optuna and pycma, same problems.
 
 Problems: the thesis's rho1-rho8, ``--functions`` random functions of each of rho9-rho12
-(seeded), and a dry run of every built-in profile whose machine has a simulated plant.
+(seeded), and a dry run of every built-in profile whose machine has a simulated plant
+(all its parameters, every agent's, one joint action per trial; ``--machine-seeds`` seeds,
+fewer than the functions' by default: a dry-run trial costs 1-6 ms against microseconds).
+``--only`` keeps the named problems, ``--no-functions`` / ``--no-machines`` drop a kind.
 Methods: the default learner (``carla-budget``) and its ablations (one idea switched off
-each), the thesis's CARLA+ and, on problems with several parameters, ESCARLA (its phases
-from the budget hint), against Optuna's TPE and CMA-ES samplers and pycma's CMA-ES
+each), the thesis's CARLA+, on problems with several parameters ESCARLA (its phases from
+the budget hint), and on a machine whose profile sets another learner or other options
+that learner (``profile``), against Optuna's TPE and CMA-ES samplers and pycma's CMA-ES
 (optional: ``pip install 'carlatune[peers]'``). Every method sees the same problems with
 the same seeds (learner seed, noise stream, plant seed) in one run.
 
@@ -359,21 +363,20 @@ def simulated_profiles() -> list[str]:
     return out
 
 
-def has_own_learner(ref: ProblemRef) -> bool:
-    """Whether a machine's profile asks for another learner than the default's settings."""
+def has_own_learner(ref: ProblemRef, ours: Sequence[str] = ("default",)) -> bool:
+    """Whether a machine's profile asks for a learner that none of ``ours`` already is."""
     if ref.family != "machine":
         return False
     from carlatune.profile import load_profile
 
     spec = load_profile(ref.name).learner
-    kind, options = OURS["default"]
-    return (spec.type, dict(spec.options)) != (kind, options)
+    return all((spec.type, dict(spec.options)) != OURS[m] for m in ours if m != "profile")
 
 
 def methods_for(ref: ProblemRef, dim: int, ours: Sequence[str],
                 peers: Sequence[str]) -> list[str]:
     return [m for m in ours if (m != "ESCARLA" or dim > 1)
-            and (m != "profile" or has_own_learner(ref))] + list(peers)
+            and (m != "profile" or has_own_learner(ref, ours))] + list(peers)
 
 
 def dim_of(ref: ProblemRef) -> int:

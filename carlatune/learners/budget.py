@@ -17,12 +17,15 @@ the same reward; there is no model of the reward. What changes against the thesi
   over the first ``settle`` part of the trial budget (the loop's ``trials`` hint, else
   ``budget``) and stays there. A bell's mass does not shrink with its width (as eq 5.6's
   delta keeps it), so the narrowing bells concentrate the policy. Off, lambda stays fixed.
-- ``recommend="mode"``: the density's most probable action per parameter; ``"mean"``
-  its mean (for comparison). While every density is still nearly flat (peak below 1.5
-  times the uniform's) the best trial so far is recommended, and the baseline before any
-  trial. ``check`` (off by default: on the benchmark it cost final regret under noise)
-  also recommends the best trial when the trials near the mode scored worse than it by
-  more than twice the recent reward spread.
+- ``recommend="mode"``: the density's most probable action per parameter; the other
+  :data:`RULES` (its mean, its smoothed mode, the mean of its core, the mode or median of
+  where the recent trials went) are for comparison: none changes what is asked, and on
+  ``carlatune bench peers --rules`` none beat the mode by more than the seeds' scatter.
+  While every density is still nearly flat (peak below 1.5 times the uniform's) the best
+  trial so far is recommended, and the baseline before any trial. ``check`` (off by
+  default: on the benchmark it cost final regret under noise) also recommends the best
+  trial when the trials near the mode scored worse than it by more than twice the recent
+  reward spread.
 
 Rewards are standardized from the second trial on over an expanding window of at most
 ``horizon`` rewards (Alg 5.3 waits for a full window, which costs ``horizon`` trials of a
@@ -62,8 +65,7 @@ STATE_VERSION = 1
 _KEEP = 1000       # trials remembered for the recommendation's evidence
 #: recommendation rules (``recommend``), each a function of the densities, the trials and
 #: the spreading rate only: none changes what the automaton asks
-RULES = ("mode", "mean", "smooth", "smooth-sd", "local-mean", "core-mean", "recent",
-         "recent-median")
+RULES = ("mode", "mean", "smooth", "core-mean", "recent", "recent-median")
 RECENT = 0.1       # share of the trials the "recent" rules look at (at least 10)
 RECENT_MASS = 0.8  # share of those trials the "recent" interval holds
 
@@ -248,17 +250,16 @@ class BudgetCARLA(Learner):
         f, c = self.dens[i], self.centres
         if rule == "mean":
             return float(np.dot(f, c) / f.sum())
-        if rule in ("smooth", "smooth-sd"):
-            # the mode of the density seen through a bell of the current spreading width
-            # (or of the policy's own spread): one lucky narrow bell no longer wins alone
-            w = self.spread_now() if rule == "smooth" else _sd(f, c)
-            # reflected at the bounds, so that smoothing does not pull a mode off an edge
-            sm = gaussian_filter1d(f, max(1.0, w * len(c)), mode="reflect")
+        if rule == "smooth":
+            # the mode of the density seen through a bell of the current spreading width:
+            # one lucky narrow bell no longer wins alone (reflected at the bounds, so that
+            # smoothing does not pull a mode off an edge)
+            sm = gaussian_filter1d(f, max(1.0, self.spread_now() * len(c)), mode="reflect")
             return float(c[int(np.argmax(sm))])
         mode = float(c[int(np.argmax(f))])
-        if rule in ("local-mean", "core-mean"):
-            w = self.spread_now() if rule == "local-mean" else _sd(f, c)
-            near = np.abs(c - mode) <= max(w, 1.0 / len(c))
+        if rule == "core-mean":
+            # the mean of the density within one of its standard deviations of the mode
+            near = np.abs(c - mode) <= max(_sd(f, c), 1.0 / len(c))
             return float(np.dot(f[near], c[near]) / f[near].sum())
         if rule in ("recent", "recent-median") and self.seen:
             xs = self._recent(i)
