@@ -17,9 +17,10 @@ function ``lo``/``hi`` are the minimum and maximum of its noise-free expectation
 domain (a dense grid), and every trial is scored by that expectation at its action
 (noise moves what the learner is told, not the score). For a machine (any number of
 parameters: :mod:`carlatune.bench.peers_machines`), ``lo`` is the smallest trial reward
-measured by any method and seed, ``hi`` the largest reward measured by any method, seed or
-recommendation, or by the machine's known optimum (drivers/sim/references.py) where it has
-one; a trial is scored by its measured reward. Regret of a trial is ``1 - normalized
+measured by any method and seed, ``hi`` the best answer known: the largest score of any
+method's recommendation (a mean of three trials) or of the machine's known optimum
+(drivers/sim/references.py) where it has one; a trial is scored by its measured reward (a
+lucky trial above ``hi`` has no regret). Regret of a trial is ``1 - normalized
 reward``; per budget B a method gets the cumulative regret of its first B trials and the
 final regret of its recommendation after B trials (a noise-free expectation, or the mean of
 a few dry-run trials at the recommended values on a copy of the plant). The project's
@@ -425,7 +426,8 @@ def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int, workers
             for _label, name, _, _, tr in results:
                 if name == ref.label:
                     lows += tr["scores"]
-                    highs += tr["scores"] + list(tr["recommended"].values())
+                    # not a single trial's: one lucky noisy trial would set every regret
+                    highs += list(tr["recommended"].values())
             ranges[ref.label] = (min(lows), max(highs))
         else:
             ranges[ref.label] = function_range(ref)

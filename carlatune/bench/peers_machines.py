@@ -9,9 +9,10 @@ mean reward of ``VERIFY_TRIALS`` trials held at the recommended values.
 
 Normalization. A scan of the range (the test functions' way) does not carry to three
 parameters, so a machine's range is what was measured: ``lo`` is the smallest trial reward
-of any method and seed; ``hi`` the largest of any trial or recommendation, and of the known
-optimum of :mod:`carlatune.drivers.sim.references` where the machine has one
-(:data:`REFERENCES`), scored the same way on each seed's fresh plant.
+of any method and seed; ``hi`` the best answer known, the largest score of any
+recommendation and of the known optimum of :mod:`carlatune.drivers.sim.references` where
+the machine has one (:data:`REFERENCES`), scored the same way on each seed's fresh plant.
+Not the largest single trial: on a noisy machine one lucky trial would set every regret.
 """
 
 from __future__ import annotations
