@@ -75,6 +75,9 @@ def test_unknown_option_is_one_clear_error() -> None:
     ("tractor", {"slip": 0.0}, "slip"),
     ("wire-winder", {"flange": "square"}, "flange"),
     ("reservoirs", {"horizon": 0}, "horizon"),
+    ("reservoirs", {"price_levels": "heads"}, "price_levels"),
+    ("reservoirs", {"uphill": "no"}, "uphill"),
+    ("reservoirs", {"transfer_scale": -1.0}, "transfer_scale"),
     ("double-integrator", {"penalty": -5.0}, "penalty"),
     ("fopdt-pid", {"time_constant": 0.0}, "time_constant"),
 ])

@@ -6,6 +6,7 @@ import itertools
 import math
 import statistics
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import pytest
@@ -321,10 +322,15 @@ def test_round_flanges_bend_and_move_the_optimum() -> None:
 
 
 # -- reservoirs ---------------------------------------------------------------------------------
+# the reading of 6.2.4 the profile uses (docs/machines/reservoirs.md)
+THESIS_READING = {"price_levels": "targets", "uphill": False}
+
+
 def test_transfer_price_is_eq_6_16() -> None:
     assert transfer_price(1.0, 0.0) == 0.0  # downhill from full to empty: free
     assert transfer_price(0.0, 1.0) == 100.0
     assert transfer_price(0.3, 0.3) == 50.0
+    assert transfer_price(0.3, 0.3, scale=0.5) == 0.5
 
 
 def test_external_source_only_when_both_full_or_both_empty() -> None:
@@ -344,8 +350,37 @@ def test_external_source_only_when_both_full_or_both_empty() -> None:
     assert used > 50
 
 
-def test_water_balance_of_a_time_unit() -> None:
-    plant = Reservoirs(rain_std=0.0)
+def test_without_uphill_flows_water_only_leaves_the_reservoir_kept_higher() -> None:
+    plant = Reservoirs(**THESIS_READING)
+    plant.reset(seed=0)
+    moved = fed_by_source = 0
+    for _ in range(30):
+        for o in run_trial(plant, {"target1": 0.2, "target2": 0.8}):
+            assert o["transfer"] <= 0.0  # from reservoir 2 (kept higher) to 1 only
+            moved += o["transfer"] < 0.0
+            # reservoir 1 lies lower: it cannot feed 2, which turns to the source although
+            # 1 is not empty
+            if o["external2"] > 0 and o["level1"] > 0.0:
+                fed_by_source += 1
+    assert moved > 20
+    assert fed_by_source > 0
+
+
+def test_prices_on_targets_make_a_transfer_from_full_to_empty_free() -> None:
+    plant = Reservoirs(**THESIS_READING)
+    plant.reset(seed=3)
+    for _ in range(30):
+        trace = run_trial(plant, {"target1": 0.0, "target2": 1.0})
+        # at the corner every transfer runs downhill by eq 6.16's full unit: only the
+        # external source costs anything
+        sourced = sum(abs(o["external1"]) + abs(o["external2"]) for o in trace)
+        assert trace[-1]["cost"] <= 4.0 * sourced + 1e-9
+    assert any(o["transfer"] < 0.0 for o in trace)
+
+
+@pytest.mark.parametrize("options", [{}, THESIS_READING])
+def test_water_balance_of_a_time_unit(options: dict[str, Any]) -> None:
+    plant = Reservoirs(rain_std=0.0, **options)
     plant.reset(seed=0)
     prev = plant.step({"target1": 0.2, "target2": 0.7, "start": 1.0})
     for _ in range(10):
@@ -357,11 +392,23 @@ def test_water_balance_of_a_time_unit() -> None:
         prev = o
 
 
-def test_reservoir_cost_map_is_symmetric_and_empty_reservoirs_are_costly() -> None:
+def test_literal_reading_has_its_cheapest_point_at_both_full() -> None:
+    # the rules as the text words them: no Nash equilibria at the corners (the page says why)
     targets, costs = reservoir_cost_map(Reservoirs(), grid=3, episodes=60, seed=1)
     assert list(targets) == [0.0, 0.5, 1.0]
     assert np.allclose(costs, costs.T, rtol=0.25)
-    assert costs[0, 0] > costs[1, 1]
+    assert np.unravel_index(np.argmin(costs), costs.shape) == (2, 2)
+    assert min(costs[0, 2], costs[2, 0]) > costs[1, 1] > costs[2, 2]
+
+
+def test_thesis_reading_has_its_optima_at_one_full_one_empty() -> None:
+    # Fig 6.21 as the text describes it: (0, 1) and (1, 0) cheapest, the diagonal dear
+    _, costs = reservoir_cost_map(Reservoirs(**THESIS_READING), grid=3, episodes=60, seed=1)
+    assert costs[0, 2] == pytest.approx(costs[2, 0], rel=0.3)
+    corners = max(costs[0, 2], costs[2, 0])
+    others = [costs[i, j] for i in range(3) for j in range(3) if (i, j) not in {(0, 2), (2, 0)}]
+    assert corners < 0.5 * min(others)
+    assert min(costs[0, 0], costs[2, 2], costs[1, 1]) > 5 * corners
 
 
 # -- properties over many parameters (hypothesis) ----------------------------------------------

@@ -18,6 +18,18 @@ The thesis states the rules in words; their order within a time unit is this mod
    below its own target (priced by eq 6.16), and lets the rest go to the sea through its
    valve, at most 0.35 per unit.
 
+Two options choose how the text is read where it leaves room (defaults: the literal reading):
+
+- ``price_levels``: the levels eq 6.16 prices a transfer on, and that tell which reservoir
+  lies higher: ``water`` (the water's levels at the moment of the transfer) or ``targets``
+  (the levels the two provinces keep);
+- ``uphill``: whether water is ever moved to the reservoir lying higher. With ``false`` the
+  connection works by gravity only: a reservoir lying lower shares no surplus with one lying
+  higher and cannot help it in an emergency, so that one turns to the external source as if
+  the pair were full or empty.
+
+``transfer_scale`` is the factor of eq 6.16 (50 as printed).
+
 ``cost`` is the common cost of both provinces (the thesis's reward is its negative);
 ``cost1`` and ``cost2`` split it by who pays (the asking province pays a transfer, each
 province its own use of the external source).
@@ -31,10 +43,12 @@ from carlatune.drivers.base import Channel
 from carlatune.drivers.sim.plant import Plant
 from carlatune.drivers.sim.trial import DONE, START, StartEdge, channels, make_rng, require
 
+PRICE_LEVELS = ("water", "targets")
 
-def transfer_price(giver_level: float, asker_level: float) -> float:
+
+def transfer_price(giver_level: float, asker_level: float, scale: float = 50.0) -> float:
     """Cost of one unit of water moved between the reservoirs (thesis eq 6.16)."""
-    return 50.0 * (asker_level - giver_level + 1.0)
+    return scale * (asker_level - giver_level + 1.0)
 
 
 class Reservoirs(Plant):
@@ -43,17 +57,25 @@ class Reservoirs(Plant):
 
     def __init__(self, *, rain_mean: float = 0.5, rain_std: float = 0.1, demand: float = 0.5,
                  valve: float = 0.35, external_single: float = 0.5,
-                 external_both: float = 4.0, horizon: int = 50) -> None:
+                 external_both: float = 4.0, horizon: int = 50, transfer_scale: float = 50.0,
+                 price_levels: str = "water", uphill: bool = True) -> None:
         super().__init__()
+        require(price_levels in PRICE_LEVELS, self.name,
+                f"price_levels must be one of {', '.join(PRICE_LEVELS)}, got {price_levels!r}")
+        require(isinstance(uphill, bool), self.name,
+                f"uphill must be true or false, got {uphill!r}")
         for key, value in (("rain_std", rain_std), ("valve", valve), ("rain_mean", rain_mean),
                            ("demand", demand), ("external_single", external_single),
-                           ("external_both", external_both)):
+                           ("external_both", external_both),
+                           ("transfer_scale", transfer_scale)):
             require(value >= 0, self.name, f"{key} must be >= 0, got {value!r}")
         require(horizon >= 1, self.name, "horizon must be >= 1 time unit")
         self.rain_mean, self.rain_std, self.demand = rain_mean, rain_std, demand
         self.valve, self.external_single, self.external_both = (valve, external_single,
                                                                 external_both)
         self.horizon = horizon
+        self.transfer_scale, self.price_levels, self.uphill = (transfer_scale, price_levels,
+                                                               uphill)
         self.trial_time = horizon * self.dt
         self.inputs = channels(
             Channel("target1", "", 0.0, 1.0, "target level of reservoir 1 (0 empty, 1 full)"),
@@ -120,11 +142,26 @@ class Reservoirs(Plant):
                 lv[i] -= sea[i]
         self._flows = (moved, sea[0], sea[1], external[0], external[1])
 
+    def _levels(self) -> tuple[float, float]:
+        """The levels eq 6.16 prices on (``price_levels``)."""
+        if self.price_levels == "targets":
+            return self._targets
+        lv = self._l
+        return min(1.0, max(0.0, lv[0])), min(1.0, max(0.0, lv[1]))
+
+    def _can_flow(self, giver: int) -> bool:
+        """Whether water may go from ``giver`` to the other reservoir (``uphill``)."""
+        if self.uphill:
+            return True
+        level = self._levels()
+        return level[giver] >= level[1 - giver]
+
     def _move(self, giver: int, amount: float, asker: int) -> float:
         """Move water between the reservoirs; the asking province pays eq 6.16. Returns the
         signed flow from reservoir 1 to 2."""
         lv = self._l
-        price = transfer_price(min(1.0, max(0.0, lv[giver])), min(1.0, max(0.0, lv[1 - giver])))
+        level = self._levels()
+        price = transfer_price(level[giver], level[1 - giver], self.transfer_scale)
         self._costs[asker] += price * amount
         lv[giver] -= amount
         lv[1 - giver] += amount
@@ -135,9 +172,9 @@ class Reservoirs(Plant):
         moved = 0.0
         for i in (0, 1):
             j = 1 - i
-            if lv[i] > 1.0 and lv[j] < 1.0:
+            if lv[i] > 1.0 and lv[j] < 1.0 and self._can_flow(i):
                 moved += self._move(i, min(lv[i] - 1.0, 1.0 - lv[j]), asker=i)
-            elif lv[i] < 0.0 and lv[j] > 0.0:
+            elif lv[i] < 0.0 and lv[j] > 0.0 and self._can_flow(j):
                 moved += self._move(j, min(-lv[i], lv[j]), asker=i)
         return moved
 
@@ -162,7 +199,7 @@ class Reservoirs(Plant):
             j = 1 - i
             surplus = lv[i] - self._targets[i]
             need = self._targets[j] - lv[j]
-            if surplus > 0.0 and need > 0.0:
+            if surplus > 0.0 and need > 0.0 and self._can_flow(i):
                 moved += self._move(i, min(surplus, need), asker=j)
         return moved
 
