@@ -30,9 +30,17 @@ reward:
 learner:
   type: escarla
   options:
-    max_phases: 2            # Table 6.3 reports two phases
-    max_phase_trials: 300    # so that a run ends its phases even when one does not converge
+    # two phases (Table 6.3); a phase ends when both agents reach convergence 0.98 or after
+    # 2500 trials. The thesis's alpha 0.1 leaves the policies nearly flat after 3000 noisy
+    # episodes; a bell that keeps its mass as it narrows (Alg 5.3 line 19 as printed),
+    # alpha 1 and a z-score over 50 rewards let each phase converge (measured on the page)
+    max_phases: 2
+    max_phase_trials: 2500
+    conv_stp: 0.98
+    alpha: 1.0
+    mass_spread: initial
+    horizon: 50
     cov_window: 50
 stop:
-  trials: 700                # two phases of at most 300, then the selected action
+  trials: 5200               # two phases of at most 2500, then the selected action
 seed: 0

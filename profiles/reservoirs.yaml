@@ -7,6 +7,9 @@ machine: reservoirs
 driver:
   sim:
     plant: reservoirs
+    # the reading of 6.2.4 whose landscape is Fig 6.21's: eq 6.16 priced on the target
+    # levels, no water moved uphill (docs/machines/reservoirs.md)
+    options: {price_levels: targets, uphill: false}
 parameters:
   target1: {low: 0.0, high: 1.0, baseline: 0.5, unit: "", doc: "target level of reservoir 1 (0 empty, 1 full)"}
   target2: {low: 0.0, high: 1.0, baseline: 0.5, unit: "", doc: target level of reservoir 2}
@@ -27,9 +30,17 @@ reward:
 learner:
   type: escarla
   options:
-    max_phases: 2            # Table 6.3 reports two phases
-    max_phase_trials: 300    # so that a run ends its phases even when one does not converge
+    # two phases (Table 6.3); a phase ends when both agents reach convergence 0.98 or after
+    # 2500 trials. The thesis's alpha 0.1 leaves the policies nearly flat after 3000 noisy
+    # episodes; a bell that keeps its mass as it narrows (Alg 5.3 line 19 as printed),
+    # alpha 1 and a z-score over 50 rewards let each phase converge (measured on the page)
+    max_phases: 2
+    max_phase_trials: 2500
+    conv_stp: 0.98
+    alpha: 1.0
+    mass_spread: initial
+    horizon: 50
     cov_window: 50
 stop:
-  trials: 700                # two phases of at most 300, then the selected action
+  trials: 5200               # two phases of at most 2500, then the selected action
 seed: 0

@@ -86,6 +86,33 @@ def test_corner_of_a_joint_action(t1: float, t2: float, expected: str) -> None:
     assert corner({"target1": t1, "target2": t2}) == expected
 
 
+def _phase(k: int, t1: float, t2: float) -> dict[str, object]:
+    return {"phase": k, "action": {"target1": t1, "target2": t2}, "average_reward": -5.0,
+            "trials": 100, "converged": True}
+
+
+@pytest.mark.parametrize(("phases", "expected"), [
+    ([(0.02, 0.97), (0.99, 0.1)], "yes"),
+    ([(0.9, 0.05), (0.1, 0.85)], "yes"),
+    ([(0.02, 0.97), (0.05, 0.9)], "no"),    # the same equilibrium twice
+    ([(0.35, 0.97), (0.99, 0.1)], "no"),    # phase 1 short of its corner
+    ([(0.02, 0.97)], "no"),                 # the run ended before phase 2
+])
+def test_reservoir_score_wants_one_equilibrium_per_phase(
+        phases: list[tuple[float, float]], expected: str) -> None:
+    from carlatune.drivers.sim.reservoirs import Reservoirs
+
+    from carlatune.bench.machines import Observed
+    from carlatune.profile import load_profile
+
+    obs = Observed(seed=0)
+    obs.phases = [_phase(k, t1, t2) for k, (t1, t2) in enumerate(phases, start=1)]
+    case = CASES["reservoirs"]
+    scores = case.summarize(load_profile("reservoirs"), Reservoirs(), obs, 10)
+    assert scores["one equilibrium per phase"] == expected
+    assert scores["phase 1: where"] == corner(obs.phases[0]["action"])
+
+
 def test_variant_replaces_only_the_learner(tmp_path: Path) -> None:
     from carlatune.profile import load_profile
 

@@ -212,9 +212,12 @@ def _wire_winder(profile: Profile, plant: Plant, obs: Observed, trials: int) -> 
 
 # -- reservoirs ----------------------------------------------------------------------------------
 CORNERS = {"(0,1)": (0.0, 1.0), "(1,0)": (1.0, 0.0), "(1,1)": (1.0, 1.0), "(0,0)": (0.0, 0.0)}
+#: a phase ended at a corner when both targets lie within this of it
+CORNER_TOLERANCE = 0.2
+EQUILIBRIA = ("(0,1)", "(1,0)")
 
 
-def corner(action: Mapping[str, float], tolerance: float = 0.2) -> str:
+def corner(action: Mapping[str, float], tolerance: float = CORNER_TOLERANCE) -> str:
     """The corner of the target square the joint action lies at, or ``interior``."""
     x, y = action["target1"], action["target2"]
     for name, (cx, cy) in CORNERS.items():
@@ -225,13 +228,19 @@ def corner(action: Mapping[str, float], tolerance: float = 0.2) -> str:
 
 def _reservoirs(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[str, Value]:
     out: dict[str, Value] = {}
+    where: list[str] = []
     for ph in obs.phases:
         k = ph["phase"]
-        out[f"phase {k}: where"] = corner(ph["action"])
+        where.append(corner(ph["action"]))
+        out[f"phase {k}: where"] = where[-1]
         out[f"phase {k}: target1"] = ph["action"]["target1"]
         out[f"phase {k}: target2"] = ph["action"]["target2"]
         out[f"phase {k}: mean cost"] = -ph["average_reward"]
         out[f"phase {k}: trials"] = float(ph["trials"])
+        out[f"phase {k}: converged"] = "yes" if ph["converged"] else "no"
+    # Table 6.3's claim: one equilibrium in the first phase, the other in the second
+    out["one equilibrium per phase"] = "yes" if sorted(where[:2]) == sorted(EQUILIBRIA) \
+        else "no"
     return out
 
 
@@ -309,8 +318,9 @@ CASES: dict[str, Case] = {c.profile: c for c in (
          _wire_winder, channels=("edge_left", "edge_right", "layer")),
     Case("wire-winder-round", 300, 20, "inside the band, following the drift",
          _wire_winder, channels=("edge_left", "edge_right", "layer")),
-    Case("reservoirs", 700, 30, "one equilibrium per phase, (0,1) and (1,0) about half and "
-         "half (thesis Table 6.3)", _reservoirs),
+    Case("reservoirs", 5200, 30, "one equilibrium per phase, (0,1) and (1,0) about half and "
+         f"half (thesis Table 6.3); a corner: both targets within {CORNER_TOLERANCE} of it",
+         _reservoirs),
     Case("double-integrator", 300, 20, "episode cost within 5 % of the LQR's in 300 episodes",
          _state_feedback),
     Case("dc-motor", 300, 20, "episode cost within 5 % of the LQR's in 300 episodes",
