@@ -149,3 +149,31 @@ def test_bad_learner_override_is_one_clear_error(args: list[str], culprit: str) 
     code, _, err = invoke("--quick", "--only", "dc-motor", "--jobs", "1", *args)
     assert code == 2, err
     assert culprit in err and "Traceback" not in err
+
+
+def test_reservoir_phases_summary_counts_pairs_of_phases() -> None:
+    from carlatune.bench.reservoir_phases import summary
+
+    def ph(k: int, where: str) -> dict[str, object]:
+        return {"phase": k, "trials": 100 * k, "converged": k == 1, "where": where,
+                "target1": 0.0, "target2": 1.0, "mean cost": 4.0 + k}
+
+    runs = [[ph(1, "(0,1)"), ph(2, "(1,0)")], [ph(1, "(1,0)"), ph(2, "(1,0)")],
+            [ph(1, "interior")]]
+    s = summary(runs)
+    assert s["one equilibrium per phase"] == 1
+    assert s["phase 1"]["where"] == {"(0,1)": 1, "(1,0)": 1, "interior": 1}
+    assert s["phase 2"]["where"] == {"(1,0)": 2}
+    assert s["phase 1"]["converged"] == 3 and s["phase 2"]["converged"] == 0
+    assert s["pairs"] == {"(0,1) then (1,0)": 1, "(1,0) then (1,0)": 1, "interior": 1}
+
+
+def test_reservoir_phases_command_runs_the_profile() -> None:
+    from carlatune.bench.reservoir_phases import main
+
+    r = CliRunner().invoke(main, ["--seeds", "1", "--trials", "40", "--jobs", "1", "--json"])
+    assert r.exit_code == 0, r.output
+    res = json.loads(r.stdout)
+    # 40 trials end no phase of the profile (at most 2500 each): nothing found, said so
+    assert res["runs"] == 1 and res["per run"] == [[]]
+    assert res["one equilibrium per phase"] == 0
