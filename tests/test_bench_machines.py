@@ -86,6 +86,33 @@ def test_corner_of_a_joint_action(t1: float, t2: float, expected: str) -> None:
     assert corner({"target1": t1, "target2": t2}) == expected
 
 
+def _phase(k: int, t1: float, t2: float) -> dict[str, object]:
+    return {"phase": k, "action": {"target1": t1, "target2": t2}, "average_reward": -5.0,
+            "trials": 100, "converged": True}
+
+
+@pytest.mark.parametrize(("phases", "expected"), [
+    ([(0.02, 0.97), (0.99, 0.1)], "yes"),
+    ([(0.9, 0.05), (0.1, 0.85)], "yes"),
+    ([(0.02, 0.97), (0.05, 0.9)], "no"),    # the same equilibrium twice
+    ([(0.35, 0.97), (0.99, 0.1)], "no"),    # phase 1 short of its corner
+    ([(0.02, 0.97)], "no"),                 # the run ended before phase 2
+])
+def test_reservoir_score_wants_one_equilibrium_per_phase(
+        phases: list[tuple[float, float]], expected: str) -> None:
+    from carlatune.drivers.sim.reservoirs import Reservoirs
+
+    from carlatune.bench.machines import Observed
+    from carlatune.profile import load_profile
+
+    obs = Observed(seed=0)
+    obs.phases = [_phase(k, t1, t2) for k, (t1, t2) in enumerate(phases, start=1)]
+    case = CASES["reservoirs"]
+    scores = case.summarize(load_profile("reservoirs"), Reservoirs(), obs, 10)
+    assert scores["one equilibrium per phase"] == expected
+    assert scores["phase 1: where"] == corner(obs.phases[0]["action"])
+
+
 def test_variant_replaces_only_the_learner(tmp_path: Path) -> None:
     from carlatune.profile import load_profile
 
@@ -147,3 +174,31 @@ def test_wire_winder_band_is_half_the_plants_wire_on_the_true_edges() -> None:
     assert scores["in +-1 mm, left (trials 4-9)"] == pytest.approx(1.0)
     assert scores["turn - optimum, left (mm, median)"] == pytest.approx(0.1)
     assert scores["|turn - optimum|, right (mm, median)"] == pytest.approx(0.2)
+
+
+def test_reservoir_phases_summary_counts_pairs_of_phases() -> None:
+    from carlatune.bench.reservoir_phases import summary
+
+    def ph(k: int, where: str) -> dict[str, object]:
+        return {"phase": k, "trials": 100 * k, "converged": k == 1, "where": where,
+                "target1": 0.0, "target2": 1.0, "mean cost": 4.0 + k}
+
+    runs = [[ph(1, "(0,1)"), ph(2, "(1,0)")], [ph(1, "(1,0)"), ph(2, "(1,0)")],
+            [ph(1, "interior")]]
+    s = summary(runs)
+    assert s["one equilibrium per phase"] == 1
+    assert s["phase 1"]["where"] == {"(0,1)": 1, "(1,0)": 1, "interior": 1}
+    assert s["phase 2"]["where"] == {"(1,0)": 2}
+    assert s["phase 1"]["converged"] == 3 and s["phase 2"]["converged"] == 0
+    assert s["pairs"] == {"(0,1) then (1,0)": 1, "(1,0) then (1,0)": 1, "interior": 1}
+
+
+def test_reservoir_phases_command_runs_the_profile() -> None:
+    from carlatune.bench.reservoir_phases import main
+
+    r = CliRunner().invoke(main, ["--seeds", "1", "--trials", "40", "--jobs", "1", "--json"])
+    assert r.exit_code == 0, r.output
+    res = json.loads(r.stdout)
+    # 40 trials end no phase of the profile (at most 2500 each): nothing found, said so
+    assert res["runs"] == 1 and res["per run"] == [[]]
+    assert res["one equilibrium per phase"] == 0
