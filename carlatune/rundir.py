@@ -8,8 +8,9 @@
       journal.jsonl     one line per trial, appended, flushed and fsynced
       checkpoint.json   the learner's state after a told trial (atomic replace; a cache
                         of the journal, see below)
-      policy.jsonl      the policy's mean, std and convergence after each learning trial
-                        (for reports; after a resume the last line of an index counts)
+      policy.jsonl      the policy's mean, std and convergence after each of the first 300
+                        learning trials, then thinning out, and after the last (for
+                        reports; after a resume the last line of an index counts)
       signals/NNNN.npz  the recorded signals of each trial
       gains.yaml        the export, written at the end
       lock              held (flock) by the process working on the run

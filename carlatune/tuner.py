@@ -41,6 +41,8 @@ RESTORE_BACKOFF = 0.5
 #: so it is rewritten at most this often (wall-clock seconds) and on every way out: on a
 #: machine every trial, on a simulated plant not a few hundred times a second
 CHECKPOINT_EVERY = 1.0
+#: learning trials with a policy line each before the lines thin out (:func:`policy_due`)
+POLICY_DENSE = 300
 
 
 @dataclass
@@ -63,6 +65,16 @@ class Summary:
 
 
 ProgressFn = Callable[[dict[str, Any], "Tuner"], None]
+
+
+def policy_due(trial: int, budget: int) -> bool:
+    """Whether learning trial ``trial`` gets a policy line: every one of the first
+    POLICY_DENSE, then every second, third, ... trial in each further block of as many, and
+    the last. A policy line evaluates the learner's density, whose cost grows with the trials
+    told, so a line per trial made long runs quadratic; a plot over the trials loses
+    nothing it can show."""
+    block, place = divmod(trial - 1, POLICY_DENSE)
+    return trial == budget or place % (block + 1) == 0
 
 
 def _now() -> str:
@@ -181,12 +193,13 @@ class Tuner:
             assert told is not None and math.isfinite(told)
             self.learner.tell(candidate, told)
             self._checkpoint_due()
-            # the policy after each trial, for reports (thesis Fig 6.9); journaled apart
+            # the policy after the trial, for reports (thesis Fig 6.9); journaled apart
             # from the trial line so that a trial is never held up by its statistics
-            append(self.run.path / "policy.jsonl",
-                   {"index": rec["index"], "trial": number,
-                    "convergence": self.learner.convergence(),
-                    "policy": self.learner.policy()}, durable=False)
+            if policy_due(number, self.trials):
+                append(self.run.path / "policy.jsonl",
+                       {"index": rec["index"], "trial": number,
+                        "convergence": self.learner.convergence(),
+                        "policy": self.learner.policy()}, durable=False)
             if result.reward is not None:
                 self.best_seen = (result.reward if self.best_seen is None
                                   else max(self.best_seen, result.reward))

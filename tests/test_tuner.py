@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import math
 from collections.abc import Callable
@@ -16,7 +17,7 @@ from carlatune.profile import parse_profile
 from carlatune.profile.model import Profile
 from carlatune.rundir import RunDir
 from carlatune.trial import run_trial, written_values
-from carlatune.tuner import CHECKPOINT_EVERY, ProgressFn, Tuner
+from carlatune.tuner import CHECKPOINT_EVERY, POLICY_DENSE, ProgressFn, Tuner, policy_due
 from tests.toys import LAG_PROFILE, LagPlant, RandomSearch
 
 
@@ -183,3 +184,20 @@ def test_run_files_get_ordinary_permissions(tmp_path: Path) -> None:
     os.umask(mask)
     for name in ("meta.json", "checkpoint.json", "profile.yaml"):
         assert (tmp_path / "run" / name).stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_policy_lines_thin_out_after_the_first_few_hundred_trials() -> None:
+    budget = 10 * POLICY_DENSE
+    due = [t for t in range(1, budget + 1) if policy_due(t, budget)]
+    assert due[:POLICY_DENSE] == list(range(1, POLICY_DENSE + 1))  # every one at first
+    assert due[-1] == budget  # the final policy is always there
+    gaps = [b - a for a, b in itertools.pairwise(due)]
+    assert max(gaps) <= budget // POLICY_DENSE  # never coarser than 1 in 10 here
+    assert len(due) < budget / 3  # but far fewer density evaluations than trials
+    assert [t for t in range(1, 8) if policy_due(t, 7)] == list(range(1, 8))
+
+
+def test_a_short_run_has_a_policy_line_per_learning_trial(tmp_path: Path) -> None:
+    tune(tmp_path / "run", trials=7)
+    lines = read_journal(tmp_path / "run/policy.jsonl")
+    assert [line["trial"] for line in lines] == list(range(1, 8))
