@@ -37,11 +37,16 @@ class BoxLearner(Learner):
 
     def __init__(self, bounds: Bounds, *, seed: int | None = None, **options: Any) -> None:
         self.space = Space(bounds)
-        self.options = resolve(self.kind, self.OPTIONS, options)
+        self.options = self.check_options(options)
         self.rng = make_rng(seed)
         self.pending: Candidate | None = None
         self.pending_unit: list[float] | None = None
         self.trials = 0
+
+    def check_options(self, given: Mapping[str, Any]) -> dict[str, Any]:
+        """The full option set from ``given`` (``self.space`` is set): the declared checks;
+        a learner whose options depend on each other or on the space adds its own."""
+        return resolve(self.kind, self.OPTIONS, given)
 
     def common_state(self, **own: Any) -> dict[str, Any]:
         """The state every box learner has, plus the subclass's ``own`` fields."""

@@ -45,7 +45,8 @@ from scipy.ndimage import gaussian_filter1d
 
 from carlatune.errors import UsageError
 from carlatune.learners.automaton import Window
-from carlatune.learners.base import Bounds, Candidate, Learner
+from carlatune.learners.base import Bounds, Candidate
+from carlatune.learners.box import BoxLearner
 from carlatune.learners.carla import FLAT_PEAK
 from carlatune.learners.options import (
     Option,
@@ -58,10 +59,7 @@ from carlatune.learners.options import (
     unit_open,
 )
 from carlatune.learners.pending import check_reward, check_told
-from carlatune.learners.rngstate import make_rng, rng_from_json, rng_to_json
-from carlatune.learners.space import Space
 
-STATE_VERSION = 1
 _KEEP = 1000       # trials remembered for the recommendation's evidence
 #: recommendation rules (``recommend``), each a function of the densities, the trials and
 #: the spreading rate only: none changes what the automaton asks
@@ -124,7 +122,7 @@ def _shortest_interval(xs: NDArray[np.float64], share: float) -> tuple[float, fl
     return float(v[j]), float(v[j + k - 1])
 
 
-class BudgetCARLA(Learner):
+class BudgetCARLA(BoxLearner):
     """Independent CARLAs on grids, warm-started, with reward-penalty and a budget schedule."""
 
     kind: ClassVar[str] = "carla-budget"
@@ -133,11 +131,19 @@ class BudgetCARLA(Learner):
 
     def __init__(self, bounds: Bounds, *, seed: int | None = None,
                  hints: Mapping[str, Any] | None = None, **options: Any) -> None:
-        self.space = Space(bounds)
         given = dict(options)
         for key in ("trials", "baseline"):
             if hints and hints.get(key) is not None and given.get(key) is None:
                 given[key] = hints[key]
+        super().__init__(bounds, seed=seed, **given)
+        cells = self.options["cells"]
+        self.centres = (np.arange(cells) + 0.5) / cells
+        self.dens = [self._initial(i) for i in range(len(self.space))]
+        self.rewards = Window(self.options["horizon"])
+        self.seen: list[tuple[list[float], float]] = []
+
+    def check_options(self, given: Mapping[str, Any]) -> dict[str, Any]:
+        given = dict(given)
         if isinstance(given.get("baseline"), Mapping):
             base: dict[str, float] = {}
             for k, v in given["baseline"].items():
@@ -149,16 +155,11 @@ class BudgetCARLA(Learner):
                     raise UsageError(f"{self.kind}: baseline of {k!r} must be a number, "
                                      f"got {v!r}") from None
             given["baseline"] = base
-        self.options = resolve_budget(given)
-        self.rng = make_rng(seed)
-        cells = self.options["cells"]
-        self.centres = (np.arange(cells) + 0.5) / cells
-        self.dens = [self._initial(i) for i in range(len(self.space))]
-        self.rewards = Window(self.options["horizon"])
-        self.pending: Candidate | None = None
-        self.pending_unit: list[float] | None = None
-        self.trials = 0
-        self.seen: list[tuple[list[float], float]] = []
+        out = resolve(self.kind, self.OPTIONS, given)
+        if out["spread_end"] > out["spread"]:
+            raise UsageError(f"{self.kind}: option 'spread_end' ({out['spread_end']}) must "
+                             f"not exceed 'spread' ({out['spread']})")
+        return out
 
     def _initial(self, i: int) -> NDArray[np.float64]:
         f = np.ones(self.options["cells"])
@@ -335,35 +336,15 @@ class BudgetCARLA(Learner):
     # -- state -----------------------------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "version": STATE_VERSION, "bounds": self.space.as_dict(),
-                "options": dict(self.options), "rng": rng_to_json(self.rng),
-                "densities": [f.tolist() for f in self.dens],
-                "rewards": self.rewards.state_dict(), "pending": self.pending,
-                "pending_unit": self.pending_unit, "trials": self.trials,
-                "seen": [[list(x), r] for x, r in self.seen]}
+        return self.common_state(densities=[f.tolist() for f in self.dens],
+                                 rewards=self.rewards.state_dict(),
+                                 seen=[[list(x), r] for x, r in self.seen])
 
     @classmethod
     def from_state(cls, state: Mapping[str, Any]) -> BudgetCARLA:
-        if not isinstance(state, Mapping) or state.get("kind") != cls.kind:
-            got = state.get("kind") if isinstance(state, Mapping) else type(state).__name__
-            raise UsageError(f"learner state: expected a {cls.kind!r} state, got {got!r}")
-        if state.get("version") != STATE_VERSION:
-            raise UsageError(f"learner state: version {state.get('version')!r} of "
-                             f"{cls.kind!r} is not supported (expected {STATE_VERSION})")
-        learner = cls(state["bounds"], seed=0, **state["options"])
-        learner.rng = rng_from_json(state["rng"])
+        learner = cls.restore_common(state)
         learner.dens = [np.asarray(f, dtype=float) for f in state["densities"]]
         learner.rewards = Window.from_state(state["rewards"])
-        learner.pending = None if state["pending"] is None else dict(state["pending"])
-        learner.pending_unit = state["pending_unit"]
-        learner.trials = int(state["trials"])
         learner.seen = [([float(v) for v in x], float(r)) for x, r in state["seen"]]
         return learner
 
-
-def resolve_budget(given: Mapping[str, Any]) -> dict[str, Any]:
-    out = resolve(BudgetCARLA.kind, BUDGET_OPTIONS, given)
-    if out["spread_end"] > out["spread"]:
-        raise UsageError(f"{BudgetCARLA.kind}: option 'spread_end' ({out['spread_end']}) must "
-                         f"not exceed 'spread' ({out['spread']})")
-    return out
