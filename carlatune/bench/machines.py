@@ -49,19 +49,31 @@ from carlatune.tuner import LEARN, VERIFY, Tuner
 Value = float | str
 
 
+#: learning trials between the recommendations a run records (the state-feedback scores
+#: read the cost of the recommended gains at these trials)
+RECOMMEND_EVERY = 10
+
+
 @dataclass
 class Observed:
     """What one dry run showed, trial by trial (learning trials only, in order)."""
 
     rewards: list[float] = field(default_factory=list)
     candidates: list[dict[str, float]] = field(default_factory=list)
-    recommended: list[dict[str, float]] = field(default_factory=list)
+    #: the learner's recommendation after learning trial k, every RECOMMEND_EVERY trials
+    #: and after the last (a recommendation can cost as much as a trial: ESCARLA's)
+    recommended: dict[int, dict[str, float]] = field(default_factory=dict)
     readings: list[dict[str, float]] = field(default_factory=list)
     policy: dict[int, dict[str, dict[str, float]]] = field(default_factory=dict)
     verify_reward: float | None = None
     verify_candidate: dict[str, float] = field(default_factory=dict)
     phases: list[dict[str, Any]] = field(default_factory=list)
     seed: int = 0
+
+    @property
+    def final(self) -> dict[str, float]:
+        """The recommendation after the last learning trial."""
+        return self.recommended[max(self.recommended)]
 
 
 @dataclass(frozen=True)
@@ -114,7 +126,7 @@ def _linear_motor(task: str) -> Callable[[Profile, Plant, Observed, int], dict[s
         for k, pol in sorted(obs.policy.items()):
             out[f"|policy mean - optimum| @{k}"] = abs(pol["stroke"]["mean"] - best)
             out[f"policy std @{k}"] = pol["stroke"]["std"]
-        out["|recommended - optimum|"] = abs(obs.recommended[-1]["stroke"] - best)
+        out["|recommended - optimum|"] = abs(obs.final["stroke"] - best)
         out["verify reward"] = obs.verify_reward if obs.verify_reward is not None else math.nan
         return out
 
@@ -178,12 +190,12 @@ def _tractor(direct: bool) -> Callable[[Profile, Plant, Observed, int], dict[str
         best_slip, fixed = best_fixed_slip(load_profile("tractor"), obs.seed)
         out: dict[str, Value] = {"true slip": plant.true_slip}
         if not direct:
-            learned_slip = obs.recommended[-1]["slip"]
+            learned_slip = obs.final["slip"]
             out["learned slip"] = learned_slip
             out["|learned - true|"] = abs(learned_slip - plant.true_slip)
             out["|learned - best fixed|"] = abs(learned_slip - best_slip)
         # after learning: the recommended values held for as many turns as the fixed slips
-        learned = _held_area(profile, obs.seed, obs.recommended[-1])
+        learned = _held_area(profile, obs.seed, obs.final)
         out[f"area per turn, trials {trials // 2 + 1}-{trials} (m^2)"] = float(np.median(after))
         out["area per turn, learned values held (m^2)"] = learned
         true_key = round(plant.true_slip, 6)
@@ -286,14 +298,14 @@ def _state_feedback(profile: Profile, plant: Plant, obs: Observed, trials: int) 
     lqr = lqr_reference(plant).best_cost
     out: dict[str, Value] = {"LQR cost": lqr}
     within: float = math.nan
-    for k in range(10, trials + 1, 10):
-        rec = obs.recommended[k - 1]
+    for k in range(RECOMMEND_EVERY, trials + 1, RECOMMEND_EVERY):
+        rec = obs.recommended[k]
         ratio = plant.episode_cost(rec["k1"], rec["k2"]) / lqr
         if k % 100 == 0 or k == trials:
             out[f"cost / LQR @{k}"] = ratio
         if math.isnan(within) and ratio <= 1.05:
             within = float(k)
-    rec = obs.recommended[-1]
+    rec = obs.final
     out["k1"], out["k2"] = rec["k1"], rec["k2"]
     out["first trial within 5 %"] = within
     out["within 5 % by the end"] = "yes" if plant.episode_cost(rec["k1"], rec["k2"]) \
@@ -319,7 +331,7 @@ def _fopdt(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[s
     from carlatune.drivers.sim.references import fopdt_simc_gains, fopdt_ziegler_nichols_gains
 
     assert isinstance(plant, FopdtPid)
-    tuned = obs.recommended[-1]
+    tuned = obs.final
 
     # the rules' gains as computed (the machine's channels take them even where they lie
     # outside the profile's tuning bounds)
@@ -385,7 +397,8 @@ def run_case(name: str, seed: int, trials: int,
             reward = rec["measured_reward"]
             obs.rewards.append(math.nan if reward is None else float(reward))
             obs.candidates.append(dict(rec["candidate"]))
-            obs.recommended.append(tuner.learner.recommend())
+            if rec["trial"] % RECOMMEND_EVERY == 0:
+                obs.recommended[rec["trial"]] = tuner.learner.recommend()
             if case.channels:
                 obs.readings.append(dict(tuner.driver.read(list(case.channels))))
             if rec["trial"] in policy_at:
@@ -400,8 +413,12 @@ def run_case(name: str, seed: int, trials: int,
                  seed=seed, out=Path(tmp) / "run")
         run = RunDir.create(p.run_path, p.profile.text, p.meta)
         with run, p.driver:
-            _BenchTuner(p.profile, p.driver, p.learner, run, trials=p.trials,
-                        progress=watch).tune()
+            tuner = _BenchTuner(p.profile, p.driver, p.learner, run, trials=p.trials,
+                                progress=watch)
+            tuner.tune()
+        # the verification trial is not told to the learner: this is its answer after the
+        # last learning trial
+        obs.recommended[len(obs.rewards)] = tuner.learner.recommend()
         phases = getattr(p.learner, "phases", None)
         obs.phases = list(phases()) if callable(phases) else []
         assert isinstance(p.driver, SimDriver)
