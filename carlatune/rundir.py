@@ -136,9 +136,8 @@ class RunDir:
     def journal_path(self) -> Path:
         return self.path / "journal.jsonl"
 
-    def write_json(self, name: str, data: Any, *, durable: bool = True) -> None:
-        atomic_write(self.path / name, json.dumps(data, indent=1, sort_keys=True) + "\n",
-                     durable=durable)
+    def write_json(self, name: str, data: Any) -> None:
+        atomic_write(self.path / name, json.dumps(data, indent=1, sort_keys=True) + "\n")
 
     def read_json(self, name: str) -> Any:
         target = self.path / name
