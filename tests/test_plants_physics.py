@@ -363,6 +363,23 @@ def test_round_flanges_bend_and_move_the_optimum() -> None:
     assert abs(last["dp_left"]) < abs(last["edge_left"]) / 4
 
 
+def test_a_flange_bending_several_bins_in_one_layer_uncovers_them_at_the_wires_level(
+        ) -> None:
+    # 2 mm per layer over 0.25 mm bins: eight bins on the left at once (the right bends 0.7
+    # as much), all level with the wire
+    plant = WireWinder(flange="round", bend=20.0, layers_per_bobbin=10)
+    plant.reset(seed=0)
+    left, right = plant.flanges(0.0)
+    inside = (plant._x >= -left) & (plant._x <= right)
+    plant._h = np.where(inside, 3.0, 0.0)
+    plant._layer = 1.0
+    plant._move_flanges(inside)
+    left, right = plant._flange
+    now = (plant._x >= -left) & (plant._x <= right)
+    assert (now & ~inside).sum() >= 8 + 5
+    assert np.all(plant._h[now] == 3.0)
+
+
 def test_following_the_drifting_optimum_winds_flat_on_round_flanges() -> None:
     # the strip a bending flange uncovers lies on the flange's slope: no pit at the flange
     plant = WireWinder(flange="round")

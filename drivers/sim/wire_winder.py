@@ -259,7 +259,10 @@ class WireWinder(Plant):
         self._flange = self.flanges(self._layer)
         left_f, right_f = self._flange
         now = (self._x >= -left_f) & (self._x <= right_f)
-        for i in np.flatnonzero(now & ~inside):
+        new = np.flatnonzero(now & ~inside)
+        # from the wire outwards, so that a strip of several bins takes the wire's level
+        # (the left flange's new bins lie below the old ones in index, the right's above)
+        for i in [*new[self._x[new] < 0][::-1], *new[self._x[new] >= 0]]:
             inner = i + 1 if self._x[i] < 0 else i - 1
             self._h[i] = self._h[inner]
 
