@@ -6,6 +6,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -110,3 +111,23 @@ def test_marked_interval_survives_the_memory_cap() -> None:
     lo, hi = phase["interval"]["x"]
     assert 0.0 <= lo < hi <= 1.0
     assert len(learner.agents[0].carla.mix.centre) <= 64
+
+
+def test_marked_interval_survives_a_long_phase() -> None:
+    # Each update multiplies the mixture's running total, so the policy marked at an early
+    # covariance maximum shrinks beside it until a rescale would push it out of double
+    # precision (a NaN interval that ended the run); it must be taken before.
+    learner = ESCARLA({"x": (0.0, 1.0)}, seed=3, alpha=2.0, max_phases=2, cov_window=20,
+                      cov_after=0.0, max_phase_trials=100_000)
+    agent = learner.agents[0]
+    for _ in range(200):  # reward follows the action: the covariance peaks here
+        c = learner.ask()
+        learner.tell(c, c["x"])
+    assert agent.mark is not None
+    expected = agent.percentiles(agent.mark)
+    for _ in range(3000):  # equal rewards: no new maximum, the total keeps growing
+        c = learner.ask()
+        learner.tell(c, 1.0)
+    assert agent.mark is None and agent.interval is not None
+    assert agent.marked_interval() == pytest.approx(expected, rel=1e-9)
+    assert all(math.isfinite(v) for v in expected)

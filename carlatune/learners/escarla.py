@@ -17,7 +17,8 @@ default, 0 for the thesis's rule as printed).
 
 The interval is not computed at every new covariance maximum: the mixture is append-only,
 so the policy as it was at that trial is a prefix of the current one, and only its length
-is recorded; the percentiles are taken once, at the end of the phase.
+is recorded; the percentiles are taken once, at the end of the phase, or earlier if the
+prefix is about to be folded away or to fade below double precision (a long phase).
 """
 
 from __future__ import annotations
@@ -134,8 +135,9 @@ class Agent:
 
     def update(self, v: float, reward: float) -> None:
         mix = self.carla.mix
-        if self.mark is not None and mix.fold_horizon() > self.mark:
-            # the memory cap is about to fold the marked policy away: take it now
+        if self.mark is not None and mix.prefix_fading(self.mark):
+            # the memory cap or the precision of doubles is about to lose the marked
+            # policy: take it now
             self.interval = self.percentiles(self.mark)
             self.mark = None
         self.carla.update(v, reward)

@@ -33,6 +33,9 @@ from scipy.special import ndtr
 _SQRT2 = math.sqrt(2.0)
 _INV = NormalDist().inv_cdf
 _RESCALE_AT = 1e150
+# A prefix whose total has fallen this far below the running total (1e150 at most) can be
+# pushed out of double precision by the next rescale (a factor of about 1e-150).
+_FADING = 1e-100
 _TINY = 1e-300
 
 
@@ -116,6 +119,16 @@ class Mixture:
         if self.max_bells is None or len(self.centre) < self.max_bells:
             return self.folded
         return self.folded + len(self.centre) + 1 - self.max_bells // 2
+
+    def prefix_fading(self, upto: int) -> bool:
+        """Whether the next update may leave the mixture as it was after ``upto`` bells
+        unrepresentable: its total then falls below double precision in a rescale (each
+        update multiplies the running total, so an old prefix shrinks geometrically beside
+        it), or the memory cap folds it away."""
+        if upto < self.fold_horizon():
+            return True
+        _, total = self._prefix_total(upto)
+        return total < _FADING
 
     def fold(self, n: int) -> None:
         """Fold the ``n`` oldest bells into the base, cell by cell, with their exact mass."""
