@@ -31,16 +31,18 @@ learner:
   type: escarla
   options:
     # two phases (Table 6.3); a phase ends when both agents reach convergence 0.98 or after
-    # 2500 trials. The thesis's alpha 0.1 leaves the policies nearly flat after 3000 noisy
-    # episodes; a bell that keeps its mass as it narrows (Alg 5.3 line 19 as printed),
-    # alpha 1 and a z-score over 50 rewards let each phase converge (measured on the page)
+    # 4000 trials. The thesis's alpha 0.1 leaves the policies nearly flat after 3000 noisy
+    # episodes; a bell that keeps its mass as it narrows (Alg 5.3 line 19 as printed) and
+    # alpha 1 let each phase converge; the covariance often peaks while the team crosses
+    # the other basin, so the excluded interval is moved onto where the phase converged
+    # (measured on the page)
     max_phases: 2
-    max_phase_trials: 2500
+    max_phase_trials: 4000
     conv_stp: 0.98
     alpha: 1.0
     mass_spread: initial
-    horizon: 50
     cov_window: 50
+    interval_rule: moved
 stop:
-  trials: 5200               # two phases of at most 2500, then the selected action
+  trials: 8200               # two phases of at most 4000, then the selected action
 seed: 0

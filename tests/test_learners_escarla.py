@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from carlatune.learners import ESCARLA
+from carlatune.learners.escarla import Agent
 from carlatune.learners.exclusion import ExclusionMap
 
 cuts = st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 0.4)), max_size=5)
@@ -131,3 +132,31 @@ def test_marked_interval_survives_a_long_phase() -> None:
     assert agent.mark is None and agent.interval is not None
     assert agent.marked_interval() == pytest.approx(expected, rel=1e-9)
     assert all(math.isfinite(v) for v in expected)
+
+
+def converged_agent(rule: str, at: float, peak: tuple[float, float]) -> Agent:
+    """An agent whose policy has converged at ``at`` while its covariance peaked when the
+    policy's eq 5.41 interval was ``peak``."""
+    agent = ESCARLA({"x": (0.0, 1.0)}, seed=0, interval_rule=rule).agents[0]
+    for _ in range(200):
+        agent.carla.mix.add(at, 0.01, 1.0)
+    agent.mark, agent.interval = None, peak
+    return agent
+
+
+def test_peak_rule_keeps_the_interval_at_the_covariance_maximum() -> None:
+    agent = converged_agent("peak", 0.1, (0.6, 0.9))
+    assert agent.marked_interval() == (0.6, 0.9)
+
+
+@pytest.mark.parametrize(("at", "peak", "expected"), [
+    (0.1, (0.6, 0.9), (0.0, 0.3)),      # centred on 0.1, slid back inside [0, 1]
+    (0.5, (0.0, 0.2), (0.4, 0.6)),      # centred, width kept
+    (0.95, (0.1, 0.5), (0.6, 1.0)),     # slid back at the upper end
+    (0.3, (0.2, 0.6), (0.2, 0.6)),      # already holds the converged action: unchanged
+])
+def test_moved_rule_centres_the_peak_interval_on_the_converged_action(
+        at: float, peak: tuple[float, float], expected: tuple[float, float]) -> None:
+    agent = converged_agent("moved", at, peak)
+    assert agent.carla.mix.mode() == pytest.approx(at, abs=0.005)
+    assert agent.marked_interval() == pytest.approx(expected, abs=0.006)

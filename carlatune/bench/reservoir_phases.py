@@ -5,7 +5,7 @@
 The loop runs the profile's plant (with its options) and learner (with its options and trial
 budget), one episode per trial, and scores each run as ``carlatune bench machines`` does
 (:func:`carlatune.bench.machines.corner`). It leaves out the tuner, whose per-trial records
-(the policy of every trial, the journal's fsync) make a run of the profile's 5200 trials
+(the policy of every trial, the journal's fsync) make a run of the profile's 8200 trials
 last minutes rather than seconds; the learner sees the same rewards either way, but the
 plant's seed is the run's seed here, not the dry run's, so single runs differ.
 """

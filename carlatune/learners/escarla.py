@@ -35,7 +35,7 @@ from carlatune.learners.base import Bounds, Candidate
 from carlatune.learners.box import BoxLearner
 from carlatune.learners.carla import FLAT_PEAK
 from carlatune.learners.exclusion import ExclusionMap
-from carlatune.learners.options import Option, count, optional, unit_open
+from carlatune.learners.options import Option, count, one_of, optional, unit_open
 from carlatune.learners.pending import check_reward, check_told
 
 ESCARLA_OPTIONS: dict[str, Option] = {
@@ -55,6 +55,10 @@ ESCARLA_OPTIONS: dict[str, Option] = {
                                "end a phase after this many trials even if not converged "
                                "(null: budget / (max_phases + 1) when the loop gives a "
                                "budget, else never)"),
+    "interval_rule": Option("peak", one_of("peak", "moved"), "'peak' or 'moved'",
+                            "eq 5.41 interval: the policy's at the covariance maximum (Alg "
+                            "5.5), or that interval moved to hold the phase's converged "
+                            "action when it does not"),
     "keep": Option(0.02, unit_open, "a float in (0, 1)",
                    "smallest fraction of a range left after exclusions"),
 }
@@ -149,12 +153,32 @@ class Agent:
                 self.mark = mix.added
                 self.interval = None
 
-    def marked_interval(self) -> tuple[float, float]:
+    def peak_interval(self) -> tuple[float, float]:
         if self.mark is not None:
             return self.percentiles(self.mark)
         if self.interval is not None:
             return self.interval
         return self.percentiles(None)
+
+    def marked_interval(self) -> tuple[float, float]:
+        """The phase's eq 5.41 interval (virtual units) under the ``interval_rule``.
+
+        The covariance can peak while the team passes through another basin than the one
+        it converges to: the interval then marks the wrong place and the next phase finds
+        the same equilibrium again (on the reservoirs, 21 of 40 first phases ended more than a
+        tenth of the range outside it in a parameter). 'moved' keeps the
+        peak's width, the basin's size as the thesis estimates it, and centres it on the
+        converged action, slid back inside [0, 1] if need be.
+        """
+        lo, hi = self.peak_interval()
+        if self.opt["interval_rule"] == "peak":
+            return lo, hi
+        mode = self.carla.mix.mode()
+        if lo <= mode <= hi:
+            return lo, hi
+        width = hi - lo
+        lo = min(max(mode - width / 2.0, 0.0), 1.0 - width)
+        return lo, lo + width
 
     def state_dict(self) -> dict[str, Any]:
         return {"carla": self.carla.state_dict(), "map": self.map.state_dict(),
