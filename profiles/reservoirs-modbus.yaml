@@ -44,5 +44,6 @@ learner:
     cov_window: 50
     interval_rule: moved
 stop:
-  trials: 8200               # two phases of at most 4000, then the selected action
+  trials: 8200               # two phases of at most 4000 trials each, then the selected action
+  convergence: 1.0           # ESCARLA's reaches 1 when its last phase ends: stop there
 seed: 0
