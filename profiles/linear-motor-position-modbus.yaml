@@ -32,12 +32,12 @@ reward:
   terms:
     - {metric: final, signal: fire_fraction}
 learner:
-  # the default learner: over 20 seeds of 300 trials (carlatune bench machines --learner
-  # carla-budget) its policy centred 0.001 from the optimal stroke with a spread of 0.006
-  # by trial 100, 40 % of the rewards of trials 101-300 high, verify reward 0.89; the
-  # thesis's CARLA (type: carla, options {alpha: 0.8, spread: 0.25}) stayed 0.11 off with a
-  # spread of 0.19, 1 % high rewards, verify reward 0.003 (docs/performance.md, Machines)
+  # the default learner, its spreading rate ending at 0.002 instead of 0.005: the needle
+  # (strokes where the mass stops in front of the sensor) is about 0.005 wide, and a policy
+  # as wide as that spends half its trials beside it (docs/machines/linear-motor.md)
   type: carla-budget
+  options:
+    spread_end: 0.002
 stop:
   trials: 300            # as measured (carlatune bench machines)
 seed: 0

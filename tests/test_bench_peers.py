@@ -39,6 +39,26 @@ def test_summarize_normalizes_and_takes_ratios_to_the_best_peer() -> None:
     assert out["rho1"]["group"] == "smooth"
 
 
+def test_target_check_reads_machines_as_run_with_their_profiles_learner() -> None:
+    def row(ratio: float) -> dict[str, float]:
+        return {"ratio": ratio, "final": 0.0, "best_peer_final": 0.0}
+
+    results = {
+        "m1": {"group": "machine", "budgets": {"100": {"default": row(2.0),
+                                                       "profile": row(0.5)}}},
+        "m2": {"group": "machine", "budgets": {"100": {"default": row(0.5)}}},
+        "rho1": {"group": "smooth", "budgets": {"100": {"default": row(1.2),
+                                                        "profile": row(9.0)}}},
+    }
+    lines = peers.render_summary(results, [100], ["TPE"]).splitlines()
+    machine = next(line.split() for line in lines if " machine " in line)
+    smooth = next(line.split() for line in lines if " smooth " in line)
+    # default: geo mean of 2.0 and 0.5, worst 2.0; as run: 0.5 and 0.5
+    assert machine[2:4] == ["1.00", "2.00"] and machine[-2:] == ["0.50", "0.50"]
+    # a function has no profile: only the default's columns are filled
+    assert smooth[2:4] == ["1.20", "1.20"] and len(smooth) == 6
+
+
 def _expected_methods(name: str, have: dict[str, bool]) -> set[str]:
     expected = {"default", "CARLA+"} | {p for p in PEERS if have[p]}
     machine = name in builtin_names()

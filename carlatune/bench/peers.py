@@ -606,27 +606,39 @@ def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: 
 def render_summary(results: Mapping[str, Any], budgets: Sequence[int],
                    peers: Sequence[str]) -> str:
     """The issue's target per budget and group: the default's ratio (geometric mean over
-    the problems of the group) and its worst final regret."""
+    the problems of the group), its worst ratio and its worst final regret; and for the
+    machines the same ratios of what ``carlatune run`` uses there (the profile's own
+    learner where it sets one, else the default)."""
     head = ["budget", "group", "default ratio (geo mean)", "worst ratio", "worst final",
-            "best-peer final (mean)"]
+            "best-peer final (mean)", "as run: geo mean", "as run: worst"]
     body = []
     for b in budgets:
-        by_group: dict[str, list[tuple[float, float, float]]] = {}
+        by_group: dict[str, list[tuple[float, float, float, float]]] = {}
         for entry in results.values():
             rows = entry["budgets"].get(str(b), {})
             d = rows.get("default")
             if d is None or d["ratio"] is None:
                 continue
+            own = rows.get("profile")
+            as_run = own["ratio"] if own is not None and own["ratio"] is not None \
+                else d["ratio"]
             by_group.setdefault(entry["group"], []).append(
-                (d["ratio"], d["final"], d["best_peer_final"] or 0.0))
+                (d["ratio"], d["final"], d["best_peer_final"] or 0.0, as_run))
         for g, vals in sorted(by_group.items()):
             ratios = [v[0] for v in vals]
-            body.append([str(b), g, f"{math.exp(np.mean(np.log(ratios))):.2f}",
-                         f"{max(ratios):.2f}", f"{max(v[1] for v in vals):.4f}",
-                         f"{np.mean([v[2] for v in vals]):.4f}"])
+            run = [v[3] for v in vals]
+            body.append([str(b), g, f"{_geo(ratios):.2f}", f"{max(ratios):.2f}",
+                         f"{max(v[1] for v in vals):.4f}",
+                         f"{np.mean([v[2] for v in vals]):.4f}",
+                         f"{_geo(run):.2f}" if g == "machine" else "",
+                         f"{max(run):.2f}" if g == "machine" else ""])
     if not peers:
         return "no peer installed: no ratios"
     return table("Target check (the default learner against the best peer)", head, body)
+
+
+def _geo(values: Sequence[float]) -> float:
+    return math.exp(float(np.mean(np.log(values))))
 
 
 __all__ = ["BUDGETS", "OURS", "PEERS", "bench", "command", "peers_available", "summarize"]
