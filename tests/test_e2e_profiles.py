@@ -104,6 +104,19 @@ def test_generator_writes_checks_and_reports_orphans(profiles_dir: Path) -> None
     assert gen.main(["--dir", str(profiles_dir), "--check"]) == 1
 
 
+@pytest.mark.parametrize("args", [[], ["--check"]])
+def test_generators_refuse_a_missing_folder_by_name(tmp_path: Path, args: list[str],
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from carlatune.drivers.serve import maps
+
+    missing = tmp_path / "no-such"
+    for generator in (gen, maps):
+        assert generator.main(["--dir", str(missing), *args]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"error: {missing}: no such folder"]
+    assert not missing.exists()
+
+
 def test_a_source_with_two_driver_keys_is_one_clear_error(profiles_dir: Path) -> None:
     src = sim_profile(profiles_dir, "twice")
     text = src.read_text() + "driver:\n  sim: {plant: linear-motor}\n"

@@ -4,10 +4,11 @@
 
 The loop runs the profile's plant (with its options) and learner (with its options and trial
 budget), one episode per trial, and scores each run as ``carlatune bench machines`` does
-(:func:`carlatune.bench.machines.corner`). It leaves out the tuner, whose per-trial records
-(the policy of every trial, the journal's fsync) make a run of the profile's 8200 trials
-last minutes rather than seconds; the learner sees the same rewards either way, but the
-plant's seed is the run's seed here, not the dry run's, so single runs differ.
+(:func:`carlatune.bench.machines.corner`), stopping where the profile's ``stop`` does. It
+leaves out the tuner, whose per-trial records (the journal's fsync, the signals, the
+policy lines) make a run last about 40 s rather than 2 s; the learner sees the same rewards
+either way, but the plant's seed is the run's seed here, not the dry run's, so single runs
+differ.
 """
 
 from __future__ import annotations
@@ -41,7 +42,10 @@ def run(seed: int, trials: int | None = None) -> list[dict[str, Any]]:
     hints = {"trials": budget, "baseline": {n: p.baseline for n, p in prof.parameters.items()}}
     learner = make_learner(prof.learner.type, bounds, seed=seed, hints=hints,
                            **dict(prof.learner.options))
+    until = prof.stop.convergence
     for _ in range(budget):
+        if until is not None and learner.convergence() >= until:
+            break
         candidate = learner.ask()
         inputs = {**candidate, "start": 1.0}
         out = plant.step(inputs)

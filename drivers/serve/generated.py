@@ -41,6 +41,10 @@ def generator_main(argv: Sequence[str] | None, *, prog: str, doc: str, default_d
     parser.add_argument("--check", action="store_true", help="only report stale files")
     parser.add_argument("--dir", type=Path, default=default_dir)
     args = parser.parse_args(argv)
+    if not args.dir.is_dir():
+        # a mistyped folder would otherwise find no sources and report nothing stale
+        print(f"error: {args.dir}: no such folder", file=sys.stderr)
+        return 2
     try:
         if args.check:
             problems = stale(args.dir)
