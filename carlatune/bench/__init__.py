@@ -13,4 +13,6 @@ BENCHES: dict[str, tuple[str, str]] = {
     "machines": ("carlatune.bench.machines", "dry runs of every simulated machine over seeds"),
     "io": ("carlatune.bench.io", "sampling rate and jitter over Modbus TCP on loopback"),
     "peers": ("carlatune.bench.peers", "the default learner against Optuna and CMA-ES"),
+    "plants": ("carlatune.bench.plants", "steps per second of every simulated plant, bare "
+               "and through the driver"),
 }
