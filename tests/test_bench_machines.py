@@ -139,14 +139,29 @@ def test_learner_override_runs_every_selected_machine_with_it() -> None:
     assert (varied["k1"], varied["k2"]) != (own["k1"], own["k2"])  # ... another learner
 
 
+def test_plant_options_vary_the_plant_and_keep_the_learner() -> None:
+    code, out, err = invoke("--quick", "--only", "fopdt-pid", "--jobs", "1", "--json",
+                            "--plant-options", '{"dead_time": 4.0}')
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["settings"]["plant_options"] == {"dead_time": 4.0}
+    own = run_case("fopdt-pid", 0, CASES["fopdt-pid"].quick_trials)["scores"]
+    varied = doc["machines"]["fopdt-pid"]["runs"][0]["scores"]
+    # the references are computed on the varied plant: with a longer dead time the SIMC
+    # tuning of that plant scores worse than the profile's plant's
+    assert varied["reward, SIMC"] < own["reward, SIMC"]
+
+
 @pytest.mark.parametrize(("args", "culprit"), [
     (["--learner", "carla-bdget"], "carla-bdget"),
     (["--learner", "carla-budget", "--learner-options", '{"sprd": 1}'], "sprd"),
     (["--learner", "carla-budget", "--learner-options", "{spread"], "not JSON"),
     (["--learner", "carla-budget", "--learner-options", "[1]"], "JSON object"),
-    (["--learner-options", "{}"], "needs --learner")])
+    (["--learner-options", "{}"], "needs --learner"),
+    (["--plant-options", '{"dead_tim": 4}'], "dead_tim"),
+    (["--plant-options", "[1]"], "JSON object")])
 def test_bad_learner_override_is_one_clear_error(args: list[str], culprit: str) -> None:
-    code, _, err = invoke("--quick", "--only", "dc-motor", "--jobs", "1", *args)
+    code, _, err = invoke("--quick", "--only", "fopdt-pid", "--jobs", "1", *args)
     assert code == 2, err
     assert culprit in err and "Traceback" not in err
     # the variant is a temporary copy: the line names the profile, not the copy's path

@@ -431,15 +431,26 @@ def _job(args: tuple[str, int, int, str | None]) -> dict[str, Any]:
     return run_case(*args)
 
 
-def variant(name: str, learner: Mapping[str, Any], directory: Path) -> Path:
-    """Built-in profile ``name`` with its ``learner`` section replaced, written into
-    ``directory`` under the same file name (so it is scored as the machine it varies)."""
+def variant(name: str, learner: Mapping[str, Any] | None, directory: Path,
+            plant_options: Mapping[str, Any] | None = None) -> Path:
+    """Built-in profile ``name`` with its ``learner`` section replaced and/or
+    ``plant_options`` merged into its simulated plant's options, written into ``directory``
+    under the same file name (so it is scored as the machine it varies)."""
     import yaml
 
+    from carlatune.drivers.sim.plant import make_plant
     from carlatune.profile.load import resolve
 
     doc = yaml.safe_load(resolve(name).read_text())
-    doc["learner"] = dict(learner)
+    if learner is not None:
+        doc["learner"] = dict(learner)
+    if plant_options is not None:
+        sim = doc["driver"]["sim"]
+        sim["options"] = {**(sim.get("options") or {}), **plant_options}
+        try:  # an unknown plant option fails here, before any worker starts
+            make_plant(str(sim["plant"]), **sim["options"])
+        except UsageError as err:
+            raise UsageError(f"--plant-options on {name}: {err}") from None
     path = directory / f"{name}.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     try:  # a bad learner fails here, before any worker starts
@@ -447,8 +458,21 @@ def variant(name: str, learner: Mapping[str, Any], directory: Path) -> Path:
     except UsageError as err:
         # the file is a temporary copy: name what the user typed and the profile instead
         detail = str(err).removeprefix(f"{path}: ").removeprefix(f"{path}:")
-        raise UsageError(f"--learner {learner.get('type')} on {name}: {detail}") from None
+        kind = (learner or {}).get("type", load_profile(path).learner.type)
+        raise UsageError(f"--learner {kind} on {name}: {detail}") from None
     return path
+
+
+def _json_object(flag: str, text: str | None) -> dict[str, Any] | None:
+    if text is None:
+        return None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"{flag}: not JSON ({exc.msg}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise UsageError(f"{flag}: a JSON object is needed, got {text!r}")
+    return value
 
 
 def _learner_override(kind: str | None, options: str | None) -> dict[str, Any] | None:
@@ -456,13 +480,7 @@ def _learner_override(kind: str | None, options: str | None) -> dict[str, Any] |
         if options is not None:
             raise UsageError("--learner-options needs --learner")
         return None
-    try:
-        opts = json.loads(options) if options is not None else {}
-    except json.JSONDecodeError as exc:
-        raise UsageError(f"--learner-options: not JSON ({exc.msg}): {options!r}") from None
-    if not isinstance(opts, dict):
-        raise UsageError(f"--learner-options: a JSON object is needed, got {options!r}")
-    return {"type": kind, "options": opts}
+    return {"type": kind, "options": _json_object("--learner-options", options) or {}}
 
 
 def aggregate(runs: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
@@ -520,10 +538,13 @@ def report(results: Mapping[str, Mapping[str, Any]]) -> str:
               help="Run every selected profile with this learner instead of its own.")
 @click.option("--learner-options", metavar="JSON", default=None,
               help='Options of --learner, a JSON object (e.g. \'{"spread_end": 0.02}\').')
+@click.option("--plant-options", metavar="JSON", default=None,
+              help="Merged into every selected profile's plant options, a JSON object "
+                   "(e.g. '{\"steer_lag\": 0.3}').")
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
 def command(seeds: int | None, trials: int | None, only: tuple[str, ...], quick: bool,
             jobs: int, learner_kind: str | None, learner_options: str | None,
-            as_json: bool) -> None:
+            plant_options: str | None, as_json: bool) -> None:
     """Dry runs of every built-in simulated machine over seeds, scored against references."""
     from carlatune.drivers.base import suggest
 
@@ -536,12 +557,13 @@ def command(seeds: int | None, trials: int | None, only: tuple[str, ...], quick:
     per = {n: trials if trials is not None else
            (CASES[n].quick_trials if quick else CASES[n].trials) for n in names}
     override = _learner_override(learner_kind, learner_options)
+    plant = _json_object("--plant-options", plant_options)
     for n in names:
         load_profile(n)  # a broken profile fails here, once, before any worker starts
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="carlatune-variants-") as tmp:
-        sources = {n: str(variant(n, override, Path(tmp))) if override else None
-                   for n in names}
+        sources = {n: str(variant(n, override, Path(tmp), plant))
+                   if override is not None or plant is not None else None for n in names}
         jobs_list = [(n, s, per[n], sources[n]) for n in names for s in range(n_seeds)]
         if jobs > 1:
             with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -559,8 +581,12 @@ def command(seeds: int | None, trials: int | None, only: tuple[str, ...], quick:
     wall = time.perf_counter() - started
     if as_json:
         click.echo(json.dumps(_clean({"settings": {"seeds": n_seeds, "jobs": jobs,
-                                                    "quick": quick, "learner": override},
+                                                    "quick": quick, "learner": override,
+                                                    "plant_options": plant},
                                       "wall_seconds": wall, "machines": results}), indent=1))
     else:
+        changed = {k: v for k, v in (("learner", override), ("plant options", plant)) if v}
+        if changed:  # a variant's tables must say what was varied
+            click.echo("variant: " + "; ".join(f"{k} {json.dumps(v)}" for k, v in changed.items()))
         click.echo(report(results))
         click.echo(f"\nwall time {wall:.1f} s on {jobs} worker process(es)")
