@@ -152,6 +152,19 @@ def test_plant_options_vary_the_plant_and_keep_the_learner() -> None:
     assert varied["reward, SIMC"] < own["reward, SIMC"]
 
 
+def test_tractor_reference_is_driven_on_the_varied_plant() -> None:
+    # the best fixed slip is searched on the plant with the run's options, not the profile's
+    code, out, err = invoke("--quick", "--only", "tractor", "--jobs", "1", "--json",
+                            "--seeds", "1", "--plant-options", '{"steer_lag": 0.3}')
+    assert code == 0, err
+    varied = json.loads(out)["machines"]["tractor"]["runs"][0]["scores"]
+    own = run_case("tractor", 0, CASES["tractor"].quick_trials)["scores"]
+    key = "area per turn, best fixed slip (m^2)"
+    assert varied[key] != own[key]
+    assert varied["area per turn, true slip held (m^2)"] != \
+        own["area per turn, true slip held (m^2)"]
+
+
 @pytest.mark.parametrize(("args", "culprit"), [
     (["--learner", "carla-bdget"], "carla-bdget"),
     (["--learner", "carla-budget", "--learner-options", '{"sprd": 1}'], "sprd"),

@@ -23,6 +23,7 @@ Tables give the median and the quartiles over seeds (``--json``: every seed's va
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import tempfile
@@ -186,8 +187,10 @@ def _tractor(direct: bool) -> Callable[[Profile, Plant, Observed, int], dict[str
         area = [r["area"] for r in obs.readings]
         after = _block(area, trials // 2 + 1, trials)
         # the best fixed slip factor on this seed's plant (the slip profile with the slip
-        # held: feed-forward and eq 6.14 gains)
-        best_slip, fixed = best_fixed_slip(load_profile("tractor"), obs.seed)
+        # held: feed-forward and eq 6.14 gains), with this run's plant options
+        slip_profile = dataclasses.replace(load_profile("tractor"),
+                                           driver_config=profile.driver_config)
+        best_slip, fixed = best_fixed_slip(slip_profile, obs.seed)
         out: dict[str, Value] = {"true slip": plant.true_slip}
         if not direct:
             learned_slip = obs.final["slip"]
@@ -201,7 +204,7 @@ def _tractor(direct: bool) -> Callable[[Profile, Plant, Observed, int], dict[str
         true_key = round(plant.true_slip, 6)
         out["area per turn, true slip held (m^2)"] = (
             fixed[true_key] if true_key in fixed
-            else _held_area(load_profile("tractor"), obs.seed, {"slip": plant.true_slip}))
+            else _held_area(slip_profile, obs.seed, {"slip": plant.true_slip}))
         out["area per turn, best fixed slip (m^2)"] = fixed[best_slip]
         out["best fixed slip"] = best_slip
         out["area ratio learned / best fixed"] = learned / fixed[best_slip]
