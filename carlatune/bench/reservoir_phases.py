@@ -6,7 +6,7 @@ The loop runs the profile's plant (with its options) and learner (with its optio
 budget), one episode per trial, and scores each run as ``carlatune bench machines`` does
 (:func:`carlatune.bench.machines.corner`), stopping where the profile's ``stop`` does. It
 leaves out the tuner, whose per-trial records (the journal's fsync, the signals, the
-policy lines) make a run last about 40 s rather than 2 s; the learner sees the same rewards
+policy lines) make a run last about 20 s rather than 2 s; the learner sees the same rewards
 either way, but the plant's seed is the run's seed here, not the dry run's, so single runs
 differ.
 """

@@ -165,9 +165,9 @@ class Agent:
 
         The covariance can peak while the team passes through another basin than the one
         it converges to: the interval then marks the wrong place and the next phase finds
-        the same equilibrium again (on the reservoirs, 21 of 40 first phases ended more than a
-        tenth of the range outside it in a parameter). 'moved' keeps the
-        peak's width, the basin's size as the thesis estimates it, and centres it on the
+        the same equilibrium again (on the reservoirs, 21 of 40 first phases ended more
+        than a tenth of the range outside it in a parameter). 'moved' keeps the peak's
+        width, the basin's size as the thesis estimates it, and centres it on the
         converged action, slid back inside [0, 1] if need be.
         """
         lo, hi = self.peak_interval()
