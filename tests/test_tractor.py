@@ -3,6 +3,7 @@ can tell the true slip factor from its neighbours there."""
 
 from __future__ import annotations
 
+import json
 import math
 import statistics
 from collections.abc import Mapping
@@ -133,3 +134,31 @@ def test_best_fixed_slip_refines_the_coarse_grid(monkeypatch: pytest.MonkeyPatch
     fine = sorted(s for s in areas if s not in machines.COARSE_SLIPS)
     assert fine[0] == pytest.approx(0.52) and fine[-1] == pytest.approx(0.68)
     assert len(tried) == len(set(tried))  # no slip driven twice
+
+
+def test_initial_error_is_the_y_k0_of_eq_6_15() -> None:
+    plant = Tractor(gps_noise=0.0, heading_noise=0.0)
+    plant.reset(seed=0)
+    run_turn(plant, 0.45)
+    out = run_turn(plant, 0.6)
+    # eq 6.15's cost is mean |y| over the turn minus |y_k0|
+    y0 = plant.initial_error
+    assert y0 >= 0.0
+    assert y0 == pytest.approx(abs(out[0]["error"]), abs=0.01)
+    assert out[-1]["cost"] > -y0
+
+
+def test_tractor_reward_command_measures_the_groups() -> None:
+    from click.testing import CliRunner
+
+    from carlatune.bench.tractor_reward import main
+
+    r = CliRunner().invoke(main, ["--turns", "40", "--json", "--plant-options",
+                                  '{"gps_noise": 0.0}'])
+    assert r.exit_code == 0, r.output
+    res = json.loads(r.stdout)
+    assert res["settings"]["plant_options"] == {"gps_noise": 0.0}
+    assert sum(g["turns"] for g in res["groups"].values()) <= 40
+    assert res["groups"]["0.6"]["turns"] > 0 and res["std of |y_k0| (mm)"] >= 0.0
+    bad = CliRunner().invoke(main, ["--turns", "4", "--plant-options", '{"gps_noize": 0}'])
+    assert bad.exit_code == 2 and "gps_noize" in bad.output

@@ -196,6 +196,11 @@ class Tractor(Plant):
         return values
 
     # -- the plant interface -----------------------------------------------------------------
+    @property
+    def initial_error(self) -> float:
+        """|y_k0| of eq 6.15: the cross-track error when the current (or last) turn began."""
+        return self._y0
+
     def reset(self, *, seed: int | None = None) -> dict[str, float]:
         self._rng = make_rng(seed)
         self._edge.reset()
