@@ -9,7 +9,14 @@ import pytest
 from click.testing import CliRunner
 
 from carlatune.bench import peers
-from carlatune.bench.peers import PEERS, REC_RULES, ProblemRef, has_own_learner, summarize
+from carlatune.bench.peers import (
+    PEERS,
+    REC_RULES,
+    ProblemRef,
+    has_own_learner,
+    machine_range,
+    summarize,
+)
 from carlatune.bench.peers_machines import REFERENCES, MachineEvaluator, reference_score
 from carlatune.cli import main
 from carlatune.profile import builtin_names, load_profile
@@ -57,6 +64,18 @@ def test_target_check_reads_machines_as_run_with_their_profiles_learner() -> Non
     assert machine[2:4] == ["1.00", "2.00"] and machine[-2:] == ["0.50", "0.50"]
     # a function has no profile: only the default's columns are filled
     assert smooth[2:4] == ["1.20", "1.20"] and len(smooth) == 6
+
+
+def test_machine_range_takes_the_best_answer_averaged_over_seeds() -> None:
+    # two methods, two seeds: B's answers are better on average, A has one lucky score
+    results = [
+        ("A", "m", 0, (2,), {"scores": [-5.0, -1.0], "recommended": {2: 0.0}}),
+        ("A", "m", 1, (2,), {"scores": [-3.0, -2.0], "recommended": {2: -4.0}}),
+        ("B", "m", 0, (2,), {"scores": [-9.0, -1.5], "recommended": {2: -1.0}}),
+        ("B", "m", 1, (2,), {"scores": [-2.0, -1.5], "recommended": {2: -1.0}}),
+    ]
+    assert machine_range(results, []) == (-9.0, -1.0)   # not A's lucky 0.0
+    assert machine_range(results, [-0.5, -0.3]) == (-9.0, -0.4)  # the known optimum's mean
 
 
 def _expected_methods(name: str, have: dict[str, bool]) -> set[str]:

@@ -17,13 +17,14 @@ function ``lo``/``hi`` are the minimum and maximum of its noise-free expectation
 domain (a dense grid), and every trial is scored by that expectation at its action
 (noise moves what the learner is told, not the score). For a machine (any number of
 parameters: :mod:`carlatune.bench.peers_machines`), ``lo`` is the smallest trial reward
-measured by any method and seed, ``hi`` the best answer known: the largest score of any
-method's recommendation (a mean of three trials) or of the machine's known optimum
-(drivers/sim/references.py) where it has one; a trial is scored by its measured reward (a
-lucky trial above ``hi`` has no regret). Regret of a trial is ``1 - normalized
-reward``; per budget B a method gets the cumulative regret of its first B trials and the
-final regret of its recommendation after B trials (a noise-free expectation, or the mean of
-a few dry-run trials at the recommended values on a copy of the plant). The project's
+measured by any method and seed, ``hi`` the best answer known: the largest mean over the
+seeds of a method's recommendation at a budget (each scored as a mean of three trials) or
+of the machine's known optimum (drivers/sim/references.py) where it has one; a trial is
+scored by its measured reward (a lucky trial or answer above ``hi`` has no regret). Regret
+of a trial is ``1 - normalized reward``; per budget B a method gets the cumulative regret
+of its first B trials and the final regret of its recommendation after B trials (a
+noise-free expectation, or the mean of a few dry-run trials at the recommended values on a
+copy of the plant). The project's
 learners are run once per budget (their schedule depends on it); the peers, whose behaviour
 does not depend on the budget, run once for the largest budget and are read at each budget.
 With ``--rules`` the default learner's run is also read with every recommendation rule of
@@ -422,13 +423,8 @@ def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int, workers
                            for s in range(seed, seed + n_seeds[ref.label])]
             known = [v for v in refs_scored if v is not None]
             references[ref.label] = known
-            lows, highs = [], list(known)
-            for _label, name, _, _, tr in results:
-                if name == ref.label:
-                    lows += tr["scores"]
-                    # not a single trial's: one lucky noisy trial would set every regret
-                    highs += list(tr["recommended"].values())
-            ranges[ref.label] = (min(lows), max(highs))
+            ranges[ref.label] = machine_range(
+                [r for r in results if r[1] == ref.label], known)
         else:
             ranges[ref.label] = function_range(ref)
     out = summarize(refs, results, ranges, budgets, ours, peers)
@@ -440,6 +436,24 @@ def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int, workers
                 float(np.mean(references[ref.label])) if references[ref.label] else None)}
             entry["seeds"] = n_seeds[ref.label]
     return out
+
+
+def machine_range(results: Sequence[Any], known: Sequence[float]) -> tuple[float, float]:
+    """(lo, hi) of a machine from its runs: the worst trial of any method and seed, and the
+    best answer known, averaged over the seeds (a method's recommendation at a budget, or
+    the known optimum). Not a single trial's or recommendation's: on a noisy plant the
+    largest of hundreds of noisy scores lies far above any answer and would set every
+    regret, the best method's included."""
+    lows: list[float] = []
+    answers: dict[tuple[str, int], list[float]] = {}
+    for label, _name, _seed, _budgets, tr in results:
+        lows += tr["scores"]
+        for b, v in tr["recommended"].items():
+            answers.setdefault((label, int(b)), []).append(v)
+    highs = [float(np.mean(v)) for v in answers.values()]
+    if known:
+        highs.append(float(np.mean(known)))
+    return min(lows), max(highs)
 
 
 def summarize(refs: Sequence[ProblemRef], results: Sequence[Any],
