@@ -31,19 +31,19 @@ learner:
   type: escarla
   options:
     # two phases (Table 6.3); a phase ends when both agents reach convergence 0.98 or after
-    # 4000 trials. The thesis's alpha 0.1 leaves the policies nearly flat after 3000 noisy
+    # 5000 trials. The thesis's alpha 0.1 leaves the policies nearly flat after 3000 noisy
     # episodes; a bell that keeps its mass as it narrows (Alg 5.3 line 19 as printed) and
     # alpha 1 let each phase converge; the covariance often peaks while the team crosses
     # the other basin, so the excluded interval is moved onto where the phase converged
     # (measured on the page)
     max_phases: 2
-    max_phase_trials: 4000
+    max_phase_trials: 5000
     conv_stp: 0.98
     alpha: 1.0
     mass_spread: initial
     cov_window: 50
     interval_rule: moved
 stop:
-  trials: 8200               # two phases of at most 4000 trials each, then the selected action
+  trials: 10200              # two phases of at most 5000 trials each, then the selected action
   convergence: 1.0           # ESCARLA's reaches 1 when its last phase ends: stop there
 seed: 0

@@ -227,6 +227,6 @@ def test_reservoir_phases_command_runs_the_profile() -> None:
     r = CliRunner().invoke(main, ["--seeds", "1", "--trials", "40", "--jobs", "1", "--json"])
     assert r.exit_code == 0, r.output
     res = json.loads(r.stdout)
-    # 40 trials end no phase of the profile (at most 4000 each): nothing found, said so
+    # 40 trials end no phase of the profile (at most 5000 each): nothing found, said so
     assert res["runs"] == 1 and res["per run"] == [[]]
     assert res["one equilibrium per phase"] == 0

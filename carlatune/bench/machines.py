@@ -366,7 +366,7 @@ CASES: dict[str, Case] = {c.profile: c for c in (
          _wire_winder, channels=("edge_left", "edge_right", "layer")),
     Case("wire-winder-round", 300, 20, "inside the band, following the drift",
          _wire_winder, channels=("edge_left", "edge_right", "layer")),
-    Case("reservoirs", 8200, 30, "one equilibrium per phase, (0,1) and (1,0) about half and "
+    Case("reservoirs", 10200, 30, "one equilibrium per phase, (0,1) and (1,0) about half and "
          f"half (thesis Table 6.3); a corner: both targets within {CORNER_TOLERANCE} of it",
          _reservoirs),
     Case("double-integrator", 300, 20, "episode cost within 5 % of the LQR's in 300 episodes",
