@@ -466,7 +466,9 @@ def variant(name: str, learner: Mapping[str, Any] | None, directory: Path,
     return path
 
 
-def _json_object(flag: str, text: str | None) -> dict[str, Any] | None:
+def json_object(flag: str, text: str | None) -> dict[str, Any] | None:
+    """The JSON object given to option ``flag`` (None when not given); bad input is one
+    clear error naming the option."""
     if text is None:
         return None
     try:
@@ -483,7 +485,7 @@ def _learner_override(kind: str | None, options: str | None) -> dict[str, Any] |
         if options is not None:
             raise UsageError("--learner-options needs --learner")
         return None
-    return {"type": kind, "options": _json_object("--learner-options", options) or {}}
+    return {"type": kind, "options": json_object("--learner-options", options) or {}}
 
 
 def aggregate(runs: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
@@ -560,7 +562,7 @@ def command(seeds: int | None, trials: int | None, only: tuple[str, ...], quick:
     per = {n: trials if trials is not None else
            (CASES[n].quick_trials if quick else CASES[n].trials) for n in names}
     override = _learner_override(learner_kind, learner_options)
-    plant = _json_object("--plant-options", plant_options)
+    plant = json_object("--plant-options", plant_options)
     for n in names:
         load_profile(n)  # a broken profile fails here, once, before any worker starts
     started = time.perf_counter()

@@ -86,14 +86,14 @@ def measure(turns: int, seed: int, low: float, high: float, width: float,
 @click.option("--json", "as_json", is_flag=True)
 def main(turns: int, seed: int, low: float, high: float, width: float,
          plant_options: str | None, as_json: bool) -> None:
-    from carlatune.bench.machines import _json_object
+    from carlatune.bench.machines import json_object
     from carlatune.drivers.sim.plant import make_plant
     from carlatune.profile import load_profile
 
     if not low < high:
         raise click.BadParameter(f"--low {low} must be below --high {high}")
     try:  # bad input is refused before the first turn (exit code 2)
-        opts = _json_object("--plant-options", plant_options)
+        opts = json_object("--plant-options", plant_options)
         sim = load_profile("tractor").driver_config
         make_plant(str(sim["plant"]), **{**(sim.get("options") or {}), **(opts or {})})
     except UsageError as err:
