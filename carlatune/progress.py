@@ -24,7 +24,7 @@ class Progress:
         self._drawn = False
 
     def line(self, rec: dict[str, Any], tuner: Tuner) -> str:
-        done = len(tuner.learn_records())
+        done = tuner.learned
         filled = int(self.WIDTH * done / max(self.total, 1))
         bar = "#" * filled + "-" * (self.WIDTH - filled)
         reward = rec["measured_reward"]

@@ -92,6 +92,10 @@ class Tuner:
         self.trials = trials
         self.progress = progress
         self.records: list[dict[str, Any]] = []
+        #: learning trials among the records, kept as they are added: the loop asks for it
+        #: several times a trial, and counting the records each time made long runs
+        #: quadratic
+        self.learned = 0
         self.best_seen: float | None = None
         self._restore_error: str | None = None
         #: the channel values the machine holds now (None: its own, before the first write)
@@ -117,6 +121,8 @@ class Tuner:
         self.run.save_signals(len(self.records), result.signals)
         append(self.run.journal_path, rec)
         self.records.append(rec)
+        if kind == LEARN:
+            self.learned += 1
         return rec
 
     def penalty(self) -> float:
@@ -127,7 +133,7 @@ class Tuner:
         return min(measured) if measured else 0.0
 
     def _checkpoint_due(self, *, force: bool = False) -> None:
-        told = len(self.learn_records())
+        told = self.learned
         if told == self._checkpoint_told:
             return
         if force or self.wall() - self._checkpoint_at >= CHECKPOINT_EVERY:
@@ -136,7 +142,7 @@ class Tuner:
 
     def checkpoint(self) -> None:
         # the recommendation rides along so that export needs no learner to read a run
-        self.run.write_json("checkpoint.json", {"told": len(self.learn_records()),
+        self.run.write_json("checkpoint.json", {"told": self.learned,
                                                 "learner": self.learner.state_dict(),
                                                 "kind": self.learner.kind,
                                                 "recommended": self.learner.recommend(),
@@ -147,6 +153,7 @@ class Tuner:
         """Read the journal and bring learner (and a simulated plant) up to date."""
         everything = read_journal(self.run.journal_path, repair=True)
         self.records = [r for r in everything if r["kind"] != RESTORE]
+        self.learned = len(self.learn_records())
         ckpt = self.run.read_json("checkpoint.json")
         told = 0
         if ckpt is not None:
@@ -222,12 +229,12 @@ class Tuner:
                                      "complete a trial")
             consecutive = 0
             stop = self.profile.stop
-            while len(self.learn_records()) < self.trials:
+            while self.learned < self.trials:
                 if stop.convergence is not None and \
                         self.learner.convergence() >= stop.convergence:
                     stopped_by = "convergence"
                     break
-                rec = self._one(LEARN, len(self.learn_records()) + 1, self.learner.ask())
+                rec = self._one(LEARN, self.learned + 1, self.learner.ask())
                 if rec["status"] == ABORTED and self.profile.safety.on_abort == "stop":
                     raise SafetyStop(f"trial {rec['trial']} aborted: {rec['error']}")
                 # an aborted trial is a bad candidate; a failed one a machine in trouble
@@ -237,7 +244,7 @@ class Tuner:
                                       f"{rec['error']}")
             self._checkpoint_due(force=True)
             if stop.verify and not any(r["kind"] == VERIFY for r in self.records):
-                self._one(VERIFY, len(self.learn_records()), self.learner.recommend())
+                self._one(VERIFY, self.learned, self.learner.recommend())
         except CarlatuneError as err:
             restored = self.restore()
             self._last_checkpoint()
@@ -304,7 +311,7 @@ class Tuner:
         verify = [r for r in self.records if r["kind"] == VERIFY]
         base = [r for r in self.records if r["kind"] == BASELINE]
         return Summary(
-            run_dir=str(self.run.path), trials=len(self.learn_records()),
+            run_dir=str(self.run.path), trials=self.learned,
             best=self.learner.recommend(),
             best_reward=verify[-1]["measured_reward"] if verify else self.best_seen,
             baseline_reward=base[0]["measured_reward"] if base else None,
