@@ -49,25 +49,18 @@ def _baseline_inputs(profile: Any, plant: Any) -> dict[str, float]:
 
 def bare_round(profile_name: str, seconds: float, seed: int) -> tuple[float, float]:
     """Plant steps per second and steps per trial, trials back to back for ``seconds``."""
-    from carlatune.drivers.sim.plant import make_plant
+    from carlatune.drivers.sim.plant import make_plant, run_episode
     from carlatune.profile import load_profile
 
     profile = load_profile(profile_name)
     cfg = profile.driver_config
     plant = make_plant(str(cfg["plant"]), **dict(cfg.get("options") or {}))
     plant.reset(seed=seed)
-    running = {**_baseline_inputs(profile, plant), "start": 1.0}
-    idle = {**running, "start": 0.0}
+    inputs = _baseline_inputs(profile, plant)
     steps = trials = 0
     start = time.perf_counter()
     while True:
-        out = plant.step(running)
-        steps += 1
-        while out["done"] < 1.0:
-            out = plant.step(running)
-            steps += 1
-        plant.step(idle)
-        steps += 1
+        steps += run_episode(plant, inputs)[1]
         trials += 1
         elapsed = time.perf_counter() - start
         if elapsed >= seconds:

@@ -23,7 +23,7 @@ import click
 import numpy as np
 
 from carlatune.bench.machines import CORNER_TOLERANCE, EQUILIBRIA, corner
-from carlatune.drivers.sim.plant import make_plant
+from carlatune.drivers.sim.plant import make_plant, run_episode
 from carlatune.learners import make_learner
 from carlatune.profile import load_profile
 
@@ -47,11 +47,7 @@ def run(seed: int, trials: int | None = None) -> list[dict[str, Any]]:
         if until is not None and learner.convergence() >= until:
             break
         candidate = learner.ask()
-        inputs = {**candidate, "start": 1.0}
-        out = plant.step(inputs)
-        while out["done"] < 1.0:
-            out = plant.step(inputs)
-        plant.step({**inputs, "start": 0.0})
+        out, _ = run_episode(plant, candidate)
         learner.tell(candidate, -out["cost"])
     phases = getattr(learner, "phases", None)
     records = phases() if callable(phases) else []

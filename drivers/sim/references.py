@@ -17,6 +17,7 @@ import scipy.linalg
 import scipy.optimize
 from carlatune.drivers.sim.fopdt_pid import FopdtPid
 from carlatune.drivers.sim.linear_motor import LinearMotor
+from carlatune.drivers.sim.plant import run_episode
 from carlatune.drivers.sim.reservoirs import Reservoirs
 from carlatune.drivers.sim.state_feedback import StateFeedbackPlant
 from carlatune.drivers.sim.tractor import Tractor, tractor_gains_from_slip
@@ -166,11 +167,7 @@ def reservoir_cost_map(plant: Reservoirs, grid: int = 11, episodes: int = 100,
             plant.reset(seed=seed)
             total = 0.0
             for _ in range(episodes):
-                run = {"target1": float(t1), "target2": float(t2), "start": 1.0}
-                out = plant.step(run)
-                while out["done"] < 1.0:
-                    out = plant.step(run)
+                out, _ = run_episode(plant, {"target1": float(t1), "target2": float(t2)})
                 total += out["cost"]
-                plant.step({**run, "start": 0.0})
             costs[i, j] = total / episodes
     return targets, costs
