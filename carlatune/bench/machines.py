@@ -43,7 +43,7 @@ from carlatune.drivers.sim.plant import Plant
 from carlatune.errors import UsageError
 from carlatune.profile import Profile, load_profile
 from carlatune.rundir import RunDir
-from carlatune.session import DRY_RUN, build_learner, plan, plant_seed
+from carlatune.session import DRY_RUN, build_driver, build_learner, plan
 from carlatune.trial import run_trial, written_values
 from carlatune.tuner import LEARN, VERIFY, Tuner
 
@@ -145,8 +145,7 @@ FIXED_TURNS = 12
 def _fixed_areas(profile: Profile, seed: int, candidate: Mapping[str, float],
                  turns: int) -> list[float]:
     """Area per turn of the tractor driving ``turns`` turns with fixed values."""
-    driver = SimDriver.from_config(profile.driver_config, base_dir=profile.source.parent,
-                                   seed=plant_seed(seed))
+    driver = build_driver(profile, DRY_RUN, seed)
     areas = []
     with driver:
         held: dict[str, float] | None = None
@@ -230,12 +229,13 @@ def _wire_winder(profile: Profile, plant: Plant, obs: Observed, trials: int) -> 
     settled = trials // 3 + 1
     late = obs.readings[settled - 1:]
     out: dict[str, Value] = {}
+    sizes = {side: [abs(r[f"edge_{side}"]) for r in late] for side in ("left", "right")}
     for wires in (BAND_WIRES, LOOSE_BAND_WIRES):
         band = wires * plant.wire
-        for side in ("left", "right"):
-            edges = [r[f"edge_{side}"] for r in late]
-            out[f"in +-{band:g} mm, {side} (trials {settled}-{trials})"] = float(
-                np.mean([abs(e) < band for e in edges])) if edges else math.nan
+        for side, size in sizes.items():
+            # band.__gt__: inside when the edge's size is below the band
+            out[f"in +-{band:g} mm, {side} (trials {settled}-{trials})"] = _share(
+                size, band.__gt__)
     gaps: dict[str, list[float]] = {"left": [], "right": []}
     for cand, r in zip(obs.candidates[settled - 1:], late, strict=True):
         left, right = plant.optimal_turns(r["layer"])
@@ -320,8 +320,7 @@ def _state_feedback(profile: Profile, plant: Plant, obs: Observed, trials: int) 
 def _profile_reward(profile: Profile, seed: int, candidate: Mapping[str, float]) -> float:
     """The profile's reward of fixed gains: the second of two trials from the operating point
     (the first brings the loop to where these gains hold it)."""
-    driver = SimDriver.from_config(profile.driver_config, base_dir=profile.source.parent,
-                                   seed=plant_seed(seed))
+    driver = build_driver(profile, DRY_RUN, seed)
     values = written_values(profile, candidate)
     with driver:
         run_trial(driver, profile, values, None)

@@ -23,25 +23,40 @@ import click
 import numpy as np
 
 from carlatune.errors import UsageError
+from carlatune.profile import Profile
 
 CENTRES = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75)
 
 
-def measure(turns: int, seed: int, low: float, high: float, width: float,
-            plant_options: dict[str, Any] | None = None) -> dict[str, Any]:
-    from carlatune.drivers.sim.driver import SimDriver
-    from carlatune.drivers.sim.tractor import Tractor
+def tractor_profile(plant_options: dict[str, Any] | None = None) -> Profile:
+    """The ``tractor`` profile with ``plant_options`` merged into its plant's; an unknown
+    option is refused here, before any turn."""
+    from carlatune.drivers.sim.plant import make_plant
     from carlatune.profile import load_profile
-    from carlatune.session import plant_seed
-    from carlatune.trial import OK, run_trial, written_values
 
     profile = load_profile("tractor")
+    if not plant_options:
+        return profile
     config = dict(profile.driver_config)
-    if plant_options:
-        config["options"] = {**(config.get("options") or {}), **plant_options}
-        profile = dataclasses.replace(profile, driver_config=config)
-    driver = SimDriver.from_config(config, base_dir=profile.source.parent,
-                                   seed=plant_seed(seed))
+    config["options"] = {**(config.get("options") or {}), **plant_options}
+    make_plant(str(config["plant"]), **config["options"])
+    return dataclasses.replace(profile, driver_config=config)
+
+
+def measure(turns: int, seed: int, low: float, high: float, width: float,
+            plant_options: dict[str, Any] | None = None,
+            profile: Profile | None = None) -> dict[str, Any]:
+    """The table's numbers; ``profile``: :func:`tractor_profile` of ``plant_options`` when
+    the caller has it already."""
+    from carlatune.drivers.sim.driver import SimDriver
+    from carlatune.drivers.sim.tractor import Tractor
+    from carlatune.session import DRY_RUN, build_driver
+    from carlatune.trial import OK, run_trial, written_values
+
+    if profile is None:
+        profile = tractor_profile(plant_options)
+    driver = build_driver(profile, DRY_RUN, seed)
+    assert isinstance(driver, SimDriver)
     rng = np.random.default_rng(seed)
     slips, rewards, y0 = [], [], []
     held: dict[str, float] | None = None
@@ -87,19 +102,16 @@ def measure(turns: int, seed: int, low: float, high: float, width: float,
 def main(turns: int, seed: int, low: float, high: float, width: float,
          plant_options: str | None, as_json: bool) -> None:
     from carlatune.bench.machines import json_object
-    from carlatune.drivers.sim.plant import make_plant
-    from carlatune.profile import load_profile
 
     if not low < high:
         raise click.BadParameter(f"--low {low} must be below --high {high}")
     try:  # bad input is refused before the first turn (exit code 2)
         opts = json_object("--plant-options", plant_options)
-        sim = load_profile("tractor").driver_config
-        make_plant(str(sim["plant"]), **{**(sim.get("options") or {}), **(opts or {})})
+        profile = tractor_profile(opts)
     except UsageError as err:
         raise click.UsageError(str(err)) from None
     try:
-        res = measure(turns, seed, low, high, width, opts)
+        res = measure(turns, seed, low, high, width, opts, profile)
     except UsageError as err:  # a turn that failed: the measurement is void
         raise click.ClickException(str(err)) from None
     if as_json:
