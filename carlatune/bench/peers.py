@@ -24,9 +24,9 @@ scored by its measured reward (a lucky trial or answer above ``hi`` has no regre
 of a trial is ``1 - normalized reward``; per budget B a method gets the cumulative regret
 of its first B trials and the final regret of its recommendation after B trials (a
 noise-free expectation, or the mean of a few dry-run trials at the recommended values on a
-copy of the plant). The project's
-learners are run once per budget (their schedule depends on it); the peers, whose behaviour
-does not depend on the budget, run once for the largest budget and are read at each budget.
+copy of the plant). The project's learners are run once per budget (their schedule depends
+on it); the peers, whose behaviour does not depend on the budget, run once for the largest
+budget and are read at each budget.
 With ``--rules`` the default learner's run is also read with every recommendation rule of
 ``carla-budget`` (``rec=RULE`` rows: the same trials, another final answer).
 
