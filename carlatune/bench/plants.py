@@ -74,11 +74,9 @@ def driver_round(profile_name: str, trials: int, seed: int) -> float:
     from carlatune.trial import OK, run_trial, written_values
 
     profile = load_profile(profile_name)
-    driver = build_driver(profile, DRY_RUN, seed)
-    driver.open()
-    try:
-        values = written_values(profile, profile.baseline)
-        holding: dict[str, float] | None = None
+    values = written_values(profile, profile.baseline)
+    holding: dict[str, float] | None = None
+    with build_driver(profile, DRY_RUN, seed) as driver:
         start = time.perf_counter()
         for _ in range(trials):
             result = run_trial(driver, profile, values, holding)
@@ -87,8 +85,6 @@ def driver_round(profile_name: str, trials: int, seed: int) -> float:
                                  f"{result.error}")
             holding = values
         return time.perf_counter() - start
-    finally:
-        driver.close()
 
 
 def bench(plants: Sequence[str], rounds: int, seconds: float, trials: int,
