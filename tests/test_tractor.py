@@ -114,6 +114,34 @@ def test_recovery_puts_the_tractor_back_on_the_segment_it_left() -> None:
     assert max(abs(o["error"]) for o in trace) <= 1.0
 
 
+def test_a_turn_that_never_ends_is_lost_and_the_next_gains_take_over() -> None:
+    """Weak damping and a strong integral can leave the tractor circling within max_error
+    of its loop: never recovered, never back at the origin where new gains begin. The
+    operator then drives it to the origin: that trial counts as a lost turn, and the next
+    one runs with its own gains instead of reporting the circling turn's cost again."""
+    plant = Tractor()
+    plant.reset(seed=0)
+    good = {**tractor_gains_from_slip(0.5), "slip": 0.5}
+    bad = {"kp": 0.294, "kd": 0.563, "ki": 0.454, "slip": 0.5}
+
+    def turn(gains: Mapping[str, float]) -> list[dict[str, float]]:
+        plant.step({**gains, "start": 0.0})
+        trace = [plant.step({**gains, "start": 1.0})]
+        while trace[-1]["done"] < 1.0:
+            assert len(trace) * plant.dt < plant.trial_time + 5.0
+            trace.append(plant.step({**gains, "start": 1.0}))
+        return trace
+
+    first = turn(good)
+    lost = turn(bad)
+    assert lost[-1]["cost"] == plant.max_error
+    assert lost[-1]["area"] >= plant.max_error * plant.path.length
+    assert lost[-1]["recoveries"] > first[-1]["recoveries"]
+    after = turn(good)
+    assert abs(after[-1]["cost"] - first[-1]["cost"]) < 0.05
+    assert len(after) == pytest.approx(len(first), abs=3)
+
+
 def test_straight_must_not_be_negative() -> None:
     with pytest.raises(UsageError, match="straight"):
         Tractor(straight=-1.0)

@@ -226,6 +226,7 @@ class Tractor(Plant):
         self._area = 0.0
         self._trial_t = 0.0
         self._recoveries = 0
+        self._lost = False
         self._advance_reference()
         self._y, self._phi = self._track()
         return self._outputs()
@@ -281,8 +282,7 @@ class Tractor(Plant):
             elif self._pending is not None:
                 self._begin()
         if self._pending is not None and self._t - self._armed_at > self._timeout:
-            self._pending = None
-            self._in_trial = False
+            self._abandon()
         return self._outputs()
 
     def _begin(self) -> None:
@@ -291,6 +291,7 @@ class Tractor(Plant):
         if self.slip_drift:
             self._slip = min(1.0, max(0.3, self._slip + self.slip_drift * self._rng.gauss(0, 1)))
         self._in_trial = True
+        self._lost = False
         self._y0 = abs(self._y)
         self._abs_int = 0.0
         self._area = 0.0
@@ -370,9 +371,30 @@ class Tractor(Plant):
             self._abs_int += self.max_error * self.dt
         self._y, self._phi = self._track()
 
+    def _abandon(self) -> None:
+        """A turn not ended in the time of two, or one whose gains never took over: the
+        tractor circles off the path, never farther than ``max_error`` (so never recovered)
+        and never back at the origin, where new gains would begin. The operator stops it
+        and drives it to the origin, where the next turn begins; the trial counts as a lost
+        turn, at the error limit (not with the last turn's cost, which a trial that never
+        began would otherwise report again)."""
+        self._pending = None
+        self._in_trial = False
+        self._lost = True
+        self._segment, self._along, self._beta = 0, 0.0, 0.0
+        x, y, psi = self.path.point(0, 0.0)
+        self._px, self._py, self._psi = x, self._turn * y, _wrap(self._turn * psi)
+        self._delta = self._cmd = 0.0
+        self._yint = 0.0
+        self._recoveries += 1
+        self._y, self._phi = self._track()
+
     def _outputs(self) -> dict[str, float]:
         mean_abs = self._abs_int / self._trial_t if self._trial_t > 0 else abs(self._y)
         cost = max(-self.max_error, min(self.max_error, mean_abs - self._y0))
+        area = self._area
+        if self._lost:
+            cost, area = self.max_error, max(area, self.max_error * self.path.length)
         return {
             "x": self._px,
             "y": self._py,
@@ -387,7 +409,7 @@ class Tractor(Plant):
             "progress": min(1.0, max(0.0, self._distance() / self.path.length)),
             "curvature": self._curvature(),
             "cost": cost if self._started else 0.0,
-            "area": self._area,
+            "area": area,
             "recoveries": float(self._recoveries),
             "done": 1.0 if self._started and not self._in_trial and self._pending is None
             else 0.0,
