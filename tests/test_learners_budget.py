@@ -40,6 +40,30 @@ def test_warm_start_draws_near_the_baseline_only_when_hinted() -> None:
     assert np.mean(np.abs(asks(off, 400) - 15.0) < 2.0) < 0.3
 
 
+def test_warm_start_draws_every_parameter_near_the_baseline_together() -> None:
+    """One coin for the agents: about warm_mass of the first trials lie near the baseline
+    in all three gains at once (independent coins: the product of the three shares near
+    it, about a quarter here), and each gain alone is drawn near its baseline value as
+    often either way."""
+    bounds = {"kp": (0.0, 1.0), "ki": (0.0, 1.0), "kd": (0.0, 1.0)}
+    base = {"kp": 0.2, "ki": 0.5, "kd": 0.0}
+
+    def first_draws(together: bool) -> np.ndarray:
+        learner = make_learner("carla-budget", bounds, seed=0, warm_together=together,
+                               hints={"baseline": base, "trials": 100})
+        out = []
+        for _ in range(1000):  # a constant reward leaves the policy as it is
+            c = learner.ask()
+            out.append([abs(c[n] - base[n]) < 0.15 for n in bounds])
+            learner.tell(c, 1.0)
+        return np.asarray(out)
+
+    shared, independent = first_draws(True), first_draws(False)
+    assert shared.all(axis=1).mean() > 0.45
+    assert independent.all(axis=1).mean() < 0.3
+    assert shared.mean(axis=0) == pytest.approx(independent.mean(axis=0), abs=0.08)
+
+
 def test_before_any_trial_the_baseline_is_recommended() -> None:
     learner = make_learner("carla-budget", BOUNDS, seed=0, hints={"baseline": {"kp": 3.0}})
     assert learner.recommend() == {"kp": 3.0}
@@ -154,6 +178,19 @@ def test_state_round_trip_keeps_hints_and_continues_exactly() -> None:
     assert a.recommend() == b.recommend()
 
 
+def test_state_saved_before_the_warm_part_loads_and_draws_independently() -> None:
+    hints = {"baseline": {"kp": 4.0}, "trials": 60}
+    a = make_learner("carla-budget", BOUNDS, seed=9, hints=hints)
+    asks(a, 5, 0.2)
+    state = json.loads(json.dumps(a.state_dict()))
+    del state["warm"]
+    b = BudgetCARLA.from_state(state)
+    assert not any(w.any() for w in b.warm)
+    c = b.ask()
+    b.tell(c, 0.5)
+    assert 0.0 <= c["kp"] <= 20.0 and b.trials == a.trials + 1
+
+
 def test_escarla_phase_length_from_the_budget_unless_given() -> None:
     two = {"a": (0.0, 1.0), "b": (0.0, 1.0)}
     hinted = make_learner("escarla", two, seed=0, hints={"trials": 150})
@@ -194,8 +231,10 @@ def test_check_recommends_a_clearly_better_trial_over_the_mode() -> None:
 def test_density_stays_positive_and_normalized(trials: list[tuple[float, float]]) -> None:
     learner = BudgetCARLA(BOUNDS, seed=0, hints={"trials": 20, "baseline": {"kp": 7.0}})
     _told(learner, [x for x, _ in trials], [r for _, r in trials])
-    for f in learner.dens:
+    for f, w in zip(learner.dens, learner.warm, strict=True):
         assert np.all(f > 0) and float(f.mean()) == pytest.approx(1.0)
+        # the warm bell's part: scaled with the density, never more than it
+        assert np.all(w >= 0) and np.all(w <= f * (1 + 1e-9))
     x = np.linspace(0.0, 20.0, 20001)
     assert float(np.sum(learner.density("kp", x)) * (x[1] - x[0])) == pytest.approx(1.0,
                                                                                     abs=5e-3)

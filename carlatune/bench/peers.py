@@ -68,6 +68,7 @@ PEERS = ("TPE", "optuna-CMA", "pycma")
 OURS: dict[str, tuple[str, dict[str, Any]]] = {
     "default": ("carla-budget", {}),
     "-warm": ("carla-budget", {"warm_start": False}),
+    "-together": ("carla-budget", {"warm_together": False}),
     "-penalty": ("carla-budget", {"penalty": False}),
     "-schedule": ("carla-budget", {"schedule": False}),
     "CARLA+": ("carla", {}),

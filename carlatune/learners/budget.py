@@ -7,7 +7,16 @@ the same reward; there is no model of the reward. What changes against the thesi
 
 - ``warm_start`` (thesis 8.2, future work): the density starts as the uniform plus a bell
   of mass ``warm_mass`` and width ``warm_width`` at the loop's baseline (known-good) value,
-  so the first trials are spent near a controller that works.
+  so the first trials are spent near a controller that works. With ``warm_together`` the
+  agents draw from their warm bells together: the bell is kept as a part of each density
+  (every update scales it as it scales the density), and one coin, shared by the agents,
+  decides each trial whether every parameter is drawn from its bell's part or every one
+  from the rest (agent ``i`` takes its bell's part when the coin is below that part's share
+  of its density). Each agent's density and draws are distributed exactly as without it;
+  only where the parameters meet changes: independent coins would pair the baseline's value
+  of one gain with a random value of another (a derivative gain of 0 with a large
+  proportional gain), which is neither near the working controller nor an even
+  exploration.
 - ``penalty`` (reward-penalty, 8.2): the standardized reward ``z`` is used with its sign,
   ``s = clip(z / 2, -1, 1)``. A better-than-average action adds a bell of mass
   ``alpha s`` (as CARLA); a worse one multiplies the density by ``1 - alpha |s| B``, B the
@@ -88,6 +97,8 @@ BUDGET_OPTIONS: dict[str, Option] = {
                         "share of the initial density in the warm-start bell"),
     "warm_width": Option(0.05, positive, "a positive float",
                          "width of the warm-start bell, a fraction of the range"),
+    "warm_together": Option(True, boolean, "true or false",
+                            "the agents draw from their warm-start bells together (one coin)"),
     "horizon": Option(20, count(2), "an integer >= 2", "rewards kept to standardize"),
     "recommend": Option("mode", one_of(*RULES), " or ".join(repr(r) for r in RULES),
                         "what recommend() reads off the density"),
@@ -138,7 +149,13 @@ class BudgetCARLA(BoxLearner):
         super().__init__(bounds, seed=seed, **given)
         cells = self.options["cells"]
         self.centres = (np.arange(cells) + 0.5) / cells
-        self.dens = [self._initial(i) for i in range(len(self.space))]
+        self.dens: list[NDArray[np.float64]] = []
+        # the warm-start bell's part of each density (zeros where there is none)
+        self.warm: list[NDArray[np.float64]] = []
+        for i in range(len(self.space)):
+            f, w = self._initial(i)
+            self.dens.append(f)
+            self.warm.append(w)
         self.rewards = Window(self.options["horizon"])
         self.seen: list[tuple[list[float], float]] = []
 
@@ -161,16 +178,20 @@ class BudgetCARLA(BoxLearner):
                              f"not exceed 'spread' ({out['spread']})")
         return out
 
-    def _initial(self, i: int) -> NDArray[np.float64]:
-        f = np.ones(self.options["cells"])
+    def _initial(self, i: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Parameter ``i``'s initial density (mean 1) and its warm-start bell's part."""
+        cells = self.options["cells"]
+        f, warm = np.ones(cells), np.zeros(cells)
         base = self.options["baseline"]
         name = self.space.names[i]
         if self.options["warm_start"] and base is not None and name in base:
             b = min(1.0, max(0.0, self.space.to_unit(i, float(base[name]))))
             bell = _bell(self.centres, b, self.options["warm_width"])
             m = self.options["warm_mass"]
-            f = (1.0 - m) * f / f.mean() + m * bell / bell.mean()
-        return np.asarray(f / f.mean())
+            warm = m * bell / bell.mean()
+            f = (1.0 - m) * f / f.mean() + warm
+        norm = f.mean()
+        return np.asarray(f / norm), np.asarray(warm / norm)
 
     # -- schedule --------------------------------------------------------------------------
 
@@ -187,11 +208,19 @@ class BudgetCARLA(BoxLearner):
 
     # -- protocol --------------------------------------------------------------------------
 
+    def _together(self) -> bool:
+        return bool(self.options["warm_together"]) and any(bool(w.any()) for w in self.warm)
+
     def ask(self) -> Candidate:
         if self.pending is None:
             cells = self.options["cells"]
+            # the shared coin (drawn only where there is a warm bell, so that a run without
+            # one draws exactly what it did before the option)
+            coin = self.rng.random() if self._together() else None
             unit = []
-            for f in self.dens:
+            for f, w in zip(self.dens, self.warm, strict=True):
+                if coin is not None:
+                    f = w if coin * f.sum() < w.sum() else np.maximum(f - w, 0.0)
                 cum = np.cumsum(f)
                 cell = int(np.searchsorted(cum, self.rng.random() * cum[-1], side="right"))
                 unit.append((min(cell, cells - 1) + self.rng.random()) / cells)
@@ -223,13 +252,16 @@ class BudgetCARLA(BoxLearner):
             alpha = self.options["alpha"]
             for i, x in enumerate(self.pending_unit):
                 bell = _bell(self.centres, x, lam)
-                f = self.dens[i]
+                f, w = self.dens[i], self.warm[i]
                 if s > 0:
                     # a bell of mass alpha*s, whatever its width (eq 5.6's delta)
                     f = f + alpha * s * bell / bell.mean()
                 else:
-                    f = f * (1.0 - min(0.9, alpha * -s) * bell)
-                self.dens[i] = np.asarray(f / f.mean())
+                    cut = 1.0 - min(0.9, alpha * -s) * bell
+                    f, w = f * cut, w * cut
+                norm = f.mean()
+                self.dens[i] = np.asarray(f / norm)
+                self.warm[i] = np.asarray(w / norm)
         self.seen.append((list(self.pending_unit), value))
         if len(self.seen) > _KEEP:
             del self.seen[0]
@@ -337,6 +369,7 @@ class BudgetCARLA(BoxLearner):
 
     def state_dict(self) -> dict[str, Any]:
         return self.common_state(densities=[f.tolist() for f in self.dens],
+                                 warm=[w.tolist() for w in self.warm],
                                  rewards=self.rewards.state_dict(),
                                  seen=[[list(x), r] for x, r in self.seen])
 
@@ -344,6 +377,9 @@ class BudgetCARLA(BoxLearner):
     def from_state(cls, state: Mapping[str, Any]) -> BudgetCARLA:
         learner = cls.restore_common(state)
         learner.dens = [np.asarray(f, dtype=float) for f in state["densities"]]
+        # a state saved before the warm part was kept goes on with independent draws
+        learner.warm = [np.asarray(w, dtype=float) for w in state["warm"]] if "warm" in state \
+            else [np.zeros_like(f) for f in learner.dens]
         learner.rewards = Window.from_state(state["rewards"])
         learner.seen = [([float(v) for v in x], float(r)) for x, r in state["seen"]]
         return learner
