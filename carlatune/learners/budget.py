@@ -209,13 +209,16 @@ class BudgetCARLA(BoxLearner):
     # -- protocol --------------------------------------------------------------------------
 
     def _together(self) -> bool:
-        return bool(self.options["warm_together"]) and any(bool(w.any()) for w in self.warm)
+        # one agent's coin is its own mixture draw: the same distribution, so it is left to
+        # the plain draw (and a one-parameter run draws what it did before the option)
+        return bool(self.options["warm_together"]) and \
+            sum(bool(w.any()) for w in self.warm) >= 2
 
     def ask(self) -> Candidate:
         if self.pending is None:
             cells = self.options["cells"]
-            # the shared coin (drawn only where there is a warm bell, so that a run without
-            # one draws exactly what it did before the option)
+            # the shared coin (drawn only where two or more agents have a warm bell, so that
+            # any other run draws exactly what it did before the option)
             coin = self.rng.random() if self._together() else None
             unit = []
             for f, w in zip(self.dens, self.warm, strict=True):
