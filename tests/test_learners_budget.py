@@ -102,6 +102,26 @@ def test_reward_penalty_moves_density_away_from_a_bad_action() -> None:
     assert float(plain.density("kp", at)[0]) == pytest.approx(b, rel=1e-9)
 
 
+def test_one_catastrophic_reward_does_not_flatten_the_signals_of_the_next_trials() -> None:
+    """After a lost turn (-10 among costs of about -0.01) the next trials are still told
+    apart: with the window's outliers clipped a better trial is reinforced and a worse one
+    penalized; without, both look far better than the average the outlier drags down. The
+    outlier itself is penalized in full either way."""
+    def signals(clip: float | None) -> tuple[float, float, float]:
+        learner = BudgetCARLA(BOUNDS, seed=0, clip_outliers=clip)
+        for r in (-0.010, -0.012, -0.009, -0.011, -0.010, -0.012, -0.011):
+            learner.signal(r)
+        lost = learner.signal(-10.0)
+        better, worse = learner.signal(-0.005), learner.signal(-0.020)
+        assert lost is not None and better is not None and worse is not None
+        return lost, better, worse
+
+    lost, better, worse = signals(3.5)
+    assert lost == -1.0 and better > 0.5 and worse < -0.5
+    lost, better, worse = signals(None)
+    assert lost < -0.9 and better > 0.0 and worse > 0.0 and better - worse < 0.05
+
+
 def test_spreading_rate_follows_the_budget_hint() -> None:
     learner = make_learner("carla-budget", BOUNDS, seed=0, hints={"trials": 40})
     assert isinstance(learner, BudgetCARLA)

@@ -3,7 +3,7 @@
 Problems: the thesis's rho1-rho8, ``--functions`` random functions of each of rho9-rho12
 (seeded), and a dry run of every built-in profile whose machine has a simulated plant
 (all its parameters, every agent's, one joint action per trial; ``--machine-seeds`` seeds,
-fewer than the functions' by default: a dry-run trial costs 1-6 ms against microseconds).
+as many as the functions' by default: 5 left ratios near 1 on the wrong side).
 ``--only`` keeps the named problems, ``--no-functions`` / ``--no-machines`` drop a kind.
 Methods: the default learner (``carla-budget``) and its ablations (one idea switched off
 each), the thesis's CARLA+, on problems with several parameters ESCARLA (its phases from
@@ -71,6 +71,7 @@ OURS: dict[str, tuple[str, dict[str, Any]]] = {
     "-together": ("carla-budget", {"warm_together": False}),
     "-penalty": ("carla-budget", {"penalty": False}),
     "-schedule": ("carla-budget", {"schedule": False}),
+    "-clip": ("carla-budget", {"clip_outliers": None}),
     "CARLA+": ("carla", {}),
     "ESCARLA": ("escarla", {}),
     # a machine's own learner and options, where its profile sets other than the default's
@@ -78,7 +79,7 @@ OURS: dict[str, tuple[str, dict[str, Any]]] = {
 }
 #: the default learner's final answer read with each other recommendation rule (--rules)
 REC_RULES = tuple(r for r in RULES if r != BudgetCARLA.OPTIONS["recommend"].default)
-MACHINE_SEEDS = 5
+MACHINE_SEEDS = 10  # 5 left ratios near 1 on the wrong side (docs/performance.md)
 #: problem groups, as the issue names them
 GROUPS = {"rho1": "smooth", "rho2": "smooth", "rho3": "smooth", "rho4": "noisy",
           "rho5": "noisy", "rho6": "noisy", "rho7": "game", "rho8": "game", "rho9": "smooth",

@@ -38,7 +38,13 @@ the same reward; there is no model of the reward. What changes against the thesi
 
 Rewards are standardized from the second trial on over an expanding window of at most
 ``horizon`` rewards (Alg 5.3 waits for a full window, which costs ``horizon`` trials of a
-short budget). The density lives on ``cells`` equal cells per parameter (Howell's grid
+short budget). With ``clip_outliers`` the window's rewards further than that many robust
+standard deviations (1.4826 times the median absolute deviation) from its median are
+clipped there before its mean and standard deviation are taken: one catastrophic trial (a
+lost turn, an oscillating loop, a failed trial's penalty) no longer makes every other trial
+of the next ``horizon`` look better than average and squeezes their differences to
+nothing; the outlier itself is still scored against the clipped statistics, so it is
+penalized in full. The density lives on ``cells`` equal cells per parameter (Howell's grid
 form): an ask is a search in a cumulative sum, a tell one vector update, both O(cells).
 """
 
@@ -100,6 +106,9 @@ BUDGET_OPTIONS: dict[str, Option] = {
     "warm_together": Option(True, boolean, "true or false",
                             "the agents draw from their warm-start bells together (one coin)"),
     "horizon": Option(20, count(2), "an integer >= 2", "rewards kept to standardize"),
+    "clip_outliers": Option(3.5, optional(positive), "null or a positive float",
+                            "robust standard deviations from the window's median beyond "
+                            "which its rewards are clipped for the standardization"),
     "recommend": Option("mode", one_of(*RULES), " or ".join(repr(r) for r in RULES),
                         "what recommend() reads off the density"),
     "check": Option(False, boolean, "true or false",
@@ -237,13 +246,26 @@ class BudgetCARLA(BoxLearner):
         self.rewards.push(reward)
         if len(self.rewards) < 2:
             return None
-        mean, sd = self.rewards.mean(), self.rewards.std()
+        mean, sd = self._standard()
         if sd <= 1e-12 * max(1.0, abs(mean)):
             return 0.0 if self.options["penalty"] else 0.5
         z = (reward - mean) / sd
         if self.options["penalty"]:
             return max(-1.0, min(1.0, z / 2.0))
         return max(0.0, min(1.0, 0.5 + z / 2.0))
+
+    def _standard(self) -> tuple[float, float]:
+        """The window's mean and standard deviation, its outliers clipped (``clip_outliers``;
+        the 3.5 of Iglewicz and Hoaglin's modified z-score rule)."""
+        k = self.options["clip_outliers"]
+        if k is None:
+            return self.rewards.mean(), self.rewards.std()
+        xs = np.asarray(self.rewards.values, dtype=float)
+        med = float(np.median(xs))
+        mad = 1.4826 * float(np.median(np.abs(xs - med)))
+        if mad > 0.0:
+            xs = np.clip(xs, med - k * mad, med + k * mad)
+        return float(xs.mean()), float(xs.std())
 
     def tell(self, candidate: Mapping[str, float], reward: float) -> None:
         value = check_reward(self.kind, reward)
