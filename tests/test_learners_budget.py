@@ -200,7 +200,7 @@ def test_state_round_trip_keeps_hints_and_continues_exactly() -> None:
 
 def test_state_saved_before_the_warm_part_loads_and_draws_independently() -> None:
     hints = {"baseline": {"kp": 4.0}, "trials": 60}
-    a = make_learner("carla-budget", BOUNDS, seed=9, hints=hints)
+    a = BudgetCARLA(BOUNDS, seed=9, hints=hints)
     asks(a, 5, 0.2)
     state = json.loads(json.dumps(a.state_dict()))
     del state["warm"]
