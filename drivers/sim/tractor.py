@@ -181,7 +181,7 @@ class Tractor(Plant):
                     "mean |error| of the trial minus |error| at its beginning (-eq 6.15)"),
             Channel("area", "m^2", 0.0, math.inf, "area between path and reference this trial"),
             Channel("recoveries", "", 0.0, math.inf,
-                    "times the tractor was brought back after leaving max_error"),
+                    "times the operator brought the tractor back (lost, or a turn too long)"),
             DONE,
             # last, so that the registers and frames of the channels above keep their places
             Channel("curvature", "1/m", -1.0 / radius, 1.0 / radius,

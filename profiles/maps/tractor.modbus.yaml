@@ -248,7 +248,8 @@ channels:
     unit: ''
     access: r
     low: 0.0
-    description: times the tractor was brought back after leaving max_error
+    description: times the operator brought the tractor back (lost, or a turn too
+      long)
   done:
     table: input
     address: 28
