@@ -31,7 +31,7 @@ reward:
     - {metric: final, signal: cost, weight: -1.0}
 learner:
   # the default learner: over 20 seeds the episode cost at 300 was 1.000 of the LQR's
-  # (quartiles 1.000-1.004), within 5 % in 20 of 20 runs; CARLA with its defaults
+  # (quartiles 1.000-1.007), within 5 % in 20 of 20 runs; CARLA with its defaults
   # (type: carla) 1.025, 18 of 20 (docs/performance.md, Machines)
   type: carla-budget
 stop:

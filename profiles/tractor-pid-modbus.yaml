@@ -33,7 +33,7 @@ reward:
   terms:
     - {metric: final, signal: cost, weight: -1.0}
 learner:
-  # the default learner: over 20 seeds of 200 turns the tuned gains, held, cost 1.14 times
+  # the default learner: over 20 seeds of 200 turns the tuned gains, held, cost 1.11 times
   # the best fixed slip's area per turn (docs/machines/tractor.md; 2.22 with the narrower
   # ranges kp <= 1, kd <= 2.5, ki <= 0.15)
   type: carla-budget

@@ -42,7 +42,7 @@ learner:
   # median 0.25 / 0.24 mm from the optimum and the left one followed 1.97 mm of its 1.97 mm
   # drift (before the default learner's shared warm-start coin and clipped outliers: 82 % /
   # 86 %, 1.76 mm;
-  # with the default's alpha 0.6: 54 % / 76 %, 0.41 / 0.32 mm, 1.48 mm); the thesis's
+  # with alpha 0.6: 54 % / 76 %, 0.41 / 0.32 mm, 1.48 mm); the thesis's
   # settings (type: carla, options {spread_min: 0.02, bias: up}): 35 % / 46 %, 0.97 /
   # 1.02 mm, 1.02 mm (docs/machines/wire-winder.md)
   type: carla-budget

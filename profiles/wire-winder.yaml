@@ -37,7 +37,7 @@ learner:
   # 90 % / 74 % (left / right) of the turns in trials 101-300 left the edge inside +-0.25 mm
   # (half a wire) and the turning points lay a median 0.20 / 0.22 mm from the optimum; before
   # the default learner's shared warm-start coin and clipped outliers: 86 % / 89 %, and
-  # with the default's alpha 0.6: 84 % / 77 %, 0.24 / 0.23 mm; the thesis's settings
+  # with alpha 0.6: 84 % / 77 %, 0.24 / 0.23 mm; the thesis's settings
   # (type: carla, options {spread_min: 0.02, bias: up}): 60 % / 57 %, 0.66 / 0.63 mm
   # (docs/machines/wire-winder.md)
   type: carla-budget

@@ -83,7 +83,7 @@ RECENT = 0.1       # share of the trials the "recent" rules look at (at least 10
 RECENT_MASS = 0.8  # share of those trials the "recent" interval holds
 
 BUDGET_OPTIONS: dict[str, Option] = {
-    "alpha": Option(0.6, lambda v: positive(v) and v < 2, "a float in (0, 2)",
+    "alpha": Option(0.8, lambda v: positive(v) and v < 2, "a float in (0, 2)",
                     "learning rate: a bell's mass share per unit of reward"),
     "spread": Option(0.2, positive, "a positive float",
                      "initial spreading rate, a fraction of the range"),
