@@ -16,15 +16,21 @@ from carlatune.errors import UsageError
 from carlatune.profile import load_profile
 
 
-def run_turn(plant: Tractor, slip: float) -> list[dict[str, float]]:
-    """One trial with the eq 6.14 gains of ``slip``: the start edge, every output until done."""
-    params = {**tractor_gains_from_slip(slip), "slip": slip}
+def run_gains(plant: Tractor, params: Mapping[str, float]) -> list[dict[str, float]]:
+    """One trial with ``params`` written: the start edge, every output until done (which
+    the plant must reach within its trial time)."""
     plant.step({**params, "start": 0.0})
     running = {**params, "start": 1.0}
     trace = [plant.step(running)]
     while trace[-1]["done"] < 1.0:
+        assert len(trace) * plant.dt < plant.trial_time + 5.0
         trace.append(plant.step(running))
     return trace
+
+
+def run_turn(plant: Tractor, slip: float) -> list[dict[str, float]]:
+    """One trial with the eq 6.14 gains of ``slip``."""
+    return run_gains(plant, {**tractor_gains_from_slip(slip), "slip": slip})
 
 
 @pytest.mark.parametrize("straight", [0.0, 20.0, 60.0])
@@ -124,20 +130,12 @@ def test_a_turn_that_never_ends_is_lost_and_the_next_gains_take_over() -> None:
     good = {**tractor_gains_from_slip(0.5), "slip": 0.5}
     bad = {"kp": 0.294, "kd": 0.563, "ki": 0.454, "slip": 0.5}
 
-    def turn(gains: Mapping[str, float]) -> list[dict[str, float]]:
-        plant.step({**gains, "start": 0.0})
-        trace = [plant.step({**gains, "start": 1.0})]
-        while trace[-1]["done"] < 1.0:
-            assert len(trace) * plant.dt < plant.trial_time + 5.0
-            trace.append(plant.step({**gains, "start": 1.0}))
-        return trace
-
-    first = turn(good)
-    lost = turn(bad)
+    first = run_gains(plant, good)
+    lost = run_gains(plant, bad)
     assert lost[-1]["cost"] == plant.max_error
     assert lost[-1]["area"] >= plant.max_error * plant.path.length
     assert lost[-1]["recoveries"] > first[-1]["recoveries"]
-    after = turn(good)
+    after = run_gains(plant, good)
     assert abs(after[-1]["cost"] - first[-1]["cost"]) < 0.05
     assert len(after) == pytest.approx(len(first), abs=3)
 

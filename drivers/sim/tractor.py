@@ -355,21 +355,25 @@ class Tractor(Plant):
             crossed = True
         return crossed
 
-    def _recover(self) -> None:
-        """The operator puts a lost tractor back on the path where it left it."""
-        p = self.path
-        along = self._along * p.radius if self._segment == 1 else self._along
-        x, y, psi = p.point(self._segment, along)
+    def _put_back(self, along: float) -> None:
+        """The operator sets the tractor on the path ``along`` metres into the current
+        segment, wheels straight and the controller's integral cleared."""
+        x, y, psi = self.path.point(self._segment, along)
         self._px, self._py, self._psi = x, self._turn * y, _wrap(self._turn * psi)
         if self._segment == 1:
-            self._beta = p.arc_angle(x, y)
+            self._beta = self.path.arc_angle(x, y)
         self._delta = self._cmd = 0.0
         self._yint = 0.0
         self._recoveries += 1
+        self._y, self._phi = self._track()
+
+    def _recover(self) -> None:
+        """The operator puts a lost tractor back on the path where it left it."""
         if self._in_trial:
             # the lost stretch counts at the error limit
             self._abs_int += self.max_error * self.dt
-        self._y, self._phi = self._track()
+        p = self.path
+        self._put_back(self._along * p.radius if self._segment == 1 else self._along)
 
     def _abandon(self) -> None:
         """A turn not ended in the time of two, or one whose gains never took over: the
@@ -382,12 +386,7 @@ class Tractor(Plant):
         self._in_trial = False
         self._lost = True
         self._segment, self._along, self._beta = 0, 0.0, 0.0
-        x, y, psi = self.path.point(0, 0.0)
-        self._px, self._py, self._psi = x, self._turn * y, _wrap(self._turn * psi)
-        self._delta = self._cmd = 0.0
-        self._yint = 0.0
-        self._recoveries += 1
-        self._y, self._phi = self._track()
+        self._put_back(0.0)
 
     def _outputs(self) -> dict[str, float]:
         mean_abs = self._abs_int / self._trial_t if self._trial_t > 0 else abs(self._y)
