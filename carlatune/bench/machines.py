@@ -440,17 +440,14 @@ def variant(name: str, learner: Mapping[str, Any] | None, directory: Path,
     under the same file name (so it is scored as the machine it varies)."""
     import yaml
 
-    from carlatune.drivers.sim.plant import make_plant
     from carlatune.profile.load import resolve
 
     doc = yaml.safe_load(resolve(name).read_text())
     if learner is not None:
         doc["learner"] = dict(learner)
     if plant_options is not None:
-        sim = doc["driver"]["sim"]
-        sim["options"] = {**(sim.get("options") or {}), **plant_options}
         try:  # an unknown plant option fails here, before any worker starts
-            make_plant(str(sim["plant"]), **sim["options"])
+            doc["driver"]["sim"] = with_plant_options(doc["driver"]["sim"], plant_options)
         except UsageError as err:
             raise UsageError(f"--plant-options on {name}: {err}") from None
     path = directory / f"{name}.yaml"
@@ -463,6 +460,18 @@ def variant(name: str, learner: Mapping[str, Any] | None, directory: Path,
         kind = (learner or {}).get("type", load_profile(path).learner.type)
         raise UsageError(f"--learner {kind} on {name}: {detail}") from None
     return path
+
+
+def with_plant_options(config: Mapping[str, Any],
+                       plant_options: Mapping[str, Any]) -> dict[str, Any]:
+    """A simulated driver's configuration with ``plant_options`` merged into its plant's
+    options; an unknown or bad option is refused here (UsageError), before any trial."""
+    from carlatune.drivers.sim.plant import make_plant
+
+    out = dict(config)
+    out["options"] = {**(config.get("options") or {}), **plant_options}
+    make_plant(str(out["plant"]), **out["options"])
+    return out
 
 
 def json_object(flag: str, text: str | None) -> dict[str, Any] | None:

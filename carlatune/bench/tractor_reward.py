@@ -31,16 +31,14 @@ CENTRES = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75)
 def tractor_profile(plant_options: dict[str, Any] | None = None) -> Profile:
     """The ``tractor`` profile with ``plant_options`` merged into its plant's; an unknown
     option is refused here, before any turn."""
-    from carlatune.drivers.sim.plant import make_plant
+    from carlatune.bench.machines import with_plant_options
     from carlatune.profile import load_profile
 
     profile = load_profile("tractor")
     if not plant_options:
         return profile
-    config = dict(profile.driver_config)
-    config["options"] = {**(config.get("options") or {}), **plant_options}
-    make_plant(str(config["plant"]), **config["options"])
-    return dataclasses.replace(profile, driver_config=config)
+    return dataclasses.replace(
+        profile, driver_config=with_plant_options(profile.driver_config, plant_options))
 
 
 def measure(turns: int, seed: int, low: float, high: float, width: float,
