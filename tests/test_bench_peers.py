@@ -66,16 +66,19 @@ def test_target_check_reads_machines_as_run_with_their_profiles_learner() -> Non
     assert smooth[2:4] == ["1.20", "1.20"] and len(smooth) == 6
 
 
-def test_machine_range_takes_the_best_answer_averaged_over_seeds() -> None:
-    # two methods, two seeds: B's answers are better on average, A has one lucky score
+def test_machine_range_takes_the_best_answer_median_over_seeds() -> None:
+    # two methods, three seeds: B's answers are better on most seeds, A has one lucky score
+    # that would put A's mean (-1/3) above B's
     results = [
-        ("A", "m", 0, (2,), {"scores": [-5.0, -1.0], "recommended": {2: 0.0}}),
-        ("A", "m", 1, (2,), {"scores": [-3.0, -2.0], "recommended": {2: -4.0}}),
+        ("A", "m", 0, (2,), {"scores": [-5.0, -1.0], "recommended": {2: 3.0}}),
+        ("A", "m", 1, (2,), {"scores": [-3.0, -2.0], "recommended": {2: -2.0}}),
+        ("A", "m", 2, (2,), {"scores": [-3.0, -2.0], "recommended": {2: -2.0}}),
         ("B", "m", 0, (2,), {"scores": [-9.0, -1.5], "recommended": {2: -1.0}}),
-        ("B", "m", 1, (2,), {"scores": [-2.0, -1.5], "recommended": {2: -1.0}}),
+        ("B", "m", 1, (2,), {"scores": [-2.0, -1.5], "recommended": {2: -1.2}}),
+        ("B", "m", 2, (2,), {"scores": [-2.0, -1.5], "recommended": {2: -0.8}}),
     ]
-    assert machine_range(results, []) == (-9.0, -1.0)   # not A's lucky 0.0
-    assert machine_range(results, [-0.5, -0.3]) == (-9.0, -0.4)  # the known optimum's mean
+    assert machine_range(results, []) == (-9.0, -1.0)   # not A's lucky 3.0, nor its mean
+    assert machine_range(results, [-0.5, -0.3, -9.0]) == (-9.0, -0.5)  # the known optimum's
 
 
 def _expected_methods(name: str, have: dict[str, bool]) -> set[str]:

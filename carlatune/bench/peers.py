@@ -17,9 +17,9 @@ function ``lo``/``hi`` are the minimum and maximum of its noise-free expectation
 domain (a dense grid), and every trial is scored by that expectation at its action
 (noise moves what the learner is told, not the score). For a machine (any number of
 parameters: :mod:`carlatune.bench.peers_machines`), ``lo`` is the smallest trial reward
-measured by any method and seed, ``hi`` the best answer known: the largest mean over the
-seeds of a method's recommendation at a budget (each scored as a mean of three trials) or
-of the machine's known optimum (drivers/sim/references.py) where it has one; a trial is
+measured by any method and seed, ``hi`` the best answer known: the largest median over
+the seeds of a method's recommendation at a budget (each scored as a mean of three trials)
+or of the machine's known optimum (drivers/sim/references.py) where it has one; a trial is
 scored by its measured reward (a lucky trial or answer above ``hi`` has no regret). Regret
 of a trial is ``1 - normalized reward``; per budget B a method gets the cumulative regret
 of its first B trials and the final regret of its recommendation after B trials (a
@@ -435,26 +435,28 @@ def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int, workers
             entry = out[ref.label]
             lo, hi = ranges[ref.label]
             entry["range"] = {"lo": lo, "hi": hi, "reference": (
-                float(np.mean(references[ref.label])) if references[ref.label] else None)}
+                float(np.median(references[ref.label])) if references[ref.label] else None)}
             entry["seeds"] = n_seeds[ref.label]
     return out
 
 
 def machine_range(results: Sequence[Any], known: Sequence[float]) -> tuple[float, float]:
     """(lo, hi) of a machine from its runs: the worst trial of any method and seed, and the
-    best answer known, averaged over the seeds (a method's recommendation at a budget, or
+    best answer known, its median over the seeds (a method's recommendation at a budget, or
     the known optimum). Not a single trial's or recommendation's: on a noisy plant the
     largest of hundreds of noisy scores lies far above any answer and would set every
-    regret, the best method's included."""
+    regret, the best method's included. Not the mean over the seeds either: one seed's
+    answer credited with a windfall (a tractor turn's recovery) set the mean, so ``hi`` and
+    every ratio of the machine moved with the set of methods in the run."""
     lows: list[float] = []
     answers: dict[tuple[str, int], list[float]] = {}
     for label, _name, _seed, _budgets, tr in results:
         lows += tr["scores"]
         for b, v in tr["recommended"].items():
             answers.setdefault((label, int(b)), []).append(v)
-    highs = [float(np.mean(v)) for v in answers.values()]
+    highs = [float(np.median(v)) for v in answers.values()]
     if known:
-        highs.append(float(np.mean(known)))
+        highs.append(float(np.median(known)))
     return min(lows), max(highs)
 
 
@@ -532,7 +534,7 @@ def render_cost(results: Mapping[str, Any]) -> str:
     if not body:
         return ""
     return table("Machines: cost (worker seconds, all methods) and normalization range",
-                 ["machine", "seeds", "seconds", "known optimum (mean)", "lo", "hi"], body)
+                 ["machine", "seeds", "seconds", "known optimum (median)", "lo", "hi"], body)
 
 
 def _known_problems() -> list[str]:

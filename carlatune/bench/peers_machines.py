@@ -9,7 +9,7 @@ mean reward of ``VERIFY_TRIALS`` trials held at the recommended values.
 
 Normalization. A scan of the range (the test functions' way) does not carry to three
 parameters, so a machine's range is what was measured: ``lo`` is the smallest trial reward
-of any method and seed; ``hi`` the best answer known, averaged over the seeds: a
+of any method and seed; ``hi`` the best answer known, its median over the seeds: a
 method's recommendation at a budget, or the known optimum of
 :mod:`carlatune.drivers.sim.references` where the machine has one (:data:`REFERENCES`),
 scored the same way on each seed's fresh plant (:func:`carlatune.bench.peers.machine_range`).
