@@ -4,6 +4,7 @@ the budget schedule, the recommendation; and the hints of ESCARLA."""
 from __future__ import annotations
 
 import json
+import math
 from typing import Any
 
 import numpy as np
@@ -137,11 +138,39 @@ def test_spreading_rate_follows_the_budget_hint() -> None:
     assert fixed.spread_now() == pytest.approx(0.2)
 
 
+def test_learning_rate_moves_from_alpha_to_alpha_end_over_the_budget() -> None:
+    learner = BudgetCARLA(BOUNDS, seed=0, hints={"trials": 41}, alpha=0.8, alpha_end=1.6)
+    assert learner.alpha_now() == pytest.approx(0.8)
+    asks(learner, 20)  # halfway: the geometric mean of the two
+    assert learner.alpha_now() == pytest.approx(math.sqrt(0.8 * 1.6))
+    asks(learner, 30)  # past the budget it stays at the end's
+    assert learner.alpha_now() == pytest.approx(1.6)
+    constant = BudgetCARLA(BOUNDS, seed=0, hints={"trials": 41}, alpha=0.8)
+    asks(constant, 30)
+    assert constant.alpha_now() == 0.8
+
+
+def test_a_larger_learning_rate_puts_a_larger_bell_at_a_good_action() -> None:
+    def peak_after(**options: Any) -> float:
+        learner = BudgetCARLA(BOUNDS, seed=3, **options)
+        rewards = iter([0.0, 0.0, 0.0, 1.0])
+        for _ in range(4):
+            c = learner.ask()
+            learner.tell(c, next(rewards))
+        return float(learner.dens[0].max())
+    # the same draws (same seed), the last trial told the best reward: the bell at it is
+    # alpha's share, so the peak grows with the learning rate of that trial
+    slow, fast = peak_after(), peak_after(alpha_end=1.9, trials=2)
+    assert fast > slow * 1.2
+
+
 def test_bad_schedule_is_refused_by_name() -> None:
     with pytest.raises(UsageError, match="spread_end"):
         BudgetCARLA(BOUNDS, seed=0, spread=0.1, spread_end=0.2)
     with pytest.raises(UsageError, match="settle"):
         BudgetCARLA(BOUNDS, seed=0, settle=0.0)
+    with pytest.raises(UsageError, match="alpha_end"):
+        BudgetCARLA(BOUNDS, seed=0, alpha_end=2.5)
     with pytest.raises(UsageError, match="baseline of 'kp' must be a number"):
         make_learner("carla-budget", BOUNDS, seed=0, hints={"baseline": {"kp": "fast"}})
 

@@ -85,6 +85,9 @@ RECENT_MASS = 0.8  # share of those trials the "recent" interval holds
 BUDGET_OPTIONS: dict[str, Option] = {
     "alpha": Option(0.8, lambda v: positive(v) and v < 2, "a float in (0, 2)",
                     "learning rate: a bell's mass share per unit of reward"),
+    "alpha_end": Option(None, optional(lambda v: positive(v) and v < 2),
+                        "null or a float in (0, 2)",
+                        "learning rate at the end of the budget (null: alpha throughout)"),
     "spread": Option(0.2, positive, "a positive float",
                      "initial spreading rate, a fraction of the range"),
     "spread_end": Option(0.005, positive, "a positive float",
@@ -215,6 +218,15 @@ class BudgetCARLA(BoxLearner):
         frac = min(1.0, self.trials / span)
         return float(lam0 * (lam1 / lam0) ** frac)
 
+    def alpha_now(self) -> float:
+        """The learning rate of this trial: ``alpha``, or with ``alpha_end`` geometric from
+        ``alpha`` at the first trial to ``alpha_end`` at the budget's last."""
+        a0, a1 = self.options["alpha"], self.options["alpha_end"]
+        if a1 is None:
+            return float(a0)
+        frac = min(1.0, self.trials / max(1.0, self.horizon_trials() - 1))
+        return float(a0 * (a1 / a0) ** frac)
+
     # -- protocol --------------------------------------------------------------------------
 
     def _together(self) -> bool:
@@ -274,7 +286,7 @@ class BudgetCARLA(BoxLearner):
         s = self.signal(value)
         if s is not None and s != 0.0:
             lam = self.spread_now()
-            alpha = self.options["alpha"]
+            alpha = self.alpha_now()
             for i, x in enumerate(self.pending_unit):
                 bell = _bell(self.centres, x, lam)
                 f, w = self.dens[i], self.warm[i]
