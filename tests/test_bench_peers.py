@@ -132,6 +132,40 @@ def test_no_functions_runs_the_machines_alone_with_the_rules_read_off_one_run() 
     assert probs["double-integrator"]["seconds"] > 0.0
 
 
+def test_a_variant_is_a_column_run_in_the_workers_with_its_own_options() -> None:
+    # two worker processes: each job carries its variant's learner; a variant with the
+    # default's options (or CARLA+'s kind) repeats that column exactly, another differs
+    res: Any = bench("--quick", "--skip-missing", "--jobs", "2", "--json", "--no-ablations",
+                     "--only", "rho1", "--only", "double-integrator",
+                     "--variant", "same={}", "--variant", 'thesis={"kind": "carla"}',
+                     "--variant", 'fast={"alpha": 1.5, "alpha_end": 0.3}')
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.output)
+    assert data["settings"]["variants"]["fast"] == {"kind": "carla-budget", "alpha": 1.5,
+                                                    "alpha_end": 0.3}
+    for name in ("rho1", "double-integrator"):
+        rows = data["problems"][name]["budgets"]["40"]
+        assert rows["same"] == rows["default"]
+        assert rows["thesis"] == rows["CARLA+"]
+        assert rows["fast"]["cumulative"] != rows["default"]["cumulative"]
+
+
+@pytest.mark.parametrize(("text", "culprit"), [
+    ("alpha", "expected LABEL=JSON"),
+    ("default={}", "label 'default' is already a column"),
+    ('a={"alpha": 3}', "option 'alpha' must be a float in (0, 2)"),
+    ('a={"kind": "carla-bugdet"}', "unknown learner 'carla-bugdet'"),
+    ("a=[1]", "expected a JSON object"),
+    ("a={alpha", "not JSON"),
+])
+def test_a_bad_variant_stops_the_command_with_one_line(text: str, culprit: str) -> None:
+    res: Any = bench("--quick", "--skip-missing", "--only", "rho1", "--variant", text)
+    assert res.exit_code == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--variant" in lines[0] and culprit in lines[0], lines
+    assert "Budget" not in res.output
+
+
 def test_only_refuses_an_unknown_problem_by_name() -> None:
     res: Any = bench("--quick", "--only", "linear-motr")
     assert res.exit_code == 2

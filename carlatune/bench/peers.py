@@ -179,23 +179,25 @@ def function_range(ref: ProblemRef) -> tuple[float, float]:
 # -- methods ----------------------------------------------------------------------------------
 
 Trace = dict[str, Any]   # {"scores": [...], "recommended": {budget: score}}
+Spec = tuple[str, dict[str, Any]]   # a learner's kind and options
 
 
-def learner_spec(label: str, ev: Evaluator) -> tuple[str, dict[str, Any]]:
+def learner_spec(label: str, ev: Evaluator, spec: Spec | None = None) -> Spec:
     if label == "profile":
         assert isinstance(ev, MachineEvaluator)
         return ev.profile.learner.type, dict(ev.profile.learner.options)
-    kind, options = OURS[label]
+    kind, options = spec or OURS[label]
     return kind, dict(options)
 
 
 def run_ours(label: str, ref: ProblemRef, seed: int, budget: int,
-             rules: Sequence[str] = ()) -> Trace:
-    """One run of a project learner; with ``rules`` (the default learner only) its final
-    answer is also scored under each of those recommendation rules."""
+             rules: Sequence[str] = (), spec: Spec | None = None) -> Trace:
+    """One run of a project learner (``spec``, else the one :data:`OURS` names ``label``);
+    with ``rules`` (the default learner only) its final answer is also scored under each of
+    those recommendation rules."""
     ev = evaluator(ref, seed)
     try:
-        kind, options = learner_spec(label, ev)
+        kind, options = learner_spec(label, ev, spec)
         hints = {"trials": budget, "baseline": ev.baseline}
         learner = make_learner(kind, ev.bounds, seed=seed, hints=hints, **options)
         scores = []
@@ -317,17 +319,19 @@ def run_peer(label: str, ref: ProblemRef, seed: int, budgets: Sequence[int]) -> 
         ev.close()
 
 
-Job = tuple[str, ProblemRef, int, tuple[int, ...], bool]
+# label, problem, seed, budgets, rules, and the learner of a --variant column (it travels
+# with the job: a worker process does not see the command line)
+Job = tuple[str, ProblemRef, int, tuple[int, ...], bool, Spec | None]
 Result = tuple[str, str, int, tuple[int, ...], Trace]
 
 
 def _job(job: Job) -> list[Result]:
     """One job's results: one, or with ``rules`` one more per recommendation rule (same
     trials, another final answer). Each trace carries the job's seconds."""
-    label, ref, seed, budgets, rules = job
+    label, ref, seed, budgets, rules, spec = job
     start = time.perf_counter()
     trace = run_peer(label, ref, seed, budgets) if label in PEERS else \
-        run_ours(label, ref, seed, budgets[0], REC_RULES if rules else ())
+        run_ours(label, ref, seed, budgets[0], REC_RULES if rules else (), spec)
     trace["seconds"] = time.perf_counter() - start
     out: list[Result] = [(label, ref.label, seed, budgets, trace)]
     for rule, score in trace.pop("by_rule", {}).items():
@@ -367,20 +371,23 @@ def simulated_profiles() -> list[str]:
     return out
 
 
-def has_own_learner(ref: ProblemRef, ours: Sequence[str] = ("default",)) -> bool:
-    """Whether a machine's profile asks for a learner that none of ``ours`` already is."""
+def has_own_learner(ref: ProblemRef, ours: Sequence[str] = ("default",),
+                    variants: Mapping[str, Spec] | None = None) -> bool:
+    """Whether a machine's profile asks for a learner that none of ``ours`` (labels of
+    :data:`OURS` or of ``variants``) already is."""
     if ref.family != "machine":
         return False
     from carlatune.profile import load_profile
 
     spec = load_profile(ref.name).learner
-    return all((spec.type, dict(spec.options)) != OURS[m] for m in ours if m != "profile")
+    specs = {**OURS, **(variants or {})}
+    return all((spec.type, dict(spec.options)) != specs[m] for m in ours if m != "profile")
 
 
 def methods_for(ref: ProblemRef, dim: int, ours: Sequence[str],
-                peers: Sequence[str]) -> list[str]:
+                peers: Sequence[str], variants: Mapping[str, Spec] | None = None) -> list[str]:
     return [m for m in ours if (m != "ESCARLA" or dim > 1)
-            and (m != "profile" or has_own_learner(ref, ours))] + list(peers)
+            and (m != "profile" or has_own_learner(ref, ours, variants))] + list(peers)
 
 
 def dim_of(ref: ProblemRef) -> int:
@@ -395,26 +402,30 @@ def dim_of(ref: ProblemRef) -> int:
 
 def _cost(job: Job) -> float:
     """A job's rough cost, to start the longest first (so two workers finish together)."""
-    label, ref, _, budgets, _ = job
+    label, ref, _, budgets, _, _ = job
     return max(budgets) * (3 if ref.family == "machine" else 1) * (4 if label == "TPE" else 1)
 
 
 def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int, workers: int,
           machines: Sequence[str], ours: Sequence[str], peers: Sequence[str],
           machine_seeds: int | None = None, with_functions: bool = True,
-          only: Sequence[str] = (), rules: bool = False) -> dict[str, Any]:
+          only: Sequence[str] = (), rules: bool = False,
+          variants: Mapping[str, Spec] | None = None) -> dict[str, Any]:
+    """Every method of ``ours`` (labels of :data:`OURS` or of ``variants``) and ``peers`` on
+    every problem, scored (:func:`summarize`)."""
+    variants = dict(variants or {})
     refs = problems(functions, seed, machines, with_functions, only)
     n_seeds = {ref.label: machine_seeds if ref.family == "machine" and machine_seeds
                else seeds for ref in refs}
     jobs: list[Job] = []
     for ref in refs:
-        for label in methods_for(ref, dim_of(ref), ours, peers):
+        for label in methods_for(ref, dim_of(ref), ours, peers, variants):
             for s in range(seed, seed + n_seeds[ref.label]):
                 if label in PEERS:
-                    jobs.append((label, ref, s, tuple(budgets), False))
+                    jobs.append((label, ref, s, tuple(budgets), False, None))
                 else:
-                    jobs.extend((label, ref, s, (b,), rules and label == "default")
-                                for b in budgets)
+                    jobs.extend((label, ref, s, (b,), rules and label == "default",
+                                 variants.get(label)) for b in budgets)
     jobs.sort(key=lambda j: -_cost(j))
     results = [r for batch in run_jobs(_job, jobs, workers) for r in batch]
     ranges: dict[str, tuple[float, float]] = {}
@@ -537,6 +548,34 @@ def render_cost(results: Mapping[str, Any]) -> str:
                  ["machine", "seeds", "seconds", "known optimum (median)", "lo", "hi"], body)
 
 
+def parse_variants(texts: Sequence[str]) -> dict[str, Spec]:
+    """``--variant LABEL=JSON`` values as label -> (kind, options), each checked by building
+    its learner once, so that a bad one stops the command before any run."""
+    out: dict[str, Spec] = {}
+    taken = {*OURS, *PEERS, *(f"rec={r}" for r in RULES)}
+    for text in texts:
+        label, sep, body = text.partition("=")
+        label = label.strip()
+        if not sep or not label:
+            raise UsageError(f"--variant: expected LABEL=JSON, got {text!r}")
+        if label in taken or label in out:
+            raise UsageError(f"--variant: label {label!r} is already a column; pick another")
+        try:
+            options = json.loads(body)
+        except json.JSONDecodeError as exc:
+            raise UsageError(f"--variant {label}: not JSON ({exc.msg}): {body!r}") from None
+        if not isinstance(options, dict):
+            raise UsageError(f"--variant {label}: expected a JSON object of options, got "
+                             f"{body!r}")
+        kind = str(options.pop("kind", OURS["default"][0]))
+        try:
+            make_learner(kind, {"x": (0.0, 1.0), "y": (0.0, 1.0)}, seed=0, **options)
+        except UsageError as exc:
+            raise UsageError(f"--variant {label}: {exc}") from None
+        out[label] = (kind, options)
+    return out
+
+
 def _known_problems() -> list[str]:
     return [*FIXED_NAMES, *RANDOM_KINDS, *simulated_profiles()]
 
@@ -564,6 +603,10 @@ def _known_problems() -> list[str]:
               help="Also the default learner with one idea switched off.")
 @click.option("--rules", is_flag=True,
               help="Also score the default's final answer under each recommendation rule.")
+@click.option("--variant", "variant_texts", multiple=True, metavar="LABEL=JSON",
+              help="Also the default learner with these options, as a column LABEL, e.g. "
+              "'a1.1={\"alpha\": 1.1}' (a \"kind\" key names another learner; "
+              "repeatable).")
 @click.option("--skip-missing", is_flag=True,
               help="Leave out the peers whose library is not installed (with a note).")
 @click.option("--quick", is_flag=True, help="A smoke test: 1 seed, 1 function per kind, "
@@ -571,8 +614,8 @@ def _known_problems() -> list[str]:
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of tables.")
 def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: str,
             jobs: int, only: tuple[str, ...], no_functions: bool, machines: bool,
-            ablations: bool, rules: bool, skip_missing: bool, quick: bool,
-            as_json: bool) -> None:
+            ablations: bool, rules: bool, variant_texts: tuple[str, ...],
+            skip_missing: bool, quick: bool, as_json: bool) -> None:
     """The default learner, CARLA+ and ESCARLA against Optuna (TPE, CMA-ES) and pycma."""
     try:
         bset = tuple(sorted({int(b) for b in budgets.split(",") if b.strip()}))
@@ -587,6 +630,7 @@ def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: 
         if name not in known:
             raise UsageError(f"--only: no problem {name!r}{suggest(name, known)}; known: "
                              f"{', '.join(known)}")
+    variants = parse_variants(variant_texts)
     if quick:
         seeds, machine_seeds, functions, bset, ablations = 1, 1, 1, (20, 40), False
     have = peers_available()
@@ -595,12 +639,15 @@ def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: 
         raise UsageError(MISSING)
     peers = [p for p in PEERS if have[p]]
     ours = [m for m in OURS if ablations or m in ("default", "CARLA+", "ESCARLA", "profile")]
+    # the variants' columns follow the default's (and its ablations')
+    at = ours.index("CARLA+")
+    ours[at:at] = list(variants)
     machine_names = simulated_profiles() if machines else []
     logging.getLogger("carlatune").setLevel(logging.ERROR)
     start = time.perf_counter()
     results = bench(seeds, functions, bset, seed, jobs, machine_names, ours, peers,
                     machine_seeds=machine_seeds, with_functions=with_functions, only=only,
-                    rules=rules)
+                    rules=rules, variants=variants)
     if not results:
         raise UsageError("nothing to run: --only names no problem that "
                          "--no-functions/--no-machines leave in")
@@ -608,6 +655,7 @@ def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: 
                 "functions": functions if with_functions else 0, "budgets": list(bset),
                 "jobs": jobs, "machines": [m for m in machine_names if m in results],
                 "peers": peers, "missing": missing, "rules": rules,
+                "variants": {k: {"kind": v[0], **v[1]} for k, v in variants.items()},
                 "seconds": round(time.perf_counter() - start, 1)}
     if as_json:
         click.echo(json.dumps({"settings": settings, "problems": results}, indent=1))
