@@ -6,11 +6,12 @@ Problems: the thesis's rho1-rho8, ``--functions`` random functions of each of rh
 as many as the functions' by default: 5 left ratios near 1 on the wrong side).
 ``--only`` keeps the named problems, ``--no-functions`` / ``--no-machines`` drop a kind.
 Methods: the default learner (``carla-budget``) and its ablations (one idea switched off
-each), the thesis's CARLA+, on problems with several parameters ESCARLA (its phases from
-the budget hint), and on a machine whose profile sets another learner or other options
-that learner (``profile``), against Optuna's TPE and CMA-ES samplers and pycma's CMA-ES
-(optional: ``pip install 'carlatune[peers]'``). Every method sees the same problems with
-the same seeds (learner seed, noise stream, plant seed) in one run.
+each), ``--variant LABEL=JSON`` columns (the default learner with other options, or
+another learner), the thesis's CARLA+, on problems with several parameters ESCARLA (its
+phases from the budget hint), and on a machine whose profile sets another learner or
+other options that learner (``profile``), against Optuna's TPE and CMA-ES samplers and
+pycma's CMA-ES (optional: ``pip install 'carlatune[peers]'``). Every method sees the same
+problems with the same seeds (learner seed, noise stream, plant seed) in one run.
 
 Scoring. Rewards are normalized to [0, 1] per problem: ``(r - lo) / (hi - lo)``. For a test
 function ``lo``/``hi`` are the minimum and maximum of its noise-free expectation over the

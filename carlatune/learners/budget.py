@@ -26,6 +26,10 @@ the same reward; there is no model of the reward. What changes against the thesi
   over the first ``settle`` part of the trial budget (the loop's ``trials`` hint, else
   ``budget``) and stays there. A bell's mass does not shrink with its width (as eq 5.6's
   delta keeps it), so the narrowing bells concentrate the policy. Off, lambda stays fixed.
+- ``alpha_end`` (off: null): the learning rate moves geometrically from ``alpha`` at the
+  first trial to ``alpha_end`` at the budget's last, the issue's learning-rate schedule.
+  Measured and not made the default: rising to 1.6 bought a few per cent of regret on the
+  test functions and nothing on the machines (docs/performance.md, "Peers").
 - ``recommend="mode"``: the density's most probable action per parameter; the other
   :data:`RULES` (its mean, its smoothed mode, the mean of its core, the mode or median of
   where the recent trials went) are for comparison: none changes what is asked, and on
