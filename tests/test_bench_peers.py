@@ -150,6 +150,17 @@ def test_a_variant_is_a_column_run_in_the_workers_with_its_own_options() -> None
         assert rows["fast"]["cumulative"] != rows["default"]["cumulative"]
 
 
+def test_a_variant_like_the_profiles_learner_leaves_the_profile_column_in() -> None:
+    # the tractor's profile sets spread_end 0.01: a variant with the same options is a
+    # column of its own, and the machine as run is still read from "profile"
+    res: Any = bench("--quick", "--skip-missing", "--jobs", "1", "--json", "--no-ablations",
+                     "--only", "tractor",
+                     "--variant", 'tr={"spread_end": 0.01}')
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.output)["problems"]["tractor"]["budgets"]["20"]
+    assert rows["profile"] == rows["tr"]
+
+
 @pytest.mark.parametrize(("text", "culprit"), [
     ("alpha", "expected LABEL=JSON"),
     ("default={}", "label 'default' is already a column"),

@@ -372,23 +372,23 @@ def simulated_profiles() -> list[str]:
     return out
 
 
-def has_own_learner(ref: ProblemRef, ours: Sequence[str] = ("default",),
-                    variants: Mapping[str, Spec] | None = None) -> bool:
-    """Whether a machine's profile asks for a learner that none of ``ours`` (labels of
-    :data:`OURS` or of ``variants``) already is."""
+def has_own_learner(ref: ProblemRef, ours: Sequence[str] = ("default",)) -> bool:
+    """Whether a machine's profile asks for a learner that none of the :data:`OURS` columns
+    of ``ours`` already is. A ``--variant`` column never stands in for it: the target
+    check reads the machine as run from the ``profile`` column."""
     if ref.family != "machine":
         return False
     from carlatune.profile import load_profile
 
     spec = load_profile(ref.name).learner
-    specs = {**OURS, **(variants or {})}
-    return all((spec.type, dict(spec.options)) != specs[m] for m in ours if m != "profile")
+    return all((spec.type, dict(spec.options)) != OURS[m] for m in ours
+               if m in OURS and m != "profile")
 
 
 def methods_for(ref: ProblemRef, dim: int, ours: Sequence[str],
-                peers: Sequence[str], variants: Mapping[str, Spec] | None = None) -> list[str]:
+                peers: Sequence[str]) -> list[str]:
     return [m for m in ours if (m != "ESCARLA" or dim > 1)
-            and (m != "profile" or has_own_learner(ref, ours, variants))] + list(peers)
+            and (m != "profile" or has_own_learner(ref, ours))] + list(peers)
 
 
 def dim_of(ref: ProblemRef) -> int:
@@ -420,7 +420,7 @@ def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int, workers
                else seeds for ref in refs}
     jobs: list[Job] = []
     for ref in refs:
-        for label in methods_for(ref, dim_of(ref), ours, peers, variants):
+        for label in methods_for(ref, dim_of(ref), ours, peers):
             for s in range(seed, seed + n_seeds[ref.label]):
                 if label in PEERS:
                     jobs.append((label, ref, s, tuple(budgets), False, None))
