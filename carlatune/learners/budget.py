@@ -214,13 +214,17 @@ class BudgetCARLA(BoxLearner):
     def horizon_trials(self) -> int:
         return int(self.options["trials"] or self.options["budget"])
 
+    def _geometric(self, start: float, end: float, span: float) -> float:
+        """From ``start`` at the first trial to ``end`` after ``span`` more, geometrically,
+        and ``end`` from then on: the one shape of both schedules."""
+        frac = min(1.0, self.trials / max(1.0, span))
+        return float(start * (end / start) ** frac)
+
     def spread_now(self) -> float:
         lam0, lam1 = self.options["spread"], self.options["spread_end"]
         if not self.options["schedule"]:
             return float(lam0)
-        span = max(1.0, self.options["settle"] * self.horizon_trials() - 1)
-        frac = min(1.0, self.trials / span)
-        return float(lam0 * (lam1 / lam0) ** frac)
+        return self._geometric(lam0, lam1, self.options["settle"] * self.horizon_trials() - 1)
 
     def alpha_now(self) -> float:
         """The learning rate of this trial: ``alpha``, or with ``alpha_end`` geometric from
@@ -228,8 +232,7 @@ class BudgetCARLA(BoxLearner):
         a0, a1 = self.options["alpha"], self.options["alpha_end"]
         if a1 is None:
             return float(a0)
-        frac = min(1.0, self.trials / max(1.0, self.horizon_trials() - 1))
-        return float(a0 * (a1 / a0) ** frac)
+        return self._geometric(a0, a1, self.horizon_trials() - 1)
 
     # -- protocol --------------------------------------------------------------------------
 
