@@ -166,7 +166,7 @@ def test_a_variant_like_the_profiles_learner_leaves_the_profile_column_in() -> N
     ("default={}", "label 'default' is already a column"),
     ('a={"alpha": 3}', "option 'alpha' must be a float in (0, 2)"),
     ('a={"kind": "carla-bugdet"}', "unknown learner 'carla-bugdet'"),
-    ("a=[1]", "expected a JSON object"),
+    ("a=[1]", "a JSON object is needed"),
     ("a={alpha", "not JSON"),
 ])
 def test_a_bad_variant_stops_the_command_with_one_line(text: str, culprit: str) -> None:

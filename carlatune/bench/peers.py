@@ -552,6 +552,8 @@ def render_cost(results: Mapping[str, Any]) -> str:
 def parse_variants(texts: Sequence[str]) -> dict[str, Spec]:
     """``--variant LABEL=JSON`` values as label -> (kind, options), each checked by building
     its learner once, so that a bad one stops the command before any run."""
+    from carlatune.bench.machines import json_object
+
     out: dict[str, Spec] = {}
     taken = {*OURS, *PEERS, *(f"rec={r}" for r in RULES)}
     for text in texts:
@@ -561,13 +563,7 @@ def parse_variants(texts: Sequence[str]) -> dict[str, Spec]:
             raise UsageError(f"--variant: expected LABEL=JSON, got {text!r}")
         if label in taken or label in out:
             raise UsageError(f"--variant: label {label!r} is already a column; pick another")
-        try:
-            options = json.loads(body)
-        except json.JSONDecodeError as exc:
-            raise UsageError(f"--variant {label}: not JSON ({exc.msg}): {body!r}") from None
-        if not isinstance(options, dict):
-            raise UsageError(f"--variant {label}: expected a JSON object of options, got "
-                             f"{body!r}")
+        options = json_object(f"--variant {label}", body) or {}
         kind = str(options.pop("kind", OURS["default"][0]))
         try:
             make_learner(kind, {"x": (0.0, 1.0), "y": (0.0, 1.0)}, seed=0, **options)
