@@ -411,7 +411,8 @@ def _summary_rows(data: RunData) -> list[tuple[str, Any]]:
             ("machine", prof.machine), ("mode", run["mode"]), ("seed", run["seed"]),
             ("learner", run["learner"]), ("trials", run["trials"]),
             ("trial budget", meta.get("trials")), ("failed", run["failed"]),
-            ("state", state), ("baseline restored", "yes" if run["restored"] else "no"),
+            ("state", state), ("values from before the run put back",
+                                  "yes" if run["restored"] else "no"),
             ("convergence", run["convergence"]), ("profile hash", s["profile"]["hash"]),
             ("profile source", s["profile"]["source"]),
             ("run created", meta.get("created")), ("last trial ended", s["date"]),
@@ -441,9 +442,12 @@ def _measured_rows(data: RunData) -> list[tuple[Any, ...]]:
 def _journal_rows(data: RunData) -> list[tuple[Any, ...]]:
     rows: list[tuple[Any, ...]] = []
     for r in data.records:
+        values = r.get("candidate") or r.get("written")
+        if r.get("kind") == "before":  # what the machine held, as [channel, value] pairs
+            values = dict(r.get("values") or [])
         rows.append((r.get("index", ""), r.get("kind"), r.get("trial", ""), r.get("status"),
                      r.get("measured_reward"), r.get("reward"),
-                     _values(r.get("candidate") or r.get("written")), _values(r.get("metrics")),
+                     _values(values), _values(r.get("metrics")),
                      r.get("duration"), r.get("error") or "", r.get("ended", "")))
     return rows
 
@@ -489,7 +493,7 @@ def render_html(data: RunData, images: Mapping[str, tuple[str, bytes]]) -> str:
                       "values", "metrics", "duration [s]", "error", "ended"),
                      _journal_rows(data), cls="journal",
                      row_class=lambda i: "" if data.records[i].get("status") == OK
-                     else "failed"),
+                     or data.records[i].get("kind") == "before" else "failed"),
               "</body></html>"]
     return "\n".join(parts) + "\n"
 

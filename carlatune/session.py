@@ -21,6 +21,7 @@ from carlatune.errors import UsageError
 from carlatune.learners import make_learner
 from carlatune.learners.base import Learner
 from carlatune.profile import Profile, load_profile, parse_profile, profile_hash
+from carlatune.restore import check_restorable
 from carlatune.rundir import RunDir
 from carlatune.trial import written_values
 from carlatune.tuner import ProgressFn, Summary, Tuner
@@ -143,6 +144,7 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
         raise UsageError(f"--trials must be at least 1, got {trials}")
     driver = build_driver(profile, mode, seed)
     check_channels(profile, driver)
+    check_restorable(profile, driver)
     learner = build_learner(profile, seed, trials)
     run_path = out if out is not None else default_run_dir(profile)
     meta = {"mode": mode, "seed": seed, "plant_seed": plant_seed(seed), "trials": trials,
@@ -170,6 +172,7 @@ def plan_resume(run_path: Path) -> Plan:
     seed, mode = int(meta["seed"]), str(meta["mode"])
     driver = build_driver(profile, mode, seed)
     check_channels(profile, driver)
+    check_restorable(profile, driver)
     return Plan(profile, mode, seed, int(meta["trials"]), driver,
                 build_learner(profile, seed, int(meta["trials"])),
                 run_path, meta)

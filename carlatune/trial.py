@@ -30,6 +30,9 @@ class TrialResult:
     error: str | None = None
     duration: float = 0.0
     signals: dict[str, np.ndarray] = field(default_factory=dict)
+    #: what the machine holds for the ramped channels after the trial: the trial's values,
+    #: or after a set that failed part-way the set put back (None: not known)
+    holding: dict[str, float] | None = None
 
 
 def written_values(profile: Profile, candidate: Mapping[str, float]) -> dict[str, float]:
@@ -78,19 +81,48 @@ def score(profile: Profile, signals: Mapping[str, np.ndarray]) -> tuple[float, d
 
 
 def ramp(driver: Driver, profile: Profile, values: Mapping[str, float],
-         previous: Mapping[str, float] | None) -> None:
-    """Write ``values``; a channel with a ``max_step`` moves there from ``previous`` in
-    steps no larger than it, one sample period apart (bumpless)."""
+         previous: Mapping[str, float] | None) -> dict[str, float]:
+    """Write ``values``; a channel with a ``max_step`` moves there from ``previous`` (what
+    the machine holds) in steps no larger than it, one sample period apart (bumpless).
+    Returns ``values``, every one of them written.
+
+    A write the medium splits into several requests can fail part-way and leave a mixed set
+    (a new kp with the old ki): then the last set that was written whole is written again
+    before the error goes on, and :class:`SetWriteError` says where the machine is."""
     steps = profile.max_steps
-    if previous is not None and steps:
-        moves = {c: (previous[c], v) for c, v in values.items()
-                 if c in steps and c in previous}
-        n = max([math.ceil(abs(b - a) / steps[c] - 1e-9) for c, (a, b) in moves.items()],
-                default=0)
-        for i in range(1, n):
-            driver.write({c: a + (b - a) * i / n for c, (a, b) in moves.items()})
+    position = dict(previous or {})
+    moves = {c: (position[c], v) for c, v in values.items() if c in steps and c in position}
+    n = max([math.ceil(abs(b - a) / steps[c] - 1e-9) for c, (a, b) in moves.items()],
+            default=0)
+    writes = [{c: a + (b - a) * i / n for c, (a, b) in moves.items()} for i in range(1, n)]
+    for k, target in enumerate([*writes, dict(values)]):
+        try:
+            driver.write(target)
+        except DriverError as err:
+            raise SetWriteError(err, driver, position) from err
+        position.update(target)
+        if k < len(writes):
             driver.clock.sleep(1.0 / profile.trial.sample_rate)
-    driver.write(values)
+    return dict(values)
+
+
+class SetWriteError(DriverError):
+    """A set of values failed part-way; the machine was put back on the last whole set
+    (``position``, as far as it is known)."""
+
+    def __init__(self, err: DriverError, driver: Driver, position: Mapping[str, float]
+                 ) -> None:
+        self.position: dict[str, float] | None = dict(position)
+        if not position:
+            super().__init__(str(err))
+            return
+        try:
+            driver.write(position)
+            note = "the previous values were written back whole"
+        except DriverError as again:
+            self.position = None
+            note = f"and writing the previous values back failed too: {again}"
+        super().__init__(f"{err}; {note}")
 
 
 def _timed_read(driver: Driver, channels: list[str], watchdog: float | None
@@ -119,8 +151,13 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
     status, error = OK, None
     started = False
     t0 = clock.now()
+    held: dict[str, float] | None = dict(previous) if previous is not None else None
     try:
-        ramp(driver, profile, values, previous)
+        try:
+            held = ramp(driver, profile, values, previous)
+        except SetWriteError as err:
+            held = err.position
+            raise
         clock.sleep(trial.settle)
         pending = sorted(trial.excitation, key=lambda x: x.at)
         if trial.start is not None:
@@ -182,7 +219,8 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
     data = np.asarray(rows, dtype=float).reshape(len(rows), len(names))
     for i, name in enumerate(names):
         signals[name] = data[:, i]
-    result = TrialResult(status, None, error=error, duration=duration, signals=signals)
+    result = TrialResult(status, None, error=error, duration=duration, signals=signals,
+                         holding=held)
     if status == OK:
         try:
             result.reward, result.metrics = score(profile, signals)
@@ -203,5 +241,5 @@ def _outside_envelope(profile: Profile, names: list[str], row: list[float]) -> s
     return None
 
 
-__all__ = ["ABORTED", "FAILED", "OK", "TrialResult", "ramp", "run_trial", "score",
-           "written_values"]
+__all__ = ["ABORTED", "FAILED", "OK", "SetWriteError", "TrialResult", "ramp", "run_trial",
+           "score", "written_values"]

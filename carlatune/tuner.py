@@ -3,8 +3,9 @@
 As optuna's study loop, a failed trial (a driver timeout, a NaN reading, a reward that
 cannot be computed) does not end the run: it is journaled as failed with its parameters,
 the learner is told the profile's penalty reward, and the loop goes on. Only a safety stop,
-repeated failures, the trial budget or the user end a run. On every way out the baseline
-(known-good) values are written back.
+repeated failures, the trial budget or the user end a run. Before the first write every
+channel the run writes is read from the machine (and journaled); on every way out those
+values are written back (:mod:`carlatune.restore`).
 
 Resume is exact: the learner is rebuilt from its checkpoint, any journaled trial the
 checkpoint had not yet seen is re-told (checking that the learner proposes the very same
@@ -27,12 +28,16 @@ from carlatune.errors import CarlatuneError, DriverError, SafetyStop, UsageError
 from carlatune.journal import append, read_journal
 from carlatune.learners.base import Learner
 from carlatune.profile.model import Profile
+from carlatune.restore import Before, capture, profile_values, put_back
 from carlatune.rundir import RunDir
-from carlatune.trial import ABORTED, FAILED, OK, TrialResult, ramp, run_trial, written_values
+from carlatune.trial import ABORTED, FAILED, OK, TrialResult, run_trial, written_values
 
 log = logging.getLogger("carlatune.tuner")
 
 BASELINE, LEARN, VERIFY, RESTORE = "baseline", "learn", "verify", "restore"
+#: the journal line of what the machine held before the first write
+BEFORE = "before"
+TRIALS = (BASELINE, LEARN, VERIFY)
 #: a restore that fails is tried this often, waiting RESTORE_BACKOFF * n seconds before the
 #: n-th retry: one dropped reply must not leave a machine on untested values
 RESTORE_ATTEMPTS = 3
@@ -54,14 +59,16 @@ class Summary:
     baseline_reward: float | None
     failed: int
     stopped_by: str
+    #: every written channel was put back (and read back where the medium can)
     restored: bool
-    extra: dict[str, Any] = field(default_factory=dict)
+    #: channels put back but not read back (the medium cannot tell what they hold)
+    unverified: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return {"run_dir": self.run_dir, "trials": self.trials, "best": self.best,
                 "best_reward": self.best_reward, "baseline_reward": self.baseline_reward,
                 "failed": self.failed, "stopped_by": self.stopped_by,
-                "restored": self.restored}
+                "restored": self.restored, "unverified": self.unverified}
 
 
 ProgressFn = Callable[[dict[str, Any], "Tuner"], None]
@@ -98,7 +105,11 @@ class Tuner:
         self.learned = 0
         self.best_seen: float | None = None
         self._restore_error: str | None = None
-        #: the channel values the machine holds now (None: its own, before the first write)
+        self._unverified: list[str] = []
+        #: what the machine held before the first write, put back on every way out (None:
+        #: not read yet, so nothing was written either)
+        self.before: Before | None = None
+        #: the values the machine holds now for the ramped channels (None: unknown)
         self.holding: dict[str, float] | None = None
         self._fresh = learner_factory
         #: the wall clock the checkpoints are spaced by (injectable, as the driver's clock)
@@ -152,13 +163,18 @@ class Tuner:
     def load_previous(self) -> None:
         """Read the journal and bring learner (and a simulated plant) up to date."""
         everything = read_journal(self.run.journal_path, repair=True)
-        self.records = [r for r in everything if r["kind"] != RESTORE]
+        self.records = [r for r in everything if r["kind"] in TRIALS]
         self.learned = len(self.learn_records())
-        ckpt = self.run.read_json("checkpoint.json")
-        told = 0
-        if ckpt is not None:
-            self.learner = type(self.learner).from_state(ckpt["learner"])
-            told = int(ckpt["told"])
+        before = [r for r in everything if r["kind"] == BEFORE]
+        if before:
+            self.before = Before.from_record(before[0])
+        elif self.records:
+            # written before the machine's values were journaled: the profile's are all
+            # that is known of them
+            log.warning("%s: the journal does not say what the machine held before the "
+                        "run; the profile's values will be put back", self.run.path)
+            self.before = Before(profile_values(self.profile), ())
+        told = self._restore_learner()
         for rec in self.learn_records()[told:]:
             cand = self.learner.ask()
             if cand != rec["candidate"]:
@@ -167,16 +183,37 @@ class Tuner:
             self.learner.tell(cand, float(rec["reward"]))
         if self.driver.kind == "sim":
             self._replay(everything)
-        if everything:
-            self.holding = everything[-1]["written"]
+        moved = [r for r in everything if r["kind"] != BEFORE]
+        if moved:
+            self.holding = dict(moved[-1]["written"])
+        elif self.before is not None:
+            self.holding = dict(self.before.values)
         measured = [r["measured_reward"] for r in self.learn_records()
                     if r["measured_reward"] is not None]
         self.best_seen = max(measured) if measured else None
 
+    def _restore_learner(self) -> int:
+        """The learner from its checkpoint; the number of learning trials it was told. The
+        checkpoint is a cache of the journal: one that is unreadable, of another version or
+        of another learner is left aside and every journaled trial told again."""
+        try:
+            ckpt = self.run.read_json("checkpoint.json")
+            if ckpt is None:
+                return 0
+            self.learner = type(self.learner).from_state(ckpt["learner"])
+            return int(ckpt["told"])
+        except (CarlatuneError, KeyError, TypeError, ValueError) as err:
+            log.warning("%s: checkpoint not used (%s); the learner is rebuilt from the "
+                        "journal", self.run.path, err)
+            return 0
+
     def _replay(self, everything: list[dict[str, Any]]) -> None:
         """A simulated plant continues from the state the journaled trials left it in."""
-        previous = None
+        previous: dict[str, float] | None = None
         for rec in everything:
+            if rec["kind"] == BEFORE:
+                previous = dict(Before.from_record(rec).values)
+                continue
             if rec["kind"] == RESTORE:
                 self.driver.write(rec["written"])
                 previous = rec["written"]
@@ -193,7 +230,7 @@ class Tuner:
         started = _now()
         written = written_values(self.profile, candidate)
         result = run_trial(self.driver, self.profile, written, self.holding)
-        self.holding = written
+        self.holding = result.holding if result.holding is not None else self._held()
         told = result.reward if result.status == OK else self.penalty()
         rec = self._record(kind, number, candidate, written, result, told, started)
         if kind == LEARN:
@@ -216,10 +253,32 @@ class Tuner:
             self.progress(rec, self)
         return rec
 
+    def _held(self) -> dict[str, float] | None:
+        """What the machine holds for the ramped channels, read back where a set failed
+        part-way and putting the previous set back failed too (None: unknown)."""
+        channels = list(written_values(self.profile, self.profile.baseline))
+        try:
+            if all(self.driver.reads_back(c) for c in channels):
+                return self.driver.read_back(channels)
+        except (CarlatuneError, OSError) as err:
+            log.warning("could not read back where the machine is: %s", err)
+        return None
+
+    def _capture_before(self) -> None:
+        """Read and journal every channel's value before the first write. Outside the loop's
+        error handling on purpose: if it fails nothing has been written, and nothing must
+        be put back."""
+        self.before = capture(self.driver, self.profile)
+        append(self.run.journal_path, {"kind": BEFORE, **self.before.record(),
+                                       "ended": _now()})
+        self.holding = dict(self.before.values)
+
     def tune(self) -> Summary:
         """Run (or continue) the tuning; the driver must be open."""
         stopped_by = "budget"
         restored = False
+        if self.before is None:
+            self._capture_before()
         try:
             if not any(r["kind"] == BASELINE for r in self.records):
                 rec = self._one(BASELINE, 0, self.profile.baseline)
@@ -250,8 +309,8 @@ class Tuner:
             self._last_checkpoint()
             if not restored:
                 # a machine left on untested values outranks whatever stopped the run
-                raise SafetyStop(f"{err}; and the baseline values could not be written back: "
-                                 f"{self._restore_error}") from err
+                raise SafetyStop(f"{err}; and the values from before the run could not be "
+                                 f"put back: {self._restore_error}") from err
             raise
         except BaseException:
             self.restore()
@@ -269,42 +328,43 @@ class Tuner:
             log.warning("could not write the checkpoint on the way out: %s", err)
 
     def restore(self) -> bool:
-        """Write the baseline values back, read them back where the medium can, and
-        journal the outcome; try again on a transient failure. Never raises: it runs on
-        every way out."""
+        """Put back every written channel's value from before the run, read them back where
+        the medium can, and journal the outcome; try again on a transient failure. Never
+        raises: it runs on every way out."""
         for attempt in range(RESTORE_ATTEMPTS):
             if attempt:
                 self.driver.clock.sleep(RESTORE_BACKOFF * attempt)
             if self._restore_once(attempt + 1):
                 return True
-        log.error("could not restore the baseline values: %s", self._restore_error)
+        log.error("could not put back the values from before the run: %s",
+                  self._restore_error)
         return False
 
     def _restore_once(self, attempt: int) -> bool:
-        values = written_values(self.profile, self.profile.baseline)
-        ok, error, verified = True, None, None
+        before = self.before
+        if before is None:  # nothing was read, so nothing was written
+            return True
+        values = dict(before.values)
+        ok, error, unverified = False, None, list(values)
+        verified: bool | None = False
         try:
             if self.driver.is_open:
-                ramp(self.driver, self.profile, values, self.holding)
-                self.holding = values
-                back = self.driver.read_back(list(values))
-                if back is not None:
-                    wrong = {c: v for c, v in back.items()
-                             if not math.isclose(v, values[c], rel_tol=1e-6, abs_tol=1e-9)}
-                    verified = not wrong
-                    if wrong:
-                        ok = False
-                        error = "read back " + ", ".join(
-                            f"{c} = {v:g} (wrote {values[c]:g})" for c, v in wrong.items())
+                outcome = put_back(self.driver, self.profile, before, self.holding)
+                self.holding = outcome.position or self.holding
+                ok, error, unverified = outcome.ok, outcome.error, list(outcome.unverified)
+                # True: every channel read back right; None: right as far as the medium
+                # tells, the rest sent, not verified; False: a channel read back wrong
+                verified = (None if unverified else True) if ok else False
             else:
-                ok, error = False, "driver was not open"
+                error = "driver was not open"
         except Exception as err:  # the outcome is journaled and reported, never raised
-            ok, error = False, str(err)
+            error = str(err)
         append(self.run.journal_path, {"kind": RESTORE, "written": values,
                                        "status": OK if ok else "failed", "error": error,
-                                       "verified": verified, "attempt": attempt,
-                                       "ended": _now()})
+                                       "verified": verified, "unverified": unverified,
+                                       "attempt": attempt, "ended": _now()})
         self._restore_error = error
+        self._unverified = unverified if ok else []
         return ok
 
     def summary(self, stopped_by: str, restored: bool) -> Summary:
@@ -316,4 +376,4 @@ class Tuner:
             best_reward=verify[-1]["measured_reward"] if verify else self.best_seen,
             baseline_reward=base[0]["measured_reward"] if base else None,
             failed=sum(1 for r in self.learn_records() if r["status"] != OK),
-            stopped_by=stopped_by, restored=restored)
+            stopped_by=stopped_by, restored=restored, unverified=list(self._unverified))

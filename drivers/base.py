@@ -166,6 +166,13 @@ class Driver(ABC):
         values = self._read_back(list(names))
         return None if values is None else {n: float(values[n]) for n in names}
 
+    def reads_back(self, name: str) -> bool:
+        """Whether :meth:`read_back` can tell what the machine holds for input ``name``,
+        known before opening (from the register map, the plant). A backend that
+        implements ``_read_back`` says so here too; the default is no, and what cannot be
+        read is put back at the profile's values and reported as sent, not verified."""
+        return False
+
     def _read_back(self, names: Sequence[str]) -> Mapping[str, float] | None:
         return None
 

@@ -100,7 +100,7 @@ def test_export_formats_and_baseline_round_trip(lag_profile: Path, tmp_path: Pat
     code, _, _ = invoke("dry-run", str(lag_profile), "--trials", "3", "--out",
                          str(tmp_path / "again"), "--baseline", str(out), "--json")
     assert code == 0
-    first = read_journal(tmp_path / "again" / "journal.jsonl")[0]
+    first = read_journal(tmp_path / "again" / "journal.jsonl")[1]
     assert first["kind"] == "baseline" and first["candidate"] == {"kp": kp}
 
 
@@ -153,7 +153,8 @@ def test_kill_9_then_resume_equals_an_unbroken_run(lag_profile: Path, tmp_path: 
     assert _strip(tmp_path / "cut") == _strip(tmp_path / "whole")
 
 
-def test_sigterm_restores_the_baseline_and_exits_130(lag_profile: Path, tmp_path: Path) -> None:
+def test_sigterm_puts_back_what_the_plant_held_and_exits_130(lag_profile: Path,
+                                                             tmp_path: Path) -> None:
     proc = popen("dry-run", str(lag_profile), "--trials", "100000", "--quiet", "--out",
                  str(tmp_path / "run"))
     _wait_for_lines(tmp_path / "run" / "journal.jsonl", 3, proc)
@@ -163,7 +164,8 @@ def test_sigterm_restores_the_baseline_and_exits_130(lag_profile: Path, tmp_path
     assert "interrupted" in err
     last = read_journal(tmp_path / "run" / "journal.jsonl")[-1]
     assert last["kind"] == "restore" and last["status"] == "ok"
-    assert last["written"] == {"kp": 1.0}
+    # the toy plant's own settings, as read before the first write
+    assert last["written"] == {"kp": 0.0, "setpoint": 0.0, "start": 0.0}
 
 
 def test_killed_at_random_instants_and_resumed_equals_an_unbroken_run(

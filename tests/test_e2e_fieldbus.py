@@ -57,12 +57,17 @@ def tune(profile: Path, run_dir: Path, shown: str, trials: int = TRIALS) -> dict
 def check_tuned(result: dict[str, Any], run_dir: Path, tmp_path: Path, *,
                 verified: bool | None, trials: int = TRIALS) -> None:
     lines = journal(run_dir)
-    assert [r["kind"] for r in lines] == ["baseline", *["learn"] * trials, "verify",
-                                          "restore"]
+    assert [r["kind"] for r in lines] == ["before", "baseline", *["learn"] * trials,
+                                          "verify", "restore"]
     assert result["failed"] == 0 and result["restored"] is True
     restore = lines[-1]
     assert restore["status"] == "ok" and restore["verified"] is verified
-    assert restore["written"] == {"stroke": 0.5}
+    # put back what the machine held; where it cannot be read (CAN), the profile's values
+    before = dict(lines[0]["values"])
+    assert restore["written"] == before
+    if verified is None:
+        assert before == {"stroke": 0.5, "start": 0.0} and lines[0]["read"] == []
+        assert result["unverified"] == ["stroke", "start"]
     stroke = result["best"]["stroke"]
     assert abs(stroke - dry_run_stroke(tmp_path, trials)) < 0.02
 
@@ -134,13 +139,14 @@ def test_the_issue_flow_with_no_address_given(tmp_path: Path) -> None:
         assert proc.poll() is None
     assert out.returncode == 0, out.stderr
     assert "through the modbus driver (tcp://127.0.0.1:5020, device 1)" in out.stderr
-    assert "baseline values restored: yes" in out.stdout
+    assert "values from before the run put back: yes, read back" in out.stdout
     lines = journal(tmp_path / "run")
-    assert [r["kind"] for r in lines] == ["baseline", "learn", "verify", "restore"]
-    assert all(r["status"] == "ok" for r in lines)
+    assert [r["kind"] for r in lines] == ["before", "baseline", "learn", "verify", "restore"]
+    assert lines[0]["read"] == ["stroke", "start"]
+    assert all(r["status"] == "ok" for r in lines[1:])
     assert lines[-1]["verified"] is True
     # the baseline stroke, measured over the bus, fires near 0.27 s as the model says
-    fired = lines[0]["metrics"]["final(first_fire_time)"]
+    fired = lines[1]["metrics"]["final(first_fire_time)"]
     assert 0.2 < fired < 0.35
 
 

@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from carlatune.errors import UsageError
 from carlatune.learners import (
@@ -272,3 +274,40 @@ def test_hoo_has_no_density() -> None:
     learner = HOO(BOUNDS, seed=0)
     assert learner.density("kp", np.array([1.0])) is None
     assert learner.policy() == {}
+
+
+_NAMES = st.lists(st.from_regex(r"[a-z][a-z0-9_]{0,6}", fullmatch=True), min_size=1,
+                  max_size=4, unique=True)
+
+
+@pytest.mark.parametrize("kind", sorted(LEARNERS))
+@settings(max_examples=15, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(names=_NAMES, seed=st.integers(0, 2**16), data=st.data())
+def test_state_round_trip_keeps_the_parameter_order(kind: str, names: list[str], seed: int,
+                                                    data: st.DataObject) -> None:
+    """A state written with sorted keys (as the run directory writes it) comes back with
+    each parameter's policy under its own name, whatever the names and their order: the
+    same draws, value for value and in the same order, and the same densities."""
+    lows = data.draw(st.lists(st.floats(-100, 100), min_size=len(names), max_size=len(names)))
+    spans = data.draw(st.lists(st.floats(0.5, 50), min_size=len(names), max_size=len(names)))
+    bounds = {n: (lo, lo + w) for n, lo, w in zip(names, lows, spans, strict=True)}
+    peak = {n: lo + 0.3 * w for n, lo, w in zip(names, lows, spans, strict=True)}
+
+    def fn(c: dict[str, float]) -> float:
+        return -sum(((c[n] - peak[n]) / (bounds[n][1] - bounds[n][0])) ** 2 for n in names)
+
+    original = make_learner(kind, bounds, seed=seed,
+                            hints={"baseline": dict(peak), "trials": 40})
+    run(original, 25, fn)
+    state = json.loads(json.dumps(original.state_dict(), sort_keys=True, allow_nan=False))
+    resumed = learner_from_state(state)
+    assert [list(c.items()) for c in run(original, 10, fn)] == \
+        [list(c.items()) for c in run(resumed, 10, fn)]
+    assert list(resumed.recommend().items()) == list(original.recommend().items())
+    assert list(resumed.param_bounds()) == names or not original.param_bounds()
+    for n, (lo, hi) in bounds.items():
+        x = np.linspace(lo, hi, 33)
+        a, b = original.density(n, x), resumed.density(n, x)
+        assert (a is None and b is None) or (
+            a is not None and b is not None and np.array_equal(a, b))

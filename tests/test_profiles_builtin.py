@@ -52,9 +52,9 @@ def test_dry_run_of_a_few_trials(name: str, tmp_path: Path) -> None:
     assert summary.trials == 3 and summary.failed == 0 and summary.restored
     records = read_journal(tmp_path / "run" / "journal.jsonl")
     kinds = [r["kind"] for r in records]
-    assert kinds[:4] == ["baseline", "learn", "learn", "learn"] and "verify" in kinds
+    assert kinds[:5] == ["before", "baseline", "learn", "learn", "learn"] and "verify" in kinds
     for r in records:
-        if r["kind"] != "restore":
+        if r["kind"] not in ("before", "restore"):
             assert r["status"] == "ok", (name, r["error"])
             assert math.isfinite(r["measured_reward"])
             for key, value in p.profile.bounds.items():

@@ -137,9 +137,11 @@ def test_the_summary_table_names_values_units_rewards_and_provenance(
     base = export["measured"]["baseline"]
     assert f"<td>baseline</td><td>0</td><td>{base['reward']:.6g}</td><td>ok</td>" in page
     assert "<td>dry-run</td>" in page and "<td>finished</td>" in page
-    # the journal: baseline, 15 learning trials, verification, restore
+    # the journal: the machine's values before, baseline, 15 learning trials,
+    # verification, restore
     journal = page[page.index("<h2>Journal</h2>"):]
-    assert journal.count("<tr class=") == 18
+    assert journal.count("<tr class=") == 19
+    assert "<td>before</td>" in journal
 
 
 def test_policy_band_comes_from_the_last_line_of_each_index(tmp_path: Path,
@@ -265,7 +267,7 @@ def test_an_interrupted_run_still_reports(tmp_path: Path, toy_learners: None) ->
     page = (tmp_path / "rep" / "report.html").read_text()
     assert "interrupted (no verification trial)" in page
     assert "best learning trial" in page and "(no verification trial)" in page
-    assert page[page.index("<h2>Journal</h2>"):].count("<tr class=") == 5
+    assert page[page.index("<h2>Journal</h2>"):].count("<tr class=") == 6
     # the report only reads: the torn line is still there for resume to repair
     assert run.joinpath("journal.jsonl").read_text().endswith('{"kind": "lea')
 

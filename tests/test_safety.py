@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from carlatune.drivers.sim.driver import SimDriver
 
-from carlatune.errors import SafetyStop
+from carlatune.errors import DriverError, SafetyStop, UsageError
 from carlatune.journal import read_journal
 from carlatune.profile import parse_profile
 from carlatune.profile.model import Profile
@@ -22,10 +22,13 @@ class Recording(SimDriver):
     """A simulated plant that remembers every write, can lie on read-back, and can make
     each reading take a while on its clock."""
 
-    def __init__(self, *, lie: bool = False, read_takes: float = 0.0) -> None:
+    def __init__(self, *, lie: bool = False, read_takes: float = 0.0,
+                 holds: Mapping[str, float] | None = None) -> None:
         super().__init__(LagPlant(), seed=0)
         self.writes: list[dict[str, float]] = []
         self.lie, self.read_takes = lie, read_takes
+        # the machine's own settings before the run (the operator's)
+        self._latched.update(holds or {})
 
     def _write(self, values: Mapping[str, float]) -> None:
         self.writes.append(dict(values))
@@ -51,14 +54,16 @@ def run(tmp_path: Path, text: str, driver: Recording, trials: int = 6) -> Tuner:
 
 def test_max_step_turns_a_big_move_into_a_ramp(tmp_path: Path) -> None:
     text = LAG_PROFILE.replace("baseline: 1.0, unit", "baseline: 1.0, max_step: 0.5, unit")
-    d = Recording()
+    d = Recording(holds={"kp": 3.2})
     tuner = run(tmp_path, text, d)
-    kp = [w["kp"] for w in d.writes if "kp" in w]
+    kp = [3.2] + [w["kp"] for w in d.writes if "kp" in w]
+    # from the machine's own value to the baseline, between trials, and back at the end
     assert max(abs(b - a) for a, b in itertools.pairwise(kp)) <= 0.5 + 1e-9
+    assert 1.0 in kp[:6]
     # every trial still ran its own candidate
     assert [r["written"]["kp"] for r in tuner.records] == [
         r["candidate"]["kp"] for r in tuner.records]
-    assert kp[-1] == 1.0  # ramped back to the baseline at the end
+    assert kp[-1] == 3.2
 
 
 def test_envelope_aborts_the_trial_writes_the_abort_command_and_goes_on(tmp_path: Path) -> None:
@@ -94,3 +99,129 @@ def test_a_restore_that_does_not_read_back_is_reported(tmp_path: Path) -> None:
     assert last["status"] == "failed" and last["verified"] is False
     assert "read back kp = 2 (wrote 1)" in last["error"]
     assert tuner.summary_result.restored is False  # type: ignore[attr-defined]
+
+
+OPERATOR = {"kp": 2.5, "setpoint": 0.25, "start": 0.0}
+
+
+def test_every_written_channel_is_put_back_at_its_value_from_before(tmp_path: Path) -> None:
+    """Not the profile's baseline: what the machine held, on the tuned parameter, on the
+    excitation's set-point and on the start edge, read back."""
+    d = Recording(holds=OPERATOR)
+    tuner = run(tmp_path, LAG_PROFILE, d, trials=3)
+    journal = read_journal(tmp_path / "run" / "journal.jsonl")
+    assert journal[0]["kind"] == "before" and journal[0]["values"] == [
+        ["kp", 2.5], ["setpoint", 0.25], ["start", 0.0]]
+    assert not d.writes[0] or d.writes[0] == {"kp": 1.0}  # nothing before the read
+    assert journal[-1]["kind"] == "restore" and journal[-1]["verified"] is True
+    assert {c: d._latched[c] for c in OPERATOR} == OPERATOR
+    assert tuner.summary_result.restored  # type: ignore[attr-defined]
+
+
+class Interrupted(Recording):
+    """Ctrl-C on the ``at``-th reading (mid-trial, the excitation's set-point on)."""
+
+    def __init__(self, at: int, **kw: object) -> None:
+        super().__init__(**kw)  # type: ignore[arg-type]
+        self.at, self.reads = at, 0
+
+    def _read(self, names: Sequence[str]) -> Mapping[str, float]:
+        self.reads += 1
+        if self.reads == self.at:
+            assert self._latched["setpoint"] == 1.0
+            raise KeyboardInterrupt
+        return super()._read(names)
+
+
+@pytest.mark.parametrize("at", [3, 170, 401])
+def test_ctrl_c_mid_trial_puts_the_set_point_back(tmp_path: Path, at: int) -> None:
+    d = Interrupted(at, holds=OPERATOR)
+    with pytest.raises(KeyboardInterrupt):
+        run(tmp_path, LAG_PROFILE, d, trials=20)
+    assert {c: d._latched[c] for c in OPERATOR} == OPERATOR
+    last = read_journal(tmp_path / "run" / "journal.jsonl")[-1]
+    assert last["kind"] == "restore" and last["verified"] is True
+
+
+def test_watchdog_stop_puts_the_set_point_back(tmp_path: Path) -> None:
+    text = LAG_PROFILE.replace("stop:", "safety:\n  watchdog: 0.05\nstop:")
+    d = Recording(read_takes=0.1, holds=OPERATOR)
+    with pytest.raises(SafetyStop, match="watchdog"):
+        run(tmp_path, text, d)
+    assert {c: d._latched[c] for c in OPERATOR} == OPERATOR
+
+
+def test_a_value_the_machine_could_not_be_given_back_is_refused_before_any_write(
+        tmp_path: Path) -> None:
+    d = Recording(holds={"setpoint": 12.0})  # outside the channel's [-10, 10]
+    with pytest.raises(UsageError, match=r"trial\.excitation\[0\]: the machine holds "
+                                         r"setpoint = 12, outside the channel's limits"):
+        run(tmp_path, LAG_PROFILE, d)
+    assert d.writes == []
+    assert [r["kind"] for r in read_journal(tmp_path / "run" / "journal.jsonl")] == []
+
+
+class Torn(Recording):
+    """A medium that splits a set into one request per channel: the ``fail``-th set of
+    several channels fails after its first channel went out."""
+
+    def __init__(self, fail: int, **kw: object) -> None:
+        super().__init__(**kw)  # type: ignore[arg-type]
+        self.fail, self.sets = fail, 0
+
+    def _write(self, values: Mapping[str, float]) -> None:
+        self.sets += len(values) > 1
+        if self.sets == self.fail and len(values) > 1:
+            first = dict(list(values.items())[:1])
+            super()._write(first)
+            raise DriverError(f"no answer after writing {first}")
+        super()._write(values)
+
+
+TWO_GAINS = LAG_PROFILE.replace(
+    '  kp: {low: 0.1, high: 20.0, baseline: 1.0, unit: "1"}',
+    '  kp: {low: 0.1, high: 20.0, baseline: 1.0, unit: "1"}\n'
+    '  sp: {low: -5.0, high: 5.0, baseline: 1.0, write: setpoint}').replace(
+    "  excitation:\n    - {at: 0.0, write: {setpoint: 1.0}}\n", "")
+
+
+def test_a_set_that_fails_part_way_is_put_back_whole_before_anything_runs(
+        tmp_path: Path) -> None:
+    d = Torn(fail=3, holds=OPERATOR)
+    tuner = run(tmp_path, TWO_GAINS, d, trials=4)
+    failed = [r for r in tuner.records if r["status"] == "failed"]
+    assert len(failed) == 1 and "previous values were written back whole" in failed[0]["error"]
+    i = d.writes.index({"kp": failed[0]["written"]["kp"]})  # the torn set's first half
+    before = tuner.records[failed[0]["index"] - 1]["written"]
+    assert d.writes[i + 1] == before  # then the whole previous set, before anything else
+    assert {c: d._latched[c] for c in OPERATOR} == OPERATOR
+
+
+class CommandOnly(Recording):
+    """A medium that cannot read back its set-point (a CAN command)."""
+
+    def reads_back(self, name: str) -> bool:
+        return name != "setpoint"
+
+    def _read_back(self, names: Sequence[str]) -> Mapping[str, float]:
+        assert "setpoint" not in names
+        return super()._read_back(names)
+
+
+def test_a_channel_that_cannot_be_read_needs_its_value_in_the_profile(tmp_path: Path) -> None:
+    from carlatune.restore import check_restorable
+
+    prof = parse_profile(LAG_PROFILE, source=Path("lag.yaml"))
+    with pytest.raises(UsageError, match=r"lag.yaml: trial.excitation\[0\]: channel "
+                                         r"'setpoint' cannot be read back .* "
+                                         r"safety.restore.setpoint"):
+        check_restorable(prof, CommandOnly())
+    text = LAG_PROFILE.replace("stop:", "safety:\n  restore: {setpoint: 0.5}\nstop:")
+    d = CommandOnly(holds=OPERATOR)
+    tuner = run(tmp_path, text, d, trials=2)
+    check_restorable(tuner.profile, d)
+    assert d._latched["setpoint"] == 0.5 and d._latched["kp"] == 2.5
+    last = read_journal(tmp_path / "run" / "journal.jsonl")[-1]
+    assert last["status"] == "ok" and last["verified"] is None
+    assert last["unverified"] == ["setpoint"]
+    assert tuner.summary_result.unverified == ["setpoint"]  # type: ignore[attr-defined]

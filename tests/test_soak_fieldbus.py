@@ -187,12 +187,12 @@ def test_soak_through_a_proxy_that_drops_and_delays_replies(tmp_path: Path) -> N
 
     lines = journal(tmp_path / "run")
     kinds = [r["kind"] for r in lines]
-    assert kinds == ["baseline", *["learn"] * TRIALS, "verify", "restore"]
-    trials = [r for r in lines if r["kind"] != "restore"]
+    assert kinds == ["before", "baseline", *["learn"] * TRIALS, "verify", "restore"]
+    trials = [r for r in lines if r["kind"] not in ("before", "restore")]
     assert [r["index"] for r in trials] == list(range(len(trials)))
     learn = [r for r in trials if r["kind"] == "learn"]
     assert [r["trial"] for r in learn] == list(range(1, TRIALS + 1))
-    assert lines[0]["status"] == "ok"
+    assert trials[0]["status"] == "ok"
     failed = [r for r in learn if r["status"] != "ok"]
     assert failed, "the proxy's faults never failed a trial: the soak tested nothing"
     for r in failed:

@@ -60,9 +60,13 @@ def test_a_run_journals_baseline_learning_verify_and_restore(tmp_path: Path) -> 
     tuner = tune(tmp_path / "run", trials=10)
     lines = [json.loads(x) for x in (tmp_path / "run/journal.jsonl").read_text().splitlines()]
     kinds = [r["kind"] for r in lines]
-    assert kinds == ["baseline"] + ["learn"] * 10 + ["verify", "restore"]
-    assert lines[0]["candidate"] == {"kp": 1.0}
-    assert lines[-1]["written"] == {"kp": 1.0} and lines[-1]["status"] == "ok"
+    assert kinds == ["before", "baseline"] + ["learn"] * 10 + ["verify", "restore"]
+    # the plant's own settings, read before the first write, are what is put back
+    assert lines[0]["values"] == [["kp", 0.0], ["setpoint", 0.0], ["start", 0.0]]
+    assert lines[1]["candidate"] == {"kp": 1.0}
+    assert lines[-1]["written"] == {"kp": 0.0, "setpoint": 0.0, "start": 0.0}
+    assert lines[-1]["status"] == "ok" and lines[-1]["verified"] is True
+    lines = lines[1:]
     assert all(r["status"] == "ok" for r in lines)
     ckpt = json.loads((tmp_path / "run/checkpoint.json").read_text())
     assert ckpt["told"] == 10
@@ -113,10 +117,11 @@ def test_resume_after_a_crash_gives_the_unbroken_journal(tmp_path: Path, cut: in
     # (checkpoints are spaced in time, so it may be several trials behind the journal)
     path = tmp_path / "broken/journal.jsonl"
     lines = path.read_text().splitlines(keepends=True)
-    path.write_text("".join(lines[: cut + 1]) + lines[cut + 1][:17])  # torn last line
+    # the machine's values before the run, the baseline trial, `cut` learning trials
+    path.write_text("".join(lines[: cut + 2]) + lines[cut + 2][:17])  # torn last line
     ckpt = json.loads((tmp_path / "broken/checkpoint.json").read_text())
     replay = RandomSearch(profile().bounds, seed=1)
-    for rec in read_journal(path)[1:told + 1]:
+    for rec in read_journal(path)[2:told + 2]:
         replay.tell(replay.ask(), float(rec["reward"]))
     ckpt.update(told=told, learner=replay.state_dict())
     (tmp_path / "broken/checkpoint.json").write_text(json.dumps(ckpt))

@@ -85,12 +85,13 @@ class RandomSearch(Learner):
         return min(1.0, self.n / 50)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"bounds": self.bounds, "rng": self.rng.bit_generator.state, "n": self.n,
-                "best": self.best}
+        # a list keeps the parameters' order through JSON written with sorted keys
+        return {"bounds": [[k, a, b] for k, (a, b) in self.bounds.items()],
+                "rng": self.rng.bit_generator.state, "n": self.n, "best": self.best}
 
     @classmethod
     def from_state(cls, state: Mapping[str, Any]) -> RandomSearch:
-        new = cls({k: tuple(v) for k, v in state["bounds"].items()})
+        new = cls({k: (a, b) for k, a, b in state["bounds"]})
         new.rng.bit_generator.state = state["rng"]
         new.n = state["n"]
         new.best = (state["best"][0], dict(state["best"][1])) if state["best"] else None

@@ -15,7 +15,9 @@ import click
 
 from carlatune import session
 from carlatune.errors import SafetyStop
+from carlatune.profile.model import Profile
 from carlatune.progress import Progress
+from carlatune.restore import profile_values, written_channels
 from carlatune.tuner import Summary
 
 
@@ -77,8 +79,17 @@ def _finish(summary: Summary, plan: session.Plan, as_json: bool) -> None:
         return "n/a" if x is None else f"{x:.6g}"
 
     click.echo(f"reward: tuned {fmt(summary.best_reward)}, baseline {fmt(summary.baseline_reward)}")
-    click.echo(f"baseline values restored: {'yes' if summary.restored else 'NO'}")
+    click.echo(f"values from before the run put back: {_restored(summary)}")
     click.echo(f"gains file: {Path(summary.run_dir) / 'gains.yaml'}")
+
+
+def _restored(summary: Summary) -> str:
+    if not summary.restored:
+        return "NO"
+    if summary.unverified:
+        return f"yes, sent; not read back: {', '.join(summary.unverified)} (the medium " \
+               "cannot tell)"
+    return "yes, read back"
 
 
 def _run(plan: session.Plan, quiet: bool, as_json: bool, resume: bool = False) -> None:
@@ -93,8 +104,8 @@ def _run(plan: session.Plan, quiet: bool, as_json: bool, resume: bool = False) -
         progress.close()
     _finish(summary, plan, as_json)
     if not summary.restored:
-        raise SafetyStop("the baseline values could not be written back (or did not read "
-                         "back): check the machine's settings now; see the journal's "
+        raise SafetyStop("the values from before the run could not be put back (or did not "
+                         "read back): check the machine's settings now; see the journal's "
                          "last line")
 
 
@@ -128,15 +139,29 @@ def _confirm(plan: session.Plan, yes: bool) -> None:
     err = sys.stderr
     click.echo(f"profile {p.name}: {plan.trials} trials through the {p.driver_kind} driver "
                f"({plan.driver.address() or _where(p.driver_config)})", file=err)
-    click.echo("writes, within these limits (baseline first, restored at the end):", file=err)
+    click.echo("writes, within these limits (the baseline first):", file=err)
     for param in p.parameters.values():
         target = param.write or "(derived only)"
         click.echo(f"  {param.name} -> {target}: {param.low:g}..{param.high:g} {param.unit}"
                    f" (baseline {param.baseline:g})", file=err)
     for d in p.derived.values():
         click.echo(f"  {d.name} ({d.using}) -> {', '.join(d.writes.values())}", file=err)
+    for x in p.trial.excitation:
+        click.echo(f"  at {x.at:g} s of each trial: "
+                   + ", ".join(f"{c} = {v:g}" for c, v in x.write.items()), file=err)
+    if p.safety.abort_writes:
+        click.echo("  after an aborted trial: " + ", ".join(
+            f"{c} = {v:g}" for c, v in p.safety.abort_writes.items()), file=err)
     if p.trial.start is not None:
         click.echo(f"  trial start edge -> {p.trial.start}", file=err)
+    click.echo("put back on every way out, at the values they hold when the run starts:",
+               file=err)
+    fallback = profile_values(p)
+    for channel, where in written_channels(p).items():
+        how = ("read from the machine first" if plan.driver.reads_back(channel)
+               else f"not readable: put back at {fallback[channel]:g} "
+                    f"({_said_by(p, channel, where)})")
+        click.echo(f"  {channel}: {how}", file=err)
     if yes:
         return
     if not sys.stdin.isatty():
@@ -144,6 +169,14 @@ def _confirm(plan: session.Plan, yes: bool) -> None:
                                "run in a terminal or pass --yes")
     if not click.confirm("write to the machine and start tuning?", default=False, err=True):
         raise click.Abort
+
+
+def _said_by(profile: Profile, channel: str, where: str) -> str:
+    """Where the value put back on a channel that cannot be read comes from (as
+    :func:`carlatune.restore.profile_values` takes it)."""
+    if where.startswith(("parameters.", "derived.")):
+        return "the baseline"
+    return "safety.restore" if channel in profile.safety.restore else "its low level"
 
 
 def _where(config: Any) -> str:

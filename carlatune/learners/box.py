@@ -18,7 +18,10 @@ from carlatune.learners.options import Option, resolve
 from carlatune.learners.rngstate import make_rng, rng_from_json, rng_to_json
 from carlatune.learners.space import Space
 
-STATE_VERSION = 1
+#: 2: the bounds are a list of [name, low, high] in the profile's order (a mapping came
+#: back in sorted order from JSON written with sorted keys, and with it the densities of one
+#: parameter under the name of another)
+STATE_VERSION = 2
 
 
 def check_state(kind: str, state: Mapping[str, Any]) -> None:
@@ -50,19 +53,30 @@ class BoxLearner(Learner):
 
     def common_state(self, **own: Any) -> dict[str, Any]:
         """The state every box learner has, plus the subclass's ``own`` fields."""
-        return {"kind": self.kind, "version": STATE_VERSION, "bounds": self.space.as_dict(),
+        # the bounds as a list, not a mapping: the order of the parameters is the order of
+        # every per-parameter list of the state, and JSON objects have none
+        return {"kind": self.kind, "version": STATE_VERSION,
+                "bounds": [[n, lo, hi] for n, (lo, hi) in self.space.bounds().items()],
                 "options": dict(self.options), "rng": rng_to_json(self.rng),
                 "pending": self.pending, "pending_unit": self.pending_unit,
                 "trials": self.trials, **own}
+
+    def in_order(self, by_name: Mapping[str, Any]) -> dict[str, Any]:
+        """``by_name`` (a candidate, an interval per parameter) in the parameters' order:
+        a mapping read back from JSON with sorted keys has lost it."""
+        return {n: by_name[n] for n in self.space.names}
 
     @classmethod
     def restore_common(cls, state: Mapping[str, Any]) -> Self:
         """A learner built from ``state``'s bounds and options with its random stream,
         pending candidate and trial count restored; the subclass restores the rest."""
         check_state(cls.kind, state)
-        learner = cls(state["bounds"], seed=0, **state["options"])
+        learner = cls({str(n): (lo, hi) for n, lo, hi in state["bounds"]}, seed=0,
+                      **state["options"])
         learner.rng = rng_from_json(state["rng"])
-        learner.pending = None if state["pending"] is None else dict(state["pending"])
+        pending = state["pending"]
+        learner.pending = None if pending is None else \
+            {n: float(v) for n, v in learner.in_order(pending).items()}
         learner.pending_unit = state["pending_unit"]
         learner.trials = int(state["trials"])
         return learner

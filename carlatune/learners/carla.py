@@ -98,7 +98,7 @@ class CARLA(BoxLearner):
         learner.agents = [Automaton.from_state(learner.options, a) for a in state["agents"]]
         best = state.get("best")  # absent from states written before it was kept
         learner.best = None if best is None else (
-            {k: float(v) for k, v in best[0].items()}, float(best[1]))
+            {n: float(v) for n, v in learner.in_order(best[0]).items()}, float(best[1]))
         return learner
 
 

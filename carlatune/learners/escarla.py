@@ -373,12 +373,14 @@ class ESCARLA(BoxLearner):
         learner.agents = [Agent.from_state(learner.options, a) for a in state["agents"]]
         learner.phase_trials = int(state["phase_trials"])
         learner.phase_rewards = Window.from_state(state["phase_rewards"])
-        learner.history = [{k: v for k, v in rec.items() if k != "best"}
-                           for rec in state["history"]]
+        learner.history = [
+            {**{k: v for k, v in rec.items() if k != "best"},
+             **{k: learner.in_order(rec[k]) for k in ("action", "interval", "excluded")}}
+            for rec in state["history"]]
         learner.best = None if state["best"] is None else int(state["best"])
         # both absent from states written before they were kept
         for key in ("best_trial", "phase_best"):
             bt = state.get(key)
             setattr(learner, key, None if bt is None else (
-                {k: float(v) for k, v in bt[0].items()}, float(bt[1])))
+                {k: float(v) for k, v in learner.in_order(bt[0]).items()}, float(bt[1])))
         return learner

@@ -69,6 +69,3 @@ class Space:
 
     def span(self, i: int) -> float:
         return self.highs[i] - self.lows[i]
-
-    def as_dict(self) -> dict[str, list[float]]:
-        return {n: [lo, hi] for n, lo, hi in zip(self.names, self.lows, self.highs, strict=True)}

@@ -101,6 +101,8 @@ class Safety:
     max_failures: int
     on_abort: str
     abort_writes: Mapping[str, float]
+    #: values to put back where the machine cannot be read (carlatune/restore.py)
+    restore: Mapping[str, float]
 
 
 @dataclass(frozen=True)

@@ -179,6 +179,10 @@ PROFILE = Field("object", "A tuning job on one machine.", fields={
         "abort_writes": Field("map", "Channel -> value written right after an aborted "
                               "trial (e.g. a restart command).", default={},
                               values=_num("value")),
+        "restore": Field("map", "Channel -> value put back at the end where the machine "
+                         "cannot be read before the run (a CAN command, a write-only "
+                         "register); a channel that can be read is put back at the value "
+                         "read (docs/safety.md).", default={}, values=_num("value")),
     }),
     "stop": Field("object", "When the run ends.", default={}, fields={
         "trials": Field("integer", "Number of learning trials.", default=100, minimum=1),

@@ -226,6 +226,10 @@ class ModbusDriver(Driver):
                 out[reg.name] = reg.decode(words[i:i + reg.size])
         return out
 
+    def reads_back(self, name: str) -> bool:
+        reg = self.registers.get(name)
+        return reg is not None and reg.writable and reg.readable
+
     def _read_back(self, names: Sequence[str]) -> Mapping[str, float] | None:
         """What the device holds for written inputs (``Driver.read_back``); None when one of
         them is write-only in the map, so the medium cannot tell."""

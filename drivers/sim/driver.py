@@ -96,6 +96,9 @@ class SimDriver(Driver):
     def _read(self, names: Sequence[str]) -> Mapping[str, float]:
         return {name: self._last[name] for name in names}
 
+    def reads_back(self, name: str) -> bool:
+        return name in self.inputs
+
     def _read_back(self, names: Sequence[str]) -> Mapping[str, float]:
         return {name: self._latched[name] for name in names}
 

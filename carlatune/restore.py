@@ -1,0 +1,165 @@
+"""What a run puts back on every way out: every channel it writes, at the value that channel
+held before the run's first write.
+
+A run writes more than its tuned parameters: derived values, the channels its excitation
+steps (a set-point), its abort writes, its start edge. Before the first write the tuner
+reads each of them from the machine and journals what it read (a ``before`` line), so that
+a resumed run puts back the machine's values, not the values of the trial it was killed
+in. Where the medium cannot tell what a channel holds (a CAN command, a write-only
+register) the value put back is the profile's: the baseline for a parameter or derived
+value, ``safety.restore`` for any other channel, 0 for the start edge.
+
+The order of the put-back is the order of :func:`written_channels`: the parameters and
+derived values first (ramped where ``max_step`` asks), so that the known-good controller is
+in place before the set-point it is to hold comes back, then the excitation's and the abort
+writes' channels, then the start edge.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from carlatune.drivers.base import Driver
+from carlatune.errors import UsageError
+from carlatune.profile.model import Profile
+from carlatune.trial import ramp, written_values
+
+#: read-back tolerance: a float32 register holds about 7 significant digits
+REL_TOL, ABS_TOL = 1e-6, 1e-9
+
+
+def written_channels(profile: Profile) -> dict[str, str]:
+    """Every channel a run may write, in put-back order, with the profile key it comes
+    from (for messages and the confirmation)."""
+    out: dict[str, str] = {}
+    for p in profile.parameters.values():
+        if p.write is not None:
+            out.setdefault(p.write, f"parameters.{p.name}")
+    for d in profile.derived.values():
+        for channel in d.writes.values():
+            out.setdefault(channel, f"derived.{d.name}")
+    for i, x in enumerate(profile.trial.excitation):
+        for channel in x.write:
+            out.setdefault(channel, f"trial.excitation[{i}]")
+    for channel in profile.safety.abort_writes:
+        out.setdefault(channel, "safety.abort_writes")
+    if profile.trial.start is not None:
+        out.setdefault(profile.trial.start, "trial.start")
+    return out
+
+
+def profile_values(profile: Profile) -> dict[str, float]:
+    """What the profile says to put back where the machine cannot be read: parameters and
+    derived values at the baseline, ``safety.restore`` for the rest, the start edge low.
+    A channel with none of these is missing from the result."""
+    base = written_values(profile, profile.baseline)
+    out: dict[str, float] = {}
+    for channel in written_channels(profile):
+        if channel in base:
+            out[channel] = base[channel]
+        elif channel in profile.safety.restore:
+            out[channel] = float(profile.safety.restore[channel])
+        elif channel == profile.trial.start:
+            out[channel] = 0.0
+    return out
+
+
+def check_restorable(profile: Profile, driver: Driver) -> None:
+    """Before anything is opened: every written channel can be put back, read from the
+    machine or given by the profile."""
+    known = profile_values(profile)
+    for channel, where in written_channels(profile).items():
+        if channel not in known and not driver.reads_back(channel):
+            raise UsageError(
+                f"{profile.source}: {where}: channel {channel!r} cannot be read back from "
+                f"the machine ({driver.kind}), so its value before the run is unknown and "
+                f"could not be put back: give it as safety.restore.{channel}")
+    for channel, value in profile.safety.restore.items():
+        ch = driver.inputs.get(channel)
+        if channel not in written_channels(profile):
+            raise UsageError(f"{profile.source}: safety.restore.{channel}: the run never "
+                             f"writes {channel!r}")
+        if ch is not None and not ch.contains(value):
+            raise UsageError(f"{profile.source}: safety.restore.{channel}: {value:g} is "
+                             f"outside the channel's limits [{ch.low:g}, {ch.high:g}]")
+
+
+@dataclass(frozen=True)
+class Before:
+    """The values to put back, channel -> value in put-back order, and which of them were
+    read from the machine (the rest are the profile's)."""
+
+    values: dict[str, float]
+    read: tuple[str, ...]
+
+    def record(self) -> dict[str, Any]:
+        # a list of pairs, not a mapping: the journal is written with sorted keys and the
+        # order of the put-back is part of the record
+        return {"values": [[c, v] for c, v in self.values.items()], "read": list(self.read)}
+
+    @classmethod
+    def from_record(cls, rec: Mapping[str, Any]) -> Before:
+        return cls({str(c): float(v) for c, v in rec["values"]},
+                   tuple(str(c) for c in rec["read"]))
+
+
+def capture(driver: Driver, profile: Profile) -> Before:
+    """Read what the machine holds on every channel the run writes (the driver is open and
+    nothing has been written). A value the driver would refuse to write back (outside the
+    channel's limits) is refused now, before the first write."""
+    channels = written_channels(profile)
+    readable = [c for c in channels if driver.reads_back(c)]
+    held = dict(driver.read_back(readable) or {}) if readable else {}
+    fallback = profile_values(profile)
+    values: dict[str, float] = {}
+    for channel, where in channels.items():
+        value = held.get(channel, fallback.get(channel))
+        if value is None:  # checked before opening (unrestorable); a driver that lied
+            raise UsageError(f"{where}: channel {channel!r} could not be read back and the "
+                             f"profile gives no safety.restore.{channel}")
+        ch = driver.inputs[channel]
+        if not (math.isfinite(value) and ch.contains(value)):
+            raise UsageError(f"{where}: the machine holds {channel} = {value:g}, outside the "
+                             f"channel's limits [{ch.low:g}, {ch.high:g}]: carlatune could not "
+                             "put it back at the end, so it writes nothing; widen the "
+                             "channel's limits or set the value on the machine first")
+        values[channel] = value
+    return Before(values, tuple(c for c in channels if c in held))
+
+
+@dataclass(frozen=True)
+class Outcome:
+    ok: bool
+    error: str | None
+    #: channels read back and found right; the others were sent, not verified
+    verified: tuple[str, ...]
+    unverified: tuple[str, ...]
+    #: what the machine holds now for the ramped channels (the ramp's confirmed position)
+    position: dict[str, float]
+
+
+def put_back(driver: Driver, profile: Profile, before: Before,
+             holding: Mapping[str, float] | None) -> Outcome:
+    """Write ``before`` back (parameters ramped from ``holding``, then the rest) and read
+    back every channel the medium can read. Raises what the driver raises."""
+    ramped = set(written_values(profile, profile.baseline))
+    first = {c: v for c, v in before.values.items() if c in ramped}
+    rest = {c: v for c, v in before.values.items() if c not in ramped}
+    position = ramp(driver, profile, first, holding) if first else {}
+    if rest:
+        driver.write(rest)
+    readable = [c for c in before.values if driver.reads_back(c)]
+    back = driver.read_back(readable) if readable else None
+    back = back or {}
+    wrong = {c: v for c, v in back.items()
+             if not math.isclose(v, before.values[c], rel_tol=REL_TOL, abs_tol=ABS_TOL)}
+    error = None
+    if wrong:
+        error = "read back " + ", ".join(f"{c} = {v:g} (wrote {before.values[c]:g})"
+                                         for c, v in wrong.items())
+    verified = tuple(c for c in before.values if c in back and c not in wrong)
+    unverified = tuple(c for c in before.values if c not in back)
+    return Outcome(not wrong, error, verified, unverified, position)
