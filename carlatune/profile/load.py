@@ -151,7 +151,7 @@ def _build(doc: dict[str, Any], v: Validator, source: Path, text: str) -> Profil
                     dict(sd["abort_writes"]))
     return Profile(doc["name"], doc["description"], doc["machine"], doc["seed"], kind,
                    config, params, derived, signals, trial, reward, learner, stop, safety,
-                   source, text)
+                   source, text, dict(v.lines))
 
 
 def _known_signal(v: Validator, path: tuple[str | int, ...], name: str,

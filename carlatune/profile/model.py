@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from carlatune.errors import ProfileError
+from carlatune.profile.yamlpos import Path_, key_text, line_of
 
 
 @dataclass(frozen=True)
@@ -130,6 +133,19 @@ class Profile:
     source: Path
     #: the exact text loaded, kept for the run directory's copy and the hash
     text: str
+    #: key path -> line of ``text``, so that checks after loading (against the machine's
+    #: channels, :mod:`carlatune.preflight`) can name the line as the loader does
+    lines: Mapping[Path_, int] = field(default_factory=dict, repr=False, compare=False)
+
+    def line_of(self, path: Path_) -> int | None:
+        """The line of a key path in :attr:`text` (or of its nearest parent key)."""
+        return line_of(self.lines, path)
+
+    def error(self, path: Path_, message: str) -> ProfileError:
+        """A :class:`ProfileError` naming this profile's file, the line and the key path,
+        formatted as the loader's own."""
+        return ProfileError(message, path=str(self.source), line=self.line_of(path),
+                            key=key_text(path))
 
     @property
     def bounds(self) -> dict[str, tuple[float, float]]:

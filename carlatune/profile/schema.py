@@ -16,7 +16,7 @@ from typing import Any
 
 from carlatune.errors import ProfileError
 from carlatune.names import suggest
-from carlatune.profile.yamlpos import Path_
+from carlatune.profile.yamlpos import Path_, key_text, line_of
 
 _NO_DEFAULT: Any = object()
 
@@ -199,14 +199,8 @@ class Validator:
         self.source = source
 
     def fail(self, path: Path_, message: str) -> ProfileError:
-        line = None
-        for n in range(len(path), -1, -1):
-            if path[:n] in self.lines:
-                line = self.lines[path[:n]]
-                break
-        key = ".".join(str(p) if isinstance(p, str) else f"[{p}]" for p in path)
-        return ProfileError(message, path=self.source, line=line,
-                            key=key.replace(".[", "[") or None)
+        return ProfileError(message, path=self.source, line=line_of(self.lines, path),
+                            key=key_text(path))
 
     def check(self, value: Any, spec: Field, path: Path_) -> Any:
         if value is None:

@@ -6,11 +6,27 @@ key path (``("parameters", "kp", "low")``) to line number, next to the plain dat
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import yaml
 
 Path_ = tuple[str | int, ...]
+
+
+def line_of(lines: Mapping[Path_, int], path: Path_) -> int | None:
+    """The line of ``path``, or of its nearest parent key that has one (a default filled in
+    by the loader has no line of its own; the section it belongs to does)."""
+    for n in range(len(path), -1, -1):
+        if path[:n] in lines:
+            return lines[path[:n]]
+    return None
+
+
+def key_text(path: Path_) -> str | None:
+    """A key path as the user reads it: ``trial.excitation[0].write.sp``."""
+    key = ".".join(str(p) if isinstance(p, str) else f"[{p}]" for p in path)
+    return key.replace(".[", "[") or None
 
 
 class _SafeLineLoader(yaml.SafeLoader):
@@ -19,7 +35,8 @@ class _SafeLineLoader(yaml.SafeLoader):
 
 
 def _lines(node: yaml.Node, path: Path_, out: dict[Path_, int]) -> None:
-    out[path] = node.start_mark.line + 1
+    # a key's own line, not its value's: a block mapping's value starts on the next line
+    out.setdefault(path, node.start_mark.line + 1)
     if isinstance(node, yaml.MappingNode):
         seen: set[str] = set()
         for key_node, value_node in node.value:
