@@ -20,6 +20,7 @@ from carlatune.drivers.registry import driver_class
 from carlatune.errors import UsageError
 from carlatune.learners import make_learner
 from carlatune.learners.base import Learner
+from carlatune.preflight import preflight
 from carlatune.profile import Profile, load_profile, parse_profile, profile_hash
 from carlatune.rundir import RunDir
 from carlatune.trial import written_values
@@ -81,27 +82,6 @@ def build_learner(profile: Profile, seed: int, trials: int | None = None) -> Lea
         raise UsageError(f"{profile.source}: learner: {err}") from err
 
 
-def check_channels(profile: Profile, driver: Driver) -> None:
-    """Every written and read channel exists on the machine, before anything is written."""
-    wanted_in = set(written_values(profile, profile.baseline))
-    if profile.trial.start is not None:
-        wanted_in.add(profile.trial.start)
-    for x in profile.trial.excitation:
-        wanted_in.update(x.write)
-    for name in sorted(wanted_in - set(driver.inputs)):
-        raise UsageError(f"{profile.source}: the machine has no input {name!r}; inputs: "
-                         f"{', '.join(sorted(driver.inputs))}")
-    for s in profile.signals.values():
-        if s.read not in driver.outputs:
-            raise UsageError(f"{profile.source}: signals.{s.name}: the machine has no output "
-                             f"{s.read!r}; outputs: {', '.join(sorted(driver.outputs))}")
-    for name, value in written_values(profile, profile.baseline).items():
-        ch = driver.inputs[name]
-        if not ch.contains(value):
-            raise UsageError(f"{profile.source}: baseline value {value:g} of {name!r} is "
-                             f"outside the machine's limits [{ch.low:g}, {ch.high:g}]")
-
-
 def default_run_dir(profile: Profile) -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     base = Path("runs") / f"{profile.name}-{stamp}"
@@ -142,7 +122,7 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
     if trials < 1:
         raise UsageError(f"--trials must be at least 1, got {trials}")
     driver = build_driver(profile, mode, seed)
-    check_channels(profile, driver)
+    preflight(profile, driver)
     learner = build_learner(profile, seed, trials)
     run_path = out if out is not None else default_run_dir(profile)
     meta = {"mode": mode, "seed": seed, "plant_seed": plant_seed(seed), "trials": trials,
@@ -169,7 +149,7 @@ def plan_resume(run_path: Path) -> Plan:
                             meta.get("baseline"))
     seed, mode = int(meta["seed"]), str(meta["mode"])
     driver = build_driver(profile, mode, seed)
-    check_channels(profile, driver)
+    preflight(profile, driver)
     return Plan(profile, mode, seed, int(meta["trials"]), driver,
                 build_learner(profile, seed, int(meta["trials"])),
                 run_path, meta)
