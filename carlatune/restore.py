@@ -9,7 +9,9 @@ in. Where the medium cannot tell what a channel holds (a CAN command, a write-on
 register) the value put back is the profile's: the baseline for a parameter or derived
 value, ``safety.restore`` for any other channel, 0 for the start edge.
 
-The order of the put-back is the order of :func:`written_channels`: the parameters and
+Whether every channel can be put back is checked before anything is opened
+(:func:`carlatune.preflight.restorable`). The order of the put-back is the order of
+:meth:`Profile.written_channels`: the parameters and
 derived values first (ramped where ``max_step`` asks), so that the known-good controller is
 in place before the set-point it is to hold comes back, then the excitation's and the abort
 writes' channels, then the start edge.
@@ -25,6 +27,7 @@ from typing import Any
 from carlatune.drivers.base import Driver
 from carlatune.errors import UsageError
 from carlatune.profile.model import Profile
+from carlatune.profile.yamlpos import key_text
 from carlatune.trial import ramp, written_values
 
 #: read-back tolerance: a float32 register holds about 7 significant digits
@@ -32,23 +35,9 @@ REL_TOL, ABS_TOL = 1e-6, 1e-9
 
 
 def written_channels(profile: Profile) -> dict[str, str]:
-    """Every channel a run may write, in put-back order, with the profile key it comes
-    from (for messages and the confirmation)."""
-    out: dict[str, str] = {}
-    for p in profile.parameters.values():
-        if p.write is not None:
-            out.setdefault(p.write, f"parameters.{p.name}")
-    for d in profile.derived.values():
-        for channel in d.writes.values():
-            out.setdefault(channel, f"derived.{d.name}")
-    for i, x in enumerate(profile.trial.excitation):
-        for channel in x.write:
-            out.setdefault(channel, f"trial.excitation[{i}]")
-    for channel in profile.safety.abort_writes:
-        out.setdefault(channel, "safety.abort_writes")
-    if profile.trial.start is not None:
-        out.setdefault(profile.trial.start, "trial.start")
-    return out
+    """Every channel a run may write, in put-back order, with the profile key that names it
+    (for messages and the confirmation)."""
+    return {c: key_text(path) or "" for c, path in profile.written_channels().items()}
 
 
 def profile_values(profile: Profile) -> dict[str, float]:
@@ -65,26 +54,6 @@ def profile_values(profile: Profile) -> dict[str, float]:
         elif channel == profile.trial.start:
             out[channel] = 0.0
     return out
-
-
-def check_restorable(profile: Profile, driver: Driver) -> None:
-    """Before anything is opened: every written channel can be put back, read from the
-    machine or given by the profile."""
-    known = profile_values(profile)
-    for channel, where in written_channels(profile).items():
-        if channel not in known and not driver.reads_back(channel):
-            raise UsageError(
-                f"{profile.source}: {where}: channel {channel!r} cannot be read back from "
-                f"the machine ({driver.kind}), so its value before the run is unknown and "
-                f"could not be put back: give it as safety.restore.{channel}")
-    for channel, value in profile.safety.restore.items():
-        ch = driver.inputs.get(channel)
-        if channel not in written_channels(profile):
-            raise UsageError(f"{profile.source}: safety.restore.{channel}: the run never "
-                             f"writes {channel!r}")
-        if ch is not None and not ch.contains(value):
-            raise UsageError(f"{profile.source}: safety.restore.{channel}: {value:g} is "
-                             f"outside the channel's limits [{ch.low:g}, {ch.high:g}]")
 
 
 @dataclass(frozen=True)

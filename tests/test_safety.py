@@ -154,8 +154,9 @@ def test_watchdog_stop_puts_the_set_point_back(tmp_path: Path) -> None:
 def test_a_value_the_machine_could_not_be_given_back_is_refused_before_any_write(
         tmp_path: Path) -> None:
     d = Recording(holds={"setpoint": 12.0})  # outside the channel's [-10, 10]
-    with pytest.raises(UsageError, match=r"trial\.excitation\[0\]: the machine holds "
-                                         r"setpoint = 12, outside the channel's limits"):
+    with pytest.raises(UsageError, match=r"trial\.excitation\[0\]\.write\.setpoint: the "
+                                         r"machine holds setpoint = 12, outside the "
+                                         r"channel's limits"):
         run(tmp_path, LAG_PROFILE, d)
     assert d.writes == []
     assert [r["kind"] for r in read_journal(tmp_path / "run" / "journal.jsonl")] == []
@@ -209,17 +210,18 @@ class CommandOnly(Recording):
 
 
 def test_a_channel_that_cannot_be_read_needs_its_value_in_the_profile(tmp_path: Path) -> None:
-    from carlatune.restore import check_restorable
+    from carlatune.errors import ProfileError
+    from carlatune.preflight import restorable
 
     prof = parse_profile(LAG_PROFILE, source=Path("lag.yaml"))
-    with pytest.raises(UsageError, match=r"lag.yaml: trial.excitation\[0\]: channel "
-                                         r"'setpoint' cannot be read back .* "
-                                         r"safety.restore.setpoint"):
-        check_restorable(prof, CommandOnly())
+    with pytest.raises(ProfileError, match=r"channel 'setpoint' cannot be read back .* "
+                                           r"safety.restore.setpoint") as err:
+        restorable(prof, CommandOnly())
+    assert str(err.value).startswith("lag.yaml:15: trial.excitation[0].write.setpoint: ")
     text = LAG_PROFILE.replace("stop:", "safety:\n  restore: {setpoint: 0.5}\nstop:")
     d = CommandOnly(holds=OPERATOR)
     tuner = run(tmp_path, text, d, trials=2)
-    check_restorable(tuner.profile, d)
+    restorable(tuner.profile, d)
     assert d._latched["setpoint"] == 0.5 and d._latched["kp"] == 2.5
     last = read_journal(tmp_path / "run" / "journal.jsonl")[-1]
     assert last["status"] == "ok" and last["verified"] is None

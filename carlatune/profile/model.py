@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from carlatune.errors import ProfileError
+from carlatune.profile.yamlpos import Path_, key_text, line_of
 
 
 @dataclass(frozen=True)
@@ -132,6 +135,40 @@ class Profile:
     source: Path
     #: the exact text loaded, kept for the run directory's copy and the hash
     text: str
+    #: key path -> line of ``text``, so that checks after loading (against the machine's
+    #: channels, :mod:`carlatune.preflight`) can name the line as the loader does
+    lines: Mapping[Path_, int] = field(default_factory=dict, repr=False, compare=False)
+
+    def line_of(self, path: Path_) -> int | None:
+        """The line of a key path in :attr:`text` (or of its nearest parent key)."""
+        return line_of(self.lines, path)
+
+    def written_channels(self) -> dict[str, Path_]:
+        """Every input channel a run writes, with the key path that first names it, in the
+        order the values from before the run are put back (carlatune/restore.py): tuned
+        parameters and derived outputs, the excitation's and the abort writes' channels,
+        the start edge."""
+        out: dict[str, Path_] = {}
+        for p in self.parameters.values():
+            if p.write is not None:
+                out.setdefault(p.write, ("parameters", p.name, "write"))
+        for d in self.derived.values():
+            for output, channel in d.writes.items():
+                out.setdefault(channel, ("derived", d.name, "writes", output))
+        for i, x in enumerate(self.trial.excitation):
+            for channel in x.write:
+                out.setdefault(channel, ("trial", "excitation", i, "write", channel))
+        for channel in self.safety.abort_writes:
+            out.setdefault(channel, ("safety", "abort_writes", channel))
+        if self.trial.start is not None:
+            out.setdefault(self.trial.start, ("trial", "start"))
+        return out
+
+    def error(self, path: Path_, message: str) -> ProfileError:
+        """A :class:`ProfileError` naming this profile's file, the line and the key path,
+        formatted as the loader's own."""
+        return ProfileError(message, path=str(self.source), line=self.line_of(path),
+                            key=key_text(path))
 
     @property
     def bounds(self) -> dict[str, tuple[float, float]]:
