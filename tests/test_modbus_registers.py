@@ -5,7 +5,13 @@ from __future__ import annotations
 import math
 
 import pytest
-from carlatune.drivers.modbus.registers import Register, parse_entry, parse_map, plan_reads
+from carlatune.drivers.modbus.registers import (
+    Register,
+    parse_entry,
+    parse_map,
+    plan_reads,
+    plan_writes,
+)
 from carlatune.drivers.modbus.url import parse_url
 from hypothesis import given
 from hypothesis import strategies as st
@@ -91,6 +97,41 @@ def test_reads_are_grouped_without_gaps() -> None:
     blocks = plan_reads(regs.values())
     assert [(b.table, b.address, b.count) for b in blocks] == [
         ("holding", 3, 1), ("input", 0, 3), ("input", 5, 1)]
+
+
+def test_writes_are_grouped_into_runs_in_the_order_given() -> None:
+    regs = parse_map({"kp": {"table": "holding", "address": 0, "type": "float32"},
+                      "ki": {"table": "holding", "address": 2, "type": "float32"},
+                      "kd": {"table": "holding", "address": 6, "type": "float32"},
+                      "mode": {"table": "holding", "address": 4, "type": "uint16"},
+                      "run": {"table": "coil", "address": 3, "type": "bool"},
+                      "on": {"table": "coil", "address": 4, "type": "bool"}}, "m")
+    # mode (4) ends at 5 and kd starts at 6: a gap, so two runs
+    blocks = plan_writes(regs[n] for n in ("on", "kd", "ki", "mode", "kp", "run"))
+    assert [(b.table, b.address, b.count, [r.name for r in b.registers]) for b in blocks] == [
+        ("coil", 3, 2, ["run", "on"]),
+        ("holding", 6, 2, ["kd"]),
+        ("holding", 0, 5, ["kp", "ki", "mode"]),
+    ]
+
+
+def test_long_write_runs_are_split_between_entries() -> None:
+    # 70 adjacent float32 = 140 registers; function 16 carries at most 123
+    regs = parse_map({f"g{i}": {"table": "holding", "address": 2 * i, "type": "float32"}
+                      for i in range(70)}, "m")
+    blocks = plan_writes(regs.values())
+    assert [(b.address, b.count, len(b.registers)) for b in blocks] == [(0, 122, 61),
+                                                                       (122, 18, 9)]
+    coils = parse_map({f"c{i}": {"table": "coil", "address": i, "type": "bool"}
+                       for i in range(2000)}, "m")
+    assert [(b.address, b.count) for b in plan_writes(coils.values())] == [(0, 1968),
+                                                                          (1968, 32)]
+
+
+def test_an_input_table_is_never_planned_for_a_write() -> None:
+    with pytest.raises(DriverError, match=r"'x' \(input 0, uint16\): a input table cannot "
+                                          r"be written"):
+        plan_writes([reg(table="input")])
 
 
 def test_urls() -> None:

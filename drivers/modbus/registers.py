@@ -221,7 +221,7 @@ def entry_dict(reg: Register) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class Block:
-    """Adjacent readable entries of one table, fetched with one request."""
+    """Adjacent entries of one table, read or written with one request."""
 
     table: str
     address: int
@@ -229,25 +229,49 @@ class Block:
     registers: tuple[Register, ...]
 
 
-# Modbus limits per request: 125 registers, 2000 bits
+# Modbus limits per request: reads 125 registers or 2000 bits (functions 3, 4, 1, 2);
+# writes 123 registers (function 16) or 1968 coils (function 15)
 MAX_COUNT = {"holding": 125, "input": 125, "coil": 2000, "discrete": 2000}
+MAX_WRITE_COUNT = {"holding": 123, "coil": 1968}
 
 
 def plan_reads(registers: Iterable[Register]) -> list[Block]:
     """Group entries into as few requests as possible without reading unmapped addresses
     (a device may answer those with an exception)."""
+    return _plan(registers, MAX_COUNT)
+
+
+def plan_writes(registers: Iterable[Register]) -> list[Block]:
+    """Group writable entries into runs of adjacent addresses, one write request each, so
+    that a set of values lands in as few requests as the map allows. Never across a gap (a
+    write to an unmapped address is refused or, worse, lands somewhere); a run longer than
+    one request holds is split between entries. Runs come in the order their first entry
+    was given, so values in separate runs are sent in the caller's order."""
+    given = list(registers)
+    position: dict[str, int] = {}
+    for i, reg in enumerate(given):
+        if reg.table not in MAX_WRITE_COUNT:
+            raise DriverError(f"register {reg.where()}: a {reg.table} table cannot be written")
+        position.setdefault(reg.name, i)
+    blocks = _plan(given, MAX_WRITE_COUNT)
+    return sorted(blocks, key=lambda b: min(position[r.name] for r in b.registers))
+
+
+def _plan(registers: Iterable[Register], limits: Mapping[str, int]) -> list[Block]:
+    """Runs of adjacent entries per table (in ``TABLES`` order, by address), each at most
+    ``limits[table]`` addresses long; an entry given twice is planned once."""
     blocks: list[Block] = []
-    by_table: dict[str, list[Register]] = {}
+    by_table: dict[str, dict[str, Register]] = {}
     for reg in registers:
-        by_table.setdefault(reg.table, []).append(reg)
+        by_table.setdefault(reg.table, {})[reg.name] = reg
     for table in TABLES:
-        regs = sorted(by_table.get(table, []), key=lambda r: r.address)
+        regs = sorted(by_table.get(table, {}).values(), key=lambda r: r.address)
         run: list[Register] = []
         for reg in regs:
             if run:
                 start = run[0].address
                 end = run[-1].address + run[-1].size
-                if reg.address != end or reg.address + reg.size - start > MAX_COUNT[table]:
+                if reg.address != end or reg.address + reg.size - start > limits[table]:
                     blocks.append(_block(table, run))
                     run = []
             run.append(reg)
