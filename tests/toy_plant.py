@@ -10,11 +10,16 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from carlatune.drivers.base import Channel
 from carlatune.drivers.sim.plant import PLANTS, Plant, register_plant
+
+if TYPE_CHECKING:
+    from pymodbus.pdu import ModbusPDU
 
 NAME = "toy-bus"
 
@@ -88,11 +93,25 @@ def free_port() -> int:
         return port
 
 
+@dataclass(frozen=True)
+class Request:
+    """One request as the served device received it."""
+
+    function_code: int
+    address: int
+    count: int
+    registers: tuple[int, ...]
+
+
 class ServedModbus:
-    """The toy plant served over Modbus in a thread (its own event loop), for one test."""
+    """The toy plant served over Modbus in a thread (its own event loop), for one test.
+
+    ``requests`` lists every request received, in order; ``tamper`` may change a request's
+    pdu before the device handles it (a device that does not keep what it is sent)."""
 
     def __init__(self, url: str, plant: Plant | None = None, time_scale: float = 1.0,
-                 extra: Mapping[str, object] | None = None) -> None:
+                 extra: Mapping[str, object] | None = None,
+                 tamper: Callable[[ModbusPDU], None] | None = None) -> None:
         import asyncio
         import threading
 
@@ -114,6 +133,18 @@ class ServedModbus:
         self._stop: asyncio.Event | None = None
         self._thread = threading.Thread(target=self._run, daemon=True)
         self.error: BaseException | None = None
+        self.requests: list[Request] = []
+        self._tamper = tamper
+
+    def _trace(self, sending: bool, pdu: ModbusPDU) -> ModbusPDU:
+        if not sending:
+            if self._tamper is not None:
+                self._tamper(pdu)
+            # functions 5 and 6 carry one value and no count
+            count = pdu.count or len(pdu.registers) or len(pdu.bits)
+            self.requests.append(Request(pdu.function_code, pdu.address, count,
+                                         tuple(pdu.registers)))
+        return pdu
 
     def _run(self) -> None:
         import asyncio
@@ -123,7 +154,8 @@ class ServedModbus:
         async def main() -> None:
             self._loop = asyncio.get_running_loop()
             self._stop = asyncio.Event()
-            await serve_modbus(self.device, self.url, self._stop, self._ready.set)
+            await serve_modbus(self.device, self.url, self._stop, self._ready.set,
+                               trace_pdu=self._trace)
 
         try:
             asyncio.run(main())

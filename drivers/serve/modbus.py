@@ -22,6 +22,7 @@ from carlatune.drivers.modbus.url import ModbusUrl
 from carlatune.drivers.serve.clock import Stepper
 from carlatune.drivers.sim.plant import Plant
 from pymodbus.constants import ExcCodes
+from pymodbus.pdu import ModbusPDU
 from pymodbus.server import ModbusBaseServer, ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
@@ -181,19 +182,28 @@ class ModbusPlantDevice:
                 await asyncio.wait_for(stop.wait(), timeout=delay)
 
 
-def make_server(device: ModbusPlantDevice, url: ModbusUrl) -> ModbusBaseServer:
+#: pymodbus' ``trace_pdu``: called with (sending, pdu) for every request received
+#: (``sending`` False) and answer sent; returns the pdu to use
+PduTrace = Callable[[bool, ModbusPDU], ModbusPDU]
+
+
+def make_server(device: ModbusPlantDevice, url: ModbusUrl, *,
+                trace_pdu: PduTrace | None = None) -> ModbusBaseServer:
     """Create the pymodbus server (inside the running event loop, as pymodbus requires)."""
     sim = device.sim_device()
     if url.scheme == "tcp":
-        return ModbusTcpServer(sim, address=(url.host, url.port))
+        return ModbusTcpServer(sim, address=(url.host, url.port), trace_pdu=trace_pdu)
     return ModbusSerialServer(sim, port=url.device, baudrate=url.baudrate,
-                              bytesize=url.bytesize, parity=url.parity, stopbits=url.stopbits)
+                              bytesize=url.bytesize, parity=url.parity, stopbits=url.stopbits,
+                              trace_pdu=trace_pdu)
 
 
 async def serve_modbus(device: ModbusPlantDevice, url: ModbusUrl, stop: asyncio.Event,
-                       on_ready: Callable[[], None] | None = None) -> None:
-    """Serve until ``stop`` is set; then close the listener and return."""
-    server = make_server(device, url)
+                       on_ready: Callable[[], None] | None = None, *,
+                       trace_pdu: PduTrace | None = None) -> None:
+    """Serve until ``stop`` is set; then close the listener and return. ``trace_pdu`` sees
+    every request as it arrives (to count requests and their function codes)."""
+    server = make_server(device, url, trace_pdu=trace_pdu)
     device.server = server
     try:
         await server.serve_forever(background=True)
