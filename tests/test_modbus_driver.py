@@ -14,6 +14,7 @@ import pytest
 import yaml
 from carlatune.drivers.modbus.driver import ModbusDriver
 from carlatune.drivers.registry import driver_class
+from pymodbus.pdu import ModbusPDU
 
 from carlatune.errors import DriverError, DriverTimeout, ProfileError, UsageError
 from tests.toy_plant import ServedModbus, free_port
@@ -250,3 +251,104 @@ def test_a_peer_answering_garbage_times_out(tmp_path: Path) -> None:
         stop.set()
         listener.close()
         thread.join(5)
+
+
+# -- write sets: as few requests as the map allows ---------------------------------------------
+def gains(address: int = 10, gap: int = 0, **keys: object) -> dict[str, object]:
+    """kp, ki, kd as float32 holding registers from ``address``; ``gap`` registers before kd."""
+    entry = {"table": "holding", "type": "float32", "low": 0.0, "high": 100.0, **keys}
+    return {"kp": {**entry, "address": address}, "ki": {**entry, "address": address + 2},
+            "kd": {**entry, "address": address + 4 + gap}}
+
+
+def requests(srv: ServedModbus) -> list[tuple[int, int, int]]:
+    return [(r.function_code, r.address, r.count) for r in srv.requests]
+
+
+@pytest.mark.timeout(20)
+def test_a_gain_set_on_adjacent_registers_is_one_request(tmp_path: Path) -> None:
+    with ServedModbus(f"tcp://127.0.0.1:{free_port()}", extra=gains()) as srv, \
+            driver_for(srv, tmp_path) as d:
+        d.write({"kd": 0.125, "kp": 1.5, "ki": 0.25})  # the map's order, not the call's
+        assert requests(srv) == [(16, 10, 6)]
+        assert d.read(["kp", "ki", "kd"]) == {"kp": 1.5, "ki": 0.25, "kd": 0.125}
+
+
+@pytest.mark.timeout(20)
+def test_one_request_per_run_and_one_read_back_per_run(tmp_path: Path) -> None:
+    extra = {**gains(gap=6),  # kp, ki at 10..13; kd at 20..21
+             "mode": {"table": "holding", "address": 30, "type": "uint16"},
+             "run": {"table": "coil", "address": 5, "type": "bool"},
+             "enable": {"table": "coil", "address": 6, "type": "bool"},
+             "horn": {"table": "coil", "address": 9, "type": "bool"}}
+    with ServedModbus(f"tcp://127.0.0.1:{free_port()}", extra=extra) as srv, \
+            driver_for(srv, tmp_path, verify_writes=True) as d:
+        d.write({"kp": 1.0, "kd": 2.0, "ki": 3.0, "mode": 4.0, "enable": 1.0, "horn": 1.0,
+                 "run": 1.0})
+        # runs in the order of their first value in the call; each read back once
+        assert requests(srv) == [(16, 10, 4), (3, 10, 4),   # kp, ki
+                                 (16, 20, 2), (3, 20, 2),   # kd, after a gap
+                                 (6, 30, 1), (3, 30, 1),    # a lone register: function 6
+                                 (15, 5, 2), (1, 5, 2),     # run, enable
+                                 (5, 9, 1), (1, 9, 1)]      # a lone coil: function 5
+        assert d.read(["kp", "ki", "kd", "mode", "run", "enable", "horn"]) == {
+            "kp": 1.0, "ki": 3.0, "kd": 2.0, "mode": 4.0, "run": 1.0, "enable": 1.0,
+            "horn": 1.0}
+
+
+@pytest.mark.timeout(20)
+def test_a_refused_write_set_names_every_channel_and_lands_nowhere(
+        served: ServedModbus, tmp_path: Path) -> None:
+    data = yaml.safe_load(served.map_text)
+    data["channels"]["u"]["high"] = 100.0  # wider than the device accepts
+    data["url"] = str(served.url)
+    (tmp_path / "wide.yaml").write_text(yaml.safe_dump(data))
+    d = ModbusDriver.from_config({"map": "wide.yaml", "timeout": 0.3}, base_dir=tmp_path)
+    with d:
+        with pytest.raises(DriverError, match=r"^writing 50 to 'u', 1 to 'gain', 1 to 'start' "
+                                              r"\(holding 0\.\.5\): Modbus exception 3 "
+                                              r"\(illegal data value"):
+            d.write({"u": 50.0, "gain": 1.0, "start": 1.0})
+        assert requests(served) == [(16, 0, 6)]  # an answer: not retried
+        # the device refused the request whole: no channel of the set holds its new value
+        assert d.read(["u", "gain", "start"]) == {"u": 0.0, "gain": 0.0, "start": 0.0}
+
+
+@pytest.mark.timeout(20)
+def test_little_word_order_round_trips_through_a_grouped_write(tmp_path: Path) -> None:
+    extra = gains(word_order="little", low=-100.0)
+    with ServedModbus(f"tcp://127.0.0.1:{free_port()}", extra=extra) as srv, \
+            driver_for(srv, tmp_path, verify_writes=True) as d:
+        d.write({"kp": 1.5, "ki": 0.25, "kd": -2.0})
+        # CDAB: the low word of each float32 first (1.5 = 0x3FC00000, 0.25 = 0x3E800000,
+        # -2 = 0xC0000000)
+        assert srv.requests[0].function_code == 16
+        assert srv.requests[0].registers == (0x0000, 0x3FC0, 0x0000, 0x3E80, 0x0000, 0xC000)
+        assert d.read(["kp", "ki", "kd"]) == {"kp": 1.5, "ki": 0.25, "kd": -2.0}
+
+
+@pytest.mark.timeout(20)
+def test_verify_names_the_channels_the_device_did_not_keep(tmp_path: Path) -> None:
+    def drop_ki(pdu: ModbusPDU) -> None:  # a device that keeps 0 for ki
+        if pdu.function_code == 16:
+            pdu.registers = [*pdu.registers[:2], 0, 0, *pdu.registers[4:]]
+
+    with ServedModbus(f"tcp://127.0.0.1:{free_port()}", extra=gains(), tamper=drop_ki) as srv, \
+            driver_for(srv, tmp_path, verify_writes=True) as d:
+        with pytest.raises(DriverError) as err:
+            d.write({"kp": 1.5, "ki": 0.25, "kd": 0.125})
+        assert str(err.value) == ("verify after write: 'ki' (holding 12, float32) reads back "
+                                  "0, not the 0.25 written")
+        assert requests(srv) == [(16, 10, 6), (3, 10, 6)]
+
+
+@pytest.mark.timeout(20)
+def test_a_run_longer_than_one_request_is_split(tmp_path: Path) -> None:
+    extra = {f"r{i}": {"table": "holding", "address": 100 + i, "type": "uint16"}
+             for i in range(130)}
+    with ServedModbus(f"tcp://127.0.0.1:{free_port()}", extra=extra) as srv, \
+            driver_for(srv, tmp_path) as d:
+        d.write({f"r{i}": float(i) for i in range(130)})
+        assert requests(srv) == [(16, 100, 123), (16, 223, 7)]  # 123: function 16's limit
+        assert d.read([f"r{i}" for i in (0, 122, 123, 129)]) == {
+            "r0": 0.0, "r122": 122.0, "r123": 123.0, "r129": 129.0}

@@ -9,7 +9,14 @@ worst case of one request is therefore bounded:
 ``(retries + 1) * timeout + sum(backoffs)``, never pymodbus' default of about 12 s.
 
 Exception responses are answers, not failures of the medium: they are not retried and
-become one ``DriverError`` naming the register and the code's meaning.
+become one ``DriverError`` naming the request's registers and the code's meaning.
+
+A write sends its set of values in as few requests as the map allows: one per run of
+adjacent holding registers (function 16; 6 for a lone one-register value, which every
+device has) and one per run of adjacent coils (15; 5 for a lone coil). A device applies a
+request whole or refuses it whole, so a trial's gains on adjacent registers are never
+half-written; what the medium cannot group (a gap, another table) the loop handles by
+writing the previous set back when a write fails.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from typing import Any
 
 from carlatune.drivers.base import Clock, Driver
 from carlatune.drivers.modbus.mapfile import ModbusMap, load_modbus_map
-from carlatune.drivers.modbus.registers import Block, Register, parse_map, plan_reads
+from carlatune.drivers.modbus.registers import Block, Register, parse_map, plan_reads, plan_writes
 from carlatune.drivers.modbus.url import ModbusUrl, parse_url
 from carlatune.drivers.section import Section
 from carlatune.drivers.serve.clock import ScaledClock
@@ -241,29 +248,54 @@ class ModbusDriver(Driver):
         return out
 
     def _write(self, values: Mapping[str, float]) -> None:
+        """Send the set in as few requests as the map allows (``plan_writes``): one per run
+        of adjacent registers or coils, so that a device applying each request whole never
+        holds part of a set it was sent together."""
         client = self._client
         assert client is not None
-        for name, value in values.items():
-            reg = self.registers[name]
-            words = reg.encode(value)
-            what = f"writing {value:g} to {reg.where()}"
-            self._checked(what, functools.partial(self._send_write, client, reg, words))
+        # every value coded before the first request: one that does not fit sends nothing
+        words = {name: self.registers[name].encode(value) for name, value in values.items()}
+        for block in plan_writes(self.registers[name] for name in values):
+            data = [w for reg in block.registers for w in words[reg.name]]
+            what = _writing(block, values)
+            self._checked(what, functools.partial(self._send_write, client, block, data))
             if self.verify_writes:
-                self._verify(reg, value, words)
+                self._verify(block, values, data)
 
-    def _send_write(self, client: ModbusTcpClient | ModbusSerialClient, reg: Register,
-                    words: list[int]) -> ModbusPDU:
-        if reg.table == "coil":
-            return client.write_coil(reg.address, bool(words[0]), device_id=self.device_id)
-        if len(words) == 1:  # function 6: what every device with writable registers has
-            return client.write_register(reg.address, words[0], device_id=self.device_id)
-        return client.write_registers(reg.address, words, device_id=self.device_id)
+    def _send_write(self, client: ModbusTcpClient | ModbusSerialClient, block: Block,
+                    data: list[int]) -> ModbusPDU:
+        if block.table == "coil":
+            if block.count == 1:  # function 5
+                return client.write_coil(block.address, bool(data[0]),
+                                         device_id=self.device_id)
+            return client.write_coils(block.address, [bool(w) for w in data],  # function 15
+                                      device_id=self.device_id)
+        if block.count == 1:  # function 6: what every device with writable registers has
+            return client.write_register(block.address, data[0], device_id=self.device_id)
+        return client.write_registers(block.address, data, device_id=self.device_id)  # 16
 
-    def _verify(self, reg: Register, value: float, words: list[int]) -> None:
-        back = self._read_block(Block(reg.table, reg.address, reg.size, (reg,)))
-        if back != words:
-            raise DriverError(f"verify after write: {reg.where()} reads back "
-                              f"{reg.decode(back):g}, not the {value:g} written")
+    def _verify(self, block: Block, values: Mapping[str, float], data: list[int]) -> None:
+        """Read the run back with one request; name every entry whose words differ."""
+        back = self._read_block(block)
+        wrong: list[str] = []
+        for reg in block.registers:
+            i = reg.address - block.address
+            got = back[i:i + reg.size]
+            if got != data[i:i + reg.size]:
+                wrong.append(f"{reg.where()} reads back {reg.decode(got):g}, not the "
+                             f"{values[reg.name]:g} written")
+        if wrong:
+            raise DriverError(f"verify after write: {'; '.join(wrong)}")
+
+
+def _writing(block: Block, values: Mapping[str, float]) -> str:
+    """How errors name a write request: a lone entry as ``writing 1.5 to 'kp' (holding 0,
+    float32)``, a run as ``writing 1.5 to 'kp', 0.2 to 'ki' (holding 0..3)``."""
+    if len(block.registers) == 1:
+        reg = block.registers[0]
+        return f"writing {values[reg.name]:g} to {reg.where()}"
+    names = ", ".join(f"{values[r.name]:g} to {r.name!r}" for r in block.registers)
+    return f"writing {names} ({block.table} {block.address}..{block.address + block.count - 1})"
 
 
 def _scale_note(clock: Clock) -> str:
