@@ -142,6 +142,23 @@ def test_periodic_command_frames(maps_dir: Path, channel: str) -> None:
 
 
 @pytest.mark.timeout(20)
+def test_a_write_sends_one_frame_per_command_message(maps_dir: Path, channel: str) -> None:
+    # Command1 carries u and gain, Command2 start; neither has a period
+    with can.Bus(interface="virtual", channel=channel, ignore_config=True) as other, \
+            make_driver(maps_dir, channel) as d:
+        d.write({"u": 3.0, "gain": 1.5})
+        d.write({"gain": 2.5, "start": 1.0, "u": -1.0})
+        frames: list[can.Message] = []
+        while (msg := other.recv(0.3)) is not None:
+            frames.append(msg)
+        db = d.layout.db
+        assert [(m.arbitration_id, db.decode_message(m.arbitration_id, m.data))
+                for m in frames] == [(0x100, {"u": 3.0, "gain": 1.5}),
+                                     (0x100, {"u": -1.0, "gain": 2.5}),
+                                     (0x101, {"start": 1.0})]
+
+
+@pytest.mark.timeout(20)
 def test_a_bus_error_stops_reception_and_is_reported(maps_dir: Path, channel: str) -> None:
     d = make_driver(maps_dir, channel)
     d.open()

@@ -146,12 +146,17 @@ class CanDriver(Driver):
         by_frame: dict[str, dict[str, float]] = {}
         for name, value in values.items():
             by_frame.setdefault(self.layout.frame_of[name].name, {})[name] = value
+        # one frame per command message, carrying all of its updated signals; every frame
+        # encoded before the first is sent, so a value that does not encode sends nothing
+        frames: list[tuple[str, Message, dict[str, float], can.Message]] = []
         for frame_name, updates in by_frame.items():
             frame = self.layout.commands[frame_name]
             signals = {**self._commanded[frame_name], **updates}
             data = self._encode(frame, signals)
-            msg = can.Message(arbitration_id=frame.frame_id, data=data,
-                              is_extended_id=frame.is_extended_frame, is_fd=frame.is_fd)
+            frames.append((frame_name, frame, signals, can.Message(
+                arbitration_id=frame.frame_id, data=data,
+                is_extended_id=frame.is_extended_frame, is_fd=frame.is_fd)))
+        for frame_name, frame, signals, msg in frames:
             try:
                 bus.send(msg, timeout=self.timeout)
                 period = self.periods.get(frame_name)
