@@ -153,6 +153,29 @@ def test_kill_9_then_resume_equals_an_unbroken_run(lag_profile: Path, tmp_path: 
     assert _strip(tmp_path / "cut") == _strip(tmp_path / "whole")
 
 
+def test_the_fopdt_pid_kill_9_of_the_report_resumes_to_the_unbroken_run(tmp_path: Path
+                                                                       ) -> None:
+    """kp, ki, kd: parameters whose order is not alphabetical, killed after about 20
+    journal lines, as it was reported; then ``resume`` of the finished run changes
+    nothing."""
+    args = ("--trials", "120", "--seed", "5", "--quiet")
+    assert carlatune("dry-run", "fopdt-pid", *args, "--out", str(tmp_path / "whole")
+                     ).returncode == 0
+    proc = popen("dry-run", "fopdt-pid", *args, "--out", str(tmp_path / "cut"))
+    _wait_for_lines(tmp_path / "cut" / "journal.jsonl", 20, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert len(read_journal(tmp_path / "cut" / "journal.jsonl")) < 122, "killed too late"
+    r = carlatune("resume", str(tmp_path / "cut"), "--json")
+    assert r.returncode == 0, r.stderr
+    assert _strip(tmp_path / "cut") == _strip(tmp_path / "whole")
+    gains = yaml.safe_load((tmp_path / "cut" / "gains.yaml").read_text())
+    again = carlatune("resume", str(tmp_path / "cut"), "--json")
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout)["best"] == {
+        n: p["value"] for n, p in gains["parameters"].items()}
+
+
 def test_sigterm_puts_back_what_the_plant_held_and_exits_130(lag_profile: Path,
                                                              tmp_path: Path) -> None:
     proc = popen("dry-run", str(lag_profile), "--trials", "100000", "--quiet", "--out",
