@@ -30,7 +30,15 @@ from carlatune.learners.base import Learner
 from carlatune.profile.model import Profile
 from carlatune.restore import Before, capture, profile_values, put_back
 from carlatune.rundir import RunDir
-from carlatune.trial import ABORTED, FAILED, OK, TrialResult, run_trial, written_values
+from carlatune.trial import (
+    ABORTED,
+    FAILED,
+    OK,
+    SetWriteError,
+    TrialResult,
+    run_trial,
+    written_values,
+)
 
 log = logging.getLogger("carlatune.tuner")
 
@@ -358,6 +366,8 @@ class Tuner:
             else:
                 error = "driver was not open"
         except Exception as err:  # the outcome is journaled and reported, never raised
+            if isinstance(err, SetWriteError) and err.position is not None:
+                self.holding = err.position  # where the ramp stopped, for the next attempt
             error = str(err)
         append(self.run.journal_path, {"kind": RESTORE, "written": values,
                                        "status": OK if ok else "failed", "error": error,

@@ -76,6 +76,11 @@ def test_run_shows_what_it_writes_then_tunes(lag_profile: Path, tmp_path: Path) 
                             str(tmp_path / "run"), "--json")
     assert code == 0, err
     assert "kp -> kp: 0.1..20" in err and "trial start edge -> start" in err
+    # every channel it writes, the excitation's set-point too, and how each is put back
+    assert "at 0 s of each trial: setpoint = 1" in err
+    put_back = err[err.index("put back on every way out"):].splitlines()[1:]
+    assert put_back == [f"  {c}: read from the machine first" for c in ("kp", "setpoint",
+                                                                         "start")]
     assert json.loads(out)["trials"] == 4
 
 
