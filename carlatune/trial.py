@@ -15,6 +15,7 @@ import numpy as np
 
 from carlatune.derived import derivation
 from carlatune.drivers.base import Driver
+from carlatune.drivers.serve.clock import machine_seconds
 from carlatune.errors import DriverError, SafetyStop
 from carlatune.metrics import METRICS, Sample, gaussian
 from carlatune.profile.model import Profile, Term
@@ -99,8 +100,10 @@ def _timed_read(driver: Driver, channels: list[str], watchdog: float | None
     reading = driver.read(channels)
     took = driver.clock.now() - before
     if watchdog is not None and took > watchdog:
-        raise SafetyStop(f"watchdog: a reading took {took:.3g} s, longer than the "
-                         f"{watchdog:g} s the profile allows")
+        # the limit is in machine time, as every duration of a profile (docs/safety.md)
+        raise SafetyStop(f"watchdog: a reading took {machine_seconds(driver.clock, took)}, "
+                         f"longer than the {watchdog:g} s the profile allows "
+                         f"(safety.watchdog)")
     return reading
 
 

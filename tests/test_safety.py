@@ -7,6 +7,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import pytest
+from carlatune.drivers.base import Channel, Driver, WallClock
+from carlatune.drivers.serve.clock import ScaledClock, machine_seconds
 from carlatune.drivers.sim.driver import SimDriver
 
 from carlatune.errors import SafetyStop
@@ -14,6 +16,7 @@ from carlatune.journal import read_journal
 from carlatune.profile import parse_profile
 from carlatune.profile.model import Profile
 from carlatune.rundir import RunDir
+from carlatune.trial import run_trial
 from carlatune.tuner import Tuner
 from tests.toys import LAG_PROFILE, LagPlant, RandomSearch
 
@@ -83,9 +86,52 @@ def test_on_abort_stop_ends_the_run_and_restores(tmp_path: Path) -> None:
 
 def test_watchdog_stops_a_run_whose_readings_are_too_slow(tmp_path: Path) -> None:
     text = LAG_PROFILE.replace("stop:", "safety:\n  watchdog: 0.05\nstop:")
-    with pytest.raises(SafetyStop, match=r"watchdog: a reading took 0\.1 s"):
+    with pytest.raises(SafetyStop, match=r"watchdog: a reading took 0\.1 s, longer than "
+                                         r"the 0\.05 s the profile allows \(safety\.watchdog\)$"):
         run(tmp_path, text, Recording(read_takes=0.1))
     assert read_journal(tmp_path / "run" / "journal.jsonl")[-1]["kind"] == "restore"
+
+
+class SlowLink(Driver):
+    """A served machine at time scale 10 (its clock a ScaledClock on a counted wall clock)
+    whose every reading takes ``read_takes`` wall seconds."""
+
+    def __init__(self, read_takes: float) -> None:
+        self.wall = 100.0
+        self.read_takes = read_takes
+        super().__init__({n: Channel(n) for n in ("kp", "setpoint", "start")},
+                         {n: Channel(n) for n in ("y", "done")},
+                         clock=ScaledClock(10.0, monotonic=lambda: self.wall,
+                                           sleeper=self._wait))
+
+    def _wait(self, wall_seconds: float) -> None:
+        self.wall += wall_seconds
+
+    def _open(self) -> None: ...
+
+    def _close(self) -> None: ...
+
+    def _write(self, values: Mapping[str, float]) -> None: ...
+
+    def _read(self, names: Sequence[str]) -> Mapping[str, float]:
+        self.wall += self.read_takes
+        return {n: 0.0 for n in names}
+
+
+def test_the_watchdog_says_which_clock_it_measured_on() -> None:
+    """Under a time scale the watchdog's limit is machine time; the message gives both."""
+    prof = parse_profile(LAG_PROFILE.replace("stop:", "safety:\n  watchdog: 2\nstop:"),
+                         source=Path("lag.yaml"))
+    with SlowLink(read_takes=0.391) as d, pytest.raises(SafetyStop) as stop:
+        run_trial(d, prof, {"kp": 1.0})
+    assert str(stop.value) == (
+        "watchdog: a reading took 3.91 s of machine time (time scale 10: 0.391 s of wall "
+        "time), longer than the 2 s the profile allows (safety.watchdog)")
+    with SlowLink(read_takes=0.19) as d:  # 1.9 s of machine time: within the limit
+        assert run_trial(d, prof, {"kp": 1.0}).status == "ok"
+    # on an unscaled clock a time is just seconds
+    assert machine_seconds(WallClock(), 3.91) == "3.91 s"
+    assert machine_seconds(ScaledClock(1.0), 3.91) == "3.91 s"
 
 
 def test_a_restore_that_does_not_read_back_is_reported(tmp_path: Path) -> None:

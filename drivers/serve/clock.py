@@ -31,6 +31,17 @@ class ScaledClock:
             self._sleep(seconds / self.scale)
 
 
+def machine_seconds(clock: object, seconds: float) -> str:
+    """``seconds`` measured on a driver's ``clock``, for a message: plain on a wall clock (a
+    real machine) or a simulated plant's virtual clock, and with the wall time beside it on
+    a scaled clock, whose seconds are not the ones the user waited."""
+    scale = clock.scale if isinstance(clock, ScaledClock) else 1.0
+    if scale == 1.0:
+        return f"{seconds:.3g} s"
+    return (f"{seconds:.3g} s of machine time (time scale {scale:g}: {seconds / scale:.3g} s "
+            f"of wall time)")
+
+
 class Stepper:
     """How many fixed steps of ``dt`` machine seconds are due at a wall time.
 
