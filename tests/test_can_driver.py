@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import collections
 import itertools
-import statistics
 import threading
 import time
 from collections.abc import Iterator
@@ -89,12 +89,22 @@ def test_an_undecodable_frame_is_named(maps_dir: Path, channel: str) -> None:
 
 @pytest.mark.timeout(20)
 def test_no_frame_within_the_timeout(maps_dir: Path, channel: str) -> None:
-    with make_driver(maps_dir, channel, timeout=0.2) as d:
-        t0 = time.monotonic()
-        with pytest.raises(DriverTimeout, match=r"signal 'cost' in frame 'Status2' \(0x201\): "
-                                                r"no frame within 0.2 s"):
-            d.read(["cost"])
-        assert time.monotonic() - t0 < 1.0
+    """The read gives up once its clock has passed ``timeout`` since the bus opened; the
+    clock is a counter here, stepping 0.125 s at each look (binary fractions: exact)."""
+    looks: list[float] = []
+
+    def clock() -> float:
+        looks.append(len(looks) * 0.125)
+        return looks[-1]
+
+    base = make_driver(maps_dir, channel, timeout=0.25)
+    d = CanDriver(base.bus_config, base.layout, timeout=base.timeout, monotonic=clock)
+    with d, pytest.raises(DriverTimeout, match=r"signal 'cost' in frame 'Status2' "
+                                            r"\(0x201\): no frame within 0.25 s of opening "
+                                            r"the bus"):
+        d.read(["cost"])
+    # opened at 0; waited at 0.125; gave up at 0.25, the first look past the timeout
+    assert looks == [0.0, 0.125, 0.25]
 
 
 @pytest.mark.timeout(20)
@@ -125,20 +135,18 @@ def test_periodic_command_frames(maps_dir: Path, channel: str) -> None:
     with can.Bus(interface="virtual", channel=channel, ignore_config=True) as other, d:
         d.write({"u": 3.0})
         d.write({"start": 1.0})  # Command2 has no period: sent once
-        times: list[float] = []
-        ids: set[int] = set()
-        deadline = time.monotonic() + 3
-        while len(times) < 8 and time.monotonic() < deadline:
+        seen: collections.Counter[int] = collections.Counter()
+        deadline = time.monotonic() + 10  # only a hung bus gets there
+        while seen[0x100] < 8 and time.monotonic() < deadline:
             msg = other.recv(0.5)
-            if msg is None:
-                continue
-            ids.add(msg.arbitration_id)
-            if msg.arbitration_id == 0x100:
-                times.append(msg.timestamp)
-        assert len(times) == 8 and ids == {0x100, 0x101}
-        # the first two frames are the immediate send and the first period
-        gaps = [b - a for a, b in itertools.pairwise(times[1:])]
-        assert 0.01 < statistics.median(gaps) < 0.04
+            if msg is not None:
+                seen[msg.arbitration_id] += 1
+        assert seen == {0x100: 8, 0x101: 1}, seen
+        # repeated by python-can's broadcast manager at the configured period (its gaps are
+        # the machine's scheduling, not the driver's: not measured here)
+        task = d._tasks["Command1"]
+        assert isinstance(task, can.broadcastmanager.CyclicSendTaskABC)
+        assert task.period == 0.02 and set(d._tasks) == {"Command1"}
 
 
 @pytest.mark.timeout(20)

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,6 +14,7 @@ from carlatune.drivers.modbus.driver import ModbusDriver
 from carlatune.drivers.registry import driver_class
 
 from carlatune.errors import DriverError, DriverTimeout, ProfileError, UsageError
+from tests.peers import SilentPeer
 from tests.toy_plant import ServedModbus, free_port
 
 HERE = Path(__file__).resolve().parent
@@ -34,6 +33,20 @@ def driver_for(srv: ServedModbus, tmp_path: Path, **keys: object) -> ModbusDrive
     driver = driver_class("modbus").from_config(config, base_dir=tmp_path)
     assert isinstance(driver, ModbusDriver)
     return driver
+
+
+def counted(config: dict[str, object], tmp_path: Path) -> tuple[ModbusDriver, list[float]]:
+    """The driver of ``config`` with its backoffs recorded instead of slept: one entry
+    before each retry, so the attempts are counted, not timed."""
+    d = ModbusDriver.from_config(config, base_dir=tmp_path)
+    backoffs: list[float] = []
+    return ModbusDriver(d.url, d.registers, device_id=d.device_id, timeout=d.timeout,
+                        retries=d.retries, backoff=d.backoff, backoff_max=d.backoff_max,
+                        verify_writes=d.verify_writes, clock=d.clock,
+                        sleeper=backoffs.append), backoffs
+
+
+Y = {"y": {"table": "input", "address": 0, "type": "int16"}}
 
 
 @pytest.mark.timeout(20)
@@ -78,47 +91,46 @@ def test_exception_responses_name_register_and_meaning(served: ServedModbus,
         assert d.read(["u"])["u"] == 0.0
 
 
+def test_pymodbus_waits_the_configured_timeout_and_never_retries_by_itself(
+        tmp_path: Path) -> None:
+    """The bound of a request is the driver's: pymodbus' own retries (its default of
+    about 12 s on a silent peer) are off, its timeout is the profile's."""
+    for url in ("tcp://127.0.0.1:1502", "rtu:/dev/ttyUSB9?baudrate=19200"):
+        d = ModbusDriver.from_config({"url": url, "timeout": 0.3, "map": Y},
+                                     base_dir=tmp_path)
+        client = d._make_client()  # built, not connected
+        assert client.retries == 0, url
+        assert client.comm_params.timeout_connect == 0.3, url
+        assert client.comm_params.reconnect_delay == 0, url
+
+
 @pytest.mark.timeout(20)
 def test_connection_refused_is_a_bounded_driver_error(tmp_path: Path) -> None:
     port = free_port()
-    d = ModbusDriver.from_config({"url": f"tcp://127.0.0.1:{port}", "retries": 2,
-                                  "backoff": 0.01, "timeout": 0.5,
-                                  "map": {"y": {"table": "input", "address": 0,
-                                                "type": "int16"}}},
-                                 base_dir=tmp_path)
-    t0 = time.monotonic()
+    d, backoffs = counted({"url": f"tcp://127.0.0.1:{port}", "retries": 4, "backoff": 0.5,
+                           "backoff_max": 1.5, "timeout": 0.5, "map": Y}, tmp_path)
     with pytest.raises(DriverError, match=rf"connecting to tcp://127.0.0.1:{port}: .*"
-                                          r"[Cc]onnection refused \(3 attempts\)"):
+                                          r"[Cc]onnection refused \(5 attempts\)$"):
         d.open()
-    assert time.monotonic() - t0 < 3
+    # one backoff before each of the 4 retries, doubling up to backoff_max
+    assert backoffs == [0.5, 1.0, 1.5, 1.5]
     assert not d.is_open
 
 
 @pytest.mark.timeout(20)
 def test_a_stalled_peer_times_out_within_the_bound(tmp_path: Path) -> None:
-    listener = socket.create_server(("127.0.0.1", 0))
-    port = listener.getsockname()[1]
-    accepted: list[socket.socket] = []
-    thread = threading.Thread(target=lambda: accepted.append(listener.accept()[0]), daemon=True)
-    thread.start()
-    d = ModbusDriver.from_config({"url": f"tcp://127.0.0.1:{port}", "retries": 1,
-                                  "backoff": 0.0, "timeout": 0.3,
-                                  "map": {"y": {"table": "input", "address": 0,
-                                                "type": "int16"}}},
-                                 base_dir=tmp_path)
-    try:
-        with d:
-            t0 = time.monotonic()
-            with pytest.raises(DriverTimeout, match=r"reading 'y' \(input 0\): no answer "
-                                                    r"within 0.3 s \(2 attempts\)"):
-                d.read()
-            elapsed = time.monotonic() - t0
-        # (retries + 1) * timeout, not pymodbus' default of about 12 s
-        assert 0.5 < elapsed < 2.0
-    finally:
-        for s in accepted:
-            s.close()
-        listener.close()
+    with SilentPeer() as peer:
+        d, backoffs = counted({"url": peer.url, "retries": 1, "backoff": 0.0,
+                               "timeout": 0.3, "map": Y}, tmp_path)
+        with d, pytest.raises(DriverTimeout, match=r"reading 'y' \(input 0\): no answer "
+                                                r"within 0.3 s \(2 attempts\)$"):
+            d.read()
+        peer.wait_until_hung_up()
+    # retries + 1 requests, each on a new connection (a late answer to the first must not
+    # be taken for the second's), and nothing more: pymodbus did not retry on its own
+    assert len(peer.requests) == 2 and peer.connections == 2
+    assert {r[7] for r in peer.requests} == {4}  # read input registers
+    assert backoffs == [0.0]
 
 
 SERVER = """
@@ -145,19 +157,17 @@ def test_served_machine_killed_mid_trial(tmp_path: Path) -> None:
                             stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
-        d = ModbusDriver.from_config(
+        d, backoffs = counted(
             {"url": url, "timeout": 0.3, "retries": 2, "backoff": 0.05,
-             "map": {"y": {"table": "input", "address": 0, "type": "float32"}}},
-            base_dir=tmp_path)
+             "map": {"y": {"table": "input", "address": 0, "type": "float32"}}}, tmp_path)
         with d:
             assert d.read(["y"]) == {"y": 0.0}
             proc.kill()
             proc.wait(10)
-            t0 = time.monotonic()
             with pytest.raises(DriverError, match=r"reading 'y' \(input 0\.\.1\): connection "
-                                                  r"to tcp://.* failed: .*\(3 attempts\)"):
+                                                  r"to tcp://.* failed: .*\(3 attempts\)$"):
                 d.read(["y"])
-            assert time.monotonic() - t0 < 3
+        assert backoffs == [0.05, 0.1]  # two retries, then it gives up
     finally:
         proc.kill()
         proc.wait(10)
@@ -215,38 +225,12 @@ def test_coils_discrete_inputs_and_integer_registers(tmp_path: Path) -> None:
 
 @pytest.mark.timeout(20)
 def test_a_peer_answering_garbage_times_out(tmp_path: Path) -> None:
-    listener = socket.create_server(("127.0.0.1", 0))
-    port = listener.getsockname()[1]
-    stop = threading.Event()
-
-    def babble() -> None:
-        conn, _ = listener.accept()
-        conn.settimeout(0.05)
-        with conn:
-            while not stop.is_set():
-                try:
-                    if conn.recv(256):
-                        conn.sendall(bytes(range(7, 90, 3)))  # not a Modbus frame
-                except TimeoutError:
-                    continue
-                except OSError:
-                    return
-
-    thread = threading.Thread(target=babble, daemon=True)
-    thread.start()
-    d = ModbusDriver.from_config({"url": f"tcp://127.0.0.1:{port}", "retries": 0,
-                                  "timeout": 0.3,
-                                  "map": {"y": {"table": "input", "address": 0,
-                                                "type": "int16"}}},
-                                 base_dir=tmp_path)
-    try:
-        with d:
-            t0 = time.monotonic()
-            # pymodbus' framer discards bytes that are no frame: no answer, in bounded time
-            with pytest.raises(DriverTimeout, match=r"reading 'y' \(input 0\): no answer"):
-                d.read()
-            assert time.monotonic() - t0 < 1.5
-    finally:
-        stop.set()
-        listener.close()
-        thread.join(5)
+    with SilentPeer(answer=bytes(range(7, 90, 3))) as peer:  # not a Modbus frame
+        d, backoffs = counted({"url": peer.url, "retries": 0, "timeout": 0.3, "map": Y},
+                              tmp_path)
+        # pymodbus' framer discards bytes that are no frame: no answer, after one request
+        with d, pytest.raises(DriverTimeout, match=r"reading 'y' \(input 0\): no answer "
+                                                r"within 0.3 s \(1 attempt\)$"):
+            d.read()
+        peer.wait_until_hung_up()
+    assert len(peer.requests) == 1 and peer.connections == 1 and backoffs == []
