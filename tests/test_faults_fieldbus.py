@@ -1,23 +1,21 @@
 """Faults through the whole loop: ``carlatune run`` against a served linear motor that dies,
 stalls, refuses values, sends frames that do not decode, or goes silent on the bus. Each
-ends with the documented exit code or carries on with journaled failed trials, within a
-bounded time, and journals the restore attempt (docs/safety.md, docs/exit-codes.md)."""
+ends with the documented exit code or carries on with journaled failed trials, after a
+bounded number of attempts (counted, never timed), and journals the restore attempt
+(docs/safety.md, docs/exit-codes.md)."""
 
 from __future__ import annotations
 
 import signal
-import socket
 import subprocess
-import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 import yaml
 from carlatune.drivers.serve.maps import DEFAULT_CAN_GROUP
 
+from tests.peers import SilentPeer
 from tests.served import PROFILES, cli, env, journal, profile_copy, run, serving
 from tests.toy_plant import free_port
 
@@ -32,7 +30,9 @@ def wait_for_lines(run_dir: Path, n: int, proc: subprocess.Popen[str], limit: fl
         if path.is_file() and len(path.read_text().splitlines()) >= n:
             return
         time.sleep(0.02)
-    pytest.fail(f"the run did not journal {n} lines within {limit} s")
+    if proc.poll() is not None:
+        pytest.fail(f"the run ended (exit {proc.returncode}) before it journaled {n} lines")
+    pytest.fail(f"the run did not journal {n} lines within {limit} s: it hangs")
 
 
 def start_run(profile: Path, run_dir: Path, *extra: str) -> subprocess.Popen[str]:
@@ -41,10 +41,15 @@ def start_run(profile: Path, run_dir: Path, *extra: str) -> subprocess.Popen[str
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env())
 
 
-def finish(proc: subprocess.Popen[str], limit: float) -> tuple[int, str, float]:
-    t0 = time.monotonic()
-    _, err = proc.communicate(timeout=limit)
-    return proc.returncode, err, time.monotonic() - t0
+def finish(proc: subprocess.Popen[str], limit: float) -> tuple[int, str]:
+    """The run's exit code and stderr; ``limit`` only stops a run that hangs."""
+    try:
+        _, err = proc.communicate(timeout=limit)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+        pytest.fail(f"the run had not ended {limit:g} s after the fault: it hangs\n{err}")
+    return proc.returncode, err
 
 
 @pytest.mark.timeout(60)
@@ -57,54 +62,27 @@ def test_machine_killed_mid_trial(tmp_path: Path) -> None:
         wait_for_lines(tmp_path / "run", 2, proc, 30)  # baseline and one learning trial done
         server.kill()  # a trial of 0.8 s is running now
         server.wait(10)
-        code, err, took = finish(proc, 30)
+        code, err = finish(proc, 30)
     # the failed restore outranks the driver error that ended the run: exit 5, not 4
     assert code == 5, err
     assert "3 trials in a row failed" in err and f"connection to {url} failed" in err
+    assert "(2 attempts)" in err  # retries: 1, as configured
     assert "the baseline values could not be written back" in err and "Traceback" not in err
     lines = journal(tmp_path / "run")
     assert [r["status"] for r in lines[-6:-3]] == ["failed"] * 3
     restores = lines[-3:]  # tried three times
     assert [r["attempt"] for r in restores] == [1, 2, 3]
     assert all(r["kind"] == "restore" and r["status"] == "failed" for r in restores)
-    assert all("Connection refused" in r["error"] for r in restores)
-    assert took < 10
-
-
-@contextmanager
-def silent_peer() -> Iterator[str]:
-    """A TCP peer that accepts connections and never answers."""
-    listener = socket.create_server(("127.0.0.1", 0))
-    held: list[socket.socket] = []
-    stop = threading.Event()
-
-    def accept() -> None:
-        listener.settimeout(0.05)
-        while not stop.is_set():
-            try:
-                held.append(listener.accept()[0])
-            except TimeoutError:
-                continue
-
-    thread = threading.Thread(target=accept, daemon=True)
-    thread.start()
-    try:
-        yield f"tcp://127.0.0.1:{listener.getsockname()[1]}"
-    finally:
-        stop.set()
-        thread.join(5)
-        for s in held:
-            s.close()
-        listener.close()
+    assert all("Connection refused" in r["error"] and "(2 attempts)" in r["error"]
+               for r in restores)
 
 
 @pytest.mark.timeout(60)
 def test_a_peer_that_never_answers(tmp_path: Path) -> None:
-    with silent_peer() as url:
-        profile = profile_copy("linear-motor-modbus", tmp_path, url=url, **FAST)
-        t0 = time.monotonic()
-        out = run("run", str(profile), "--yes", "--out", str(tmp_path / "run"))
-        took = time.monotonic() - t0
+    with SilentPeer() as peer:
+        profile = profile_copy("linear-motor-modbus", tmp_path, url=peer.url, **FAST)
+        out = run("run", str(profile), "--yes", "--out", str(tmp_path / "run"), timeout=50)
+        peer.wait_until_hung_up()
     # the baseline trial fails: no tuning on a machine whose known-good values do not run
     assert out.returncode == 5, out.stderr
     assert ("the baseline trial failed: writing 0.5 to 'stroke' (holding 0, float32): "
@@ -114,8 +92,10 @@ def test_a_peer_that_never_answers(tmp_path: Path) -> None:
         ("restore", "failed")] * 3  # the restore is tried three times
     assert "no answer within 0.2 s" in lines[-1]["error"]
     assert "the baseline values could not be written back" in out.stderr
-    # four requests (trial, 3 restores) x 2 attempts x 0.2 s, backoffs and start-up
-    assert took < 15
+    # four writes (the trial's, 3 restores) x 2 attempts, each attempt on a new connection
+    # but the first (made at open), and nothing more: pymodbus did not retry on its own
+    assert len(peer.requests) == 8 and peer.connections == 8
+    assert {r[7] for r in peer.requests} == {16}  # write multiple registers (a float32)
 
 
 @pytest.mark.timeout(60)
@@ -128,7 +108,7 @@ def test_a_stalled_machine_mid_run(tmp_path: Path) -> None:
         wait_for_lines(tmp_path / "run", 2, proc, 30)
         server.send_signal(signal.SIGSTOP)  # the process holds its socket, answers nothing
         try:
-            code, err, took = finish(proc, 30)
+            code, err = finish(proc, 30)
         finally:
             server.send_signal(signal.SIGCONT)
     assert code == 5, err  # the failed restore outranks the driver error
@@ -137,7 +117,7 @@ def test_a_stalled_machine_mid_run(tmp_path: Path) -> None:
     lines = journal(tmp_path / "run")
     assert [r["status"] for r in lines[-6:-3]] == ["failed"] * 3
     assert [(r["kind"], r["status"]) for r in lines[-3:]] == [("restore", "failed")] * 3
-    assert took < 20
+    assert all("no answer within 0.2 s (2 attempts)" in r["error"] for r in lines[-3:])
 
 
 @pytest.mark.timeout(60)
@@ -194,9 +174,7 @@ def test_frames_that_do_not_decode(tmp_path: Path) -> None:
                            time_scale=5.0, dbc=str(mismatched_dbc(tmp_path)))
     with serving("linear-motor", "--can", f"udp_multicast:{DEFAULT_CAN_GROUP},port={port}",
                  "--time-scale", "5", log=tmp_path / "serve.log"):
-        t0 = time.monotonic()
-        out = run("run", str(profile), "--yes", "--out", str(tmp_path / "run"))
-        took = time.monotonic() - t0
+        out = run("run", str(profile), "--yes", "--out", str(tmp_path / "run"), timeout=50)
     assert out.returncode == 5, out.stderr
     assert ("the baseline trial failed: signal 'done' in frame 'Status4' (0x203): the last "
             "frame does not decode: expected multiplexer id 1, but got 0") in out.stderr
@@ -204,7 +182,6 @@ def test_frames_that_do_not_decode(tmp_path: Path) -> None:
     assert [(r["kind"], r["status"]) for r in lines] == [("baseline", "failed"),
                                                          ("restore", "ok")]
     assert lines[-1]["verified"] is None  # a command frame has no read-back
-    assert took < 15
 
 
 @pytest.mark.timeout(60)
@@ -218,7 +195,7 @@ def test_stale_signals_when_the_machine_goes_quiet(tmp_path: Path) -> None:
         wait_for_lines(tmp_path / "run", 2, proc, 30)
         server.send_signal(signal.SIGSTOP)  # no more status frames
         try:
-            code, err, took = finish(proc, 30)
+            code, err = finish(proc, 30)
         finally:
             server.send_signal(signal.SIGCONT)
     assert code == 4, err
@@ -228,4 +205,3 @@ def test_stale_signals_when_the_machine_goes_quiet(tmp_path: Path) -> None:
     assert [r["status"] for r in lines[-4:-1]] == ["failed"] * 3
     # the baseline is still sent: a CAN write needs no answer
     assert lines[-1]["kind"] == "restore" and lines[-1]["status"] == "ok"
-    assert took < 10
