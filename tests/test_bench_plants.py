@@ -18,7 +18,9 @@ def test_quick_run_measures_every_builtin_plant() -> None:
     assert sorted(res["plants"]) == builtin_plants()
     for name, row in res["plants"].items():
         assert row["profile"] == name
-        assert row["steps_per_s"] > 1000 and row["driver_s"] > 0
+        # measured (the numbers themselves depend on the machine and its load)
+        assert row["steps_per_s"] > 0 and row["driver_s"] > 0
+        assert all(len(v) == res["settings"]["rounds"] for v in row["rounds"].values())
         assert row["steps_per_trial"] >= 2  # at least the start step and the release
 
 

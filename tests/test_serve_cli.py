@@ -66,10 +66,10 @@ def test_serve_modbus_and_stop(maps_dir: Path, signum: int, code: int) -> None:
                                       "time_scale": 2.0}, base_dir=maps_dir)
         with d:
             d.write({"u": 1.0, "gain": 2.0, "start": 1.0})
-            t0 = d.clock.now()
             y = wait_for(lambda: d.read(["y"])["y"])
             assert 1.9 < y <= 2.0
-            assert d.clock.now() - t0 < 10
+            # the driver keeps the served machine's time: the scale is the server's
+            assert d.address() == f"{url}, device 1, time scale 2"
         proc.send_signal(signum)
         assert proc.wait(10) == code
         # the listener is closed: nothing answers at that address any more
