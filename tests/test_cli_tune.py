@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import json
 import signal
+import subprocess
 import time
 from pathlib import Path
 
@@ -11,7 +12,7 @@ from click.testing import CliRunner
 
 from carlatune.cli import main
 from carlatune.journal import read_journal
-from tests.clihelp import carlatune, popen
+from tests.clihelp import carlatune, kill_when_held, popen, popen_held
 
 
 def invoke(*args: str) -> tuple[int, str, str]:
@@ -123,34 +124,36 @@ def _strip(path: Path) -> list[dict[str, object]]:
             for r in read_journal(path / "journal.jsonl")]
 
 
-def _wait_for_lines(journal: Path, n: int, proc: object, limit: float = 60.0) -> None:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < limit:
+def _wait_for_lines(journal: Path, n: int, proc: subprocess.Popen[str],
+                    limit: float = 60.0) -> None:
+    deadline = time.monotonic() + limit  # only a hung run gets there
+    while time.monotonic() < deadline and proc.poll() is None:
         if journal.exists() and journal.read_text().count("\n") >= n:
             return
         time.sleep(0.005)
-    raise AssertionError(f"{journal} never reached {n} lines")
+    ended = f"the run ended (exit {proc.returncode})" if proc.poll() is not None else (
+        f"the run hangs ({limit:g} s)")
+    raise AssertionError(f"{journal} never reached {n} lines: {ended}")
 
 
-@pytest.mark.parametrize("after", [2, 9, 23])
+@pytest.mark.parametrize(("after", "steps"), [(2, 1), (9, 120), (23, 190)])
 def test_kill_9_then_resume_equals_an_unbroken_run(lag_profile: Path, tmp_path: Path,
-                                                   after: int) -> None:
-    # many samples per trial: slow enough (a few seconds) to be killed midway
-    slow = tmp_path / "slow.yaml"
-    slow.write_text(lag_profile.read_text().replace("sample_rate: 50", "sample_rate: 100"))
+                                                   after: int, steps: int) -> None:
+    """Killed ``steps`` plant steps into the trial after ``after`` journal lines (a trial
+    of the toy lag is about 200 steps: at its start, midway, near its end)."""
     args = ("--trials", "40", "--seed", "4", "--quiet")
-    assert carlatune("dry-run", str(slow), *args, "--out", str(tmp_path / "whole")
+    assert carlatune("dry-run", str(lag_profile), *args, "--out", str(tmp_path / "whole")
                      ).returncode == 0
-    proc = popen("dry-run", str(slow), *args, "--out", str(tmp_path / "cut"))
-    _wait_for_lines(tmp_path / "cut" / "journal.jsonl", after, proc)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    cut = tmp_path / "cut"
+    proc, held = popen_held(cut / "journal.jsonl", after, steps, "dry-run", str(lag_profile),
+                            *args, "--out", str(cut))
+    assert kill_when_held(proc, held) == after
     assert proc.returncode == -signal.SIGKILL
-    assert len(read_journal(tmp_path / "cut" / "journal.jsonl")) < 42, "killed too late"
-    r = carlatune("resume", str(tmp_path / "cut"), "--json")
+    assert len(read_journal(cut / "journal.jsonl")) == after  # killed mid-trial
+    r = carlatune("resume", str(cut), "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["trials"] == 40
-    assert _strip(tmp_path / "cut") == _strip(tmp_path / "whole")
+    assert _strip(cut) == _strip(tmp_path / "whole")
 
 
 def test_sigterm_restores_the_baseline_and_exits_130(lag_profile: Path, tmp_path: Path) -> None:
@@ -170,35 +173,29 @@ def test_killed_at_random_instants_and_resumed_equals_an_unbroken_run(
         lag_profile: Path, tmp_path: Path) -> None:
     import random
 
-    slow = tmp_path / "slow.yaml"
-    slow.write_text(lag_profile.read_text().replace("sample_rate: 50", "sample_rate: 100"))
     args = ("--trials", "30", "--seed", "6", "--quiet")
-    assert carlatune("dry-run", str(slow), *args, "--out", str(tmp_path / "whole")
+    assert carlatune("dry-run", str(lag_profile), *args, "--out", str(tmp_path / "whole")
                      ).returncode == 0
-    rng = random.Random(11)
+    # each kill: so many journal lines on from the last kill, then so many plant steps on
+    # (a trial is about 200): mid-trial, just after a trial, or, 0 lines on, in a resume's
+    # replay of the plant to where the journal left it; all land before the run's 32 lines
+    rng = random.Random(14)
+    plan = [(rng.randint(0, 3), rng.randint(1, 250)) for _ in range(4)]
+    assert any(more == 0 for more, _ in plan[1:]), "no kill lands in a replay"
     cut = tmp_path / "cut"
-    proc = popen("dry-run", str(slow), *args, "--out", str(cut))
-    _wait_for_lines(cut / "journal.jsonl", 1, proc)
-    kills = 0
-    for _ in range(6):
-        time.sleep(rng.uniform(0.0, 0.3))  # anywhere: mid-trial, mid-write, mid-replay
-        if proc.poll() is not None:
-            break
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-        kills += 1
-        proc = popen("resume", str(cut), "--quiet")
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 0, err
-    assert kills >= 2, "the run finished before it could be killed: make it slower"
-    # a kill can land just after the run finished (its restore written): the resume that
-    # follows finds nothing left to do and restores once more, so compare the trials and
-    # check that both end restored
-    trials = lambda rs: [r for r in rs if r["kind"] != "restore"]  # noqa: E731
-    assert trials(_strip(cut)) == trials(_strip(tmp_path / "whole"))
-    for run_dir in (cut, tmp_path / "whole"):
-        last = _strip(run_dir)[-1]
-        assert last["kind"] == "restore" and last["status"] == "ok"
+    journal = cut / "journal.jsonl"
+    command: tuple[str, ...] = ("dry-run", str(lag_profile), *args, "--out", str(cut))
+    lines = 0
+    for more, steps in plan:
+        proc, held = popen_held(journal, lines + more, steps, *command)
+        lines = kill_when_held(proc, held)
+        assert len(read_journal(journal)) == lines
+        command = ("resume", str(cut), "--quiet")
+    r = carlatune(*command)
+    assert r.returncode == 0, r.stderr
+    assert _strip(cut) == _strip(tmp_path / "whole")
+    last = _strip(cut)[-1]
+    assert last["kind"] == "restore" and last["status"] == "ok"
 
 
 def test_profiles_list_show_and_derivations() -> None:

@@ -3,8 +3,12 @@ random-search learner. They exercise the loop's mechanism without the thesis's m
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import time
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -54,6 +58,43 @@ class LagPlant(Plant):
         self.y += self.dt * (u - self.y) / self.tau
         self.t += self.dt
         return self._outputs()
+
+
+#: environment variable of :class:`HeldLagPlant`
+HOLD = "CARLATUNE_TEST_HOLD"
+
+
+class HeldLagPlant(LagPlant):
+    """LagPlant that stops its process dead at a chosen instant, for the kill tests: with
+    ``CARLATUNE_TEST_HOLD='{"journal": J, "lines": N, "steps": K, "flag": F}'`` (JSON), the
+    K-th plant step taken once journal J has N lines writes file F and then blocks, to be
+    killed there. The instant is fixed by the run's seed, not by how fast the machine is:
+    no kill lands too late on a fast machine or too early on a slow one."""
+
+    def __init__(self, **options: Any) -> None:
+        super().__init__(**options)
+        hold = json.loads(os.environ[HOLD])
+        self.hold_journal = Path(hold["journal"])
+        self.hold_lines, self.hold_steps = int(hold["lines"]), int(hold["steps"])
+        self.hold_flag = Path(hold["flag"])
+        self.journal_size = -1
+        self.journal_lines = 0
+        self.steps_after = 0
+
+    def step(self, inputs: Mapping[str, float]) -> dict[str, float]:
+        size = self.hold_journal.stat().st_size if self.hold_journal.exists() else 0
+        if size and size != self.journal_size:  # count the lines only when it grew
+            self.journal_size = size
+            self.journal_lines = self.hold_journal.read_bytes().count(b"\n")
+        if self.journal_lines >= self.hold_lines:
+            self.steps_after += 1
+            if self.steps_after == self.hold_steps:
+                part = self.hold_flag.with_name(self.hold_flag.name + ".part")
+                part.write_text(f"{self.journal_lines}\n")
+                part.replace(self.hold_flag)  # whole, or not there
+                time.sleep(300)  # the test kills the process long before
+                os._exit(3)  # an orphan of a failed test does not linger
+        return super().step(inputs)
 
 
 class RandomSearch(Learner):
