@@ -276,7 +276,11 @@ class Tuner:
         """Read and journal every channel's value before the first write. Outside the loop's
         error handling on purpose: if it fails nothing has been written, and nothing must
         be put back."""
-        self.before = capture(self.driver, self.profile)
+        try:
+            self.before = capture(self.driver, self.profile)
+        except DriverError as err:
+            raise type(err)(f"before the first write, reading what the machine holds "
+                            f"failed: {err}; nothing was written") from err
         append(self.run.journal_path, {"kind": BEFORE, **self.before.record(),
                                        "ended": _now()})
         self.holding = dict(self.before.values)
