@@ -4,7 +4,13 @@
 
     RUN_DIR/
       profile.yaml      exact copy of the profile text the run uses
-      meta.json         mode, seed, trial budget, profile hash, tool version, times
+      files/            a copy of each file the run's driver was built from: register map,
+                        DBC (also one a CAN map names), and for a field-bus profile's dry
+                        run the simulated profile its ``machine`` names; each named after
+                        its key path and keeping its suffix (driver.modbus.map.yaml,
+                        driver.can.dbc.dbc, machine.yaml)
+      meta.json         mode, seed, trial budget, profile hash, tool version, times, and
+                        ``files``: {key: {original, copy, sha256}}
       journal.jsonl     one line per trial, appended, flushed and fsynced
       checkpoint.json   the learner's state after a told trial (atomic replace; a cache
                         of the journal, see below)
@@ -14,6 +20,11 @@
       signals/NNNN.npz  the recorded signals of each trial
       gains.yaml        the export, written at the end
       lock              held (flock) by the process working on the run
+
+A run needs nothing outside its folder: resume builds the driver from the copies in files/,
+each checked against its sha256 (and profile.yaml against the profile hash), so the
+originals can be moved, edited or deleted; report and export read only profile.yaml, meta,
+journal, checkpoint, policy and signals.
 
 Every whole-file write goes to a temporary file in the same folder and is renamed over the
 target, so a reader sees the old file or the new one, never half of one. The journal is
@@ -29,19 +40,28 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import hashlib
 import json
 import logging
 import os
+import re
 import tempfile
 import zipfile
+from collections.abc import Mapping
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
 from carlatune.errors import RunLocked, UsageError
 
+if TYPE_CHECKING:
+    from carlatune.drivers.referenced import Referenced
+
 log = logging.getLogger("carlatune.rundir")
+
+#: the folder of the copies of the files a run's profile refers to
+FILES = "files"
 
 
 def _umask() -> int:
@@ -83,6 +103,18 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+def copy_name(key: str, original: Path, taken: set[str]) -> str:
+    """A flat file name for the copy of the file at ``key``: the key, made safe, with the
+    original's suffix (cantools picks a database's format by it), unique among ``taken``."""
+    stem = re.sub(r"[^A-Za-z0-9._-]+", "_", key).strip("._") or "file"
+    suffix = re.sub(r"[^A-Za-z0-9.]+", "", original.suffix)
+    name, n = stem + suffix, 1
+    while name in taken:
+        n += 1
+        name = f"{stem}-{n}{suffix}"
+    return name
+
+
 class RunDir:
     """A run directory, locked for the lifetime of the object's ``with`` block."""
 
@@ -92,16 +124,35 @@ class RunDir:
 
     # -- creation and locking -------------------------------------------------------------
     @classmethod
-    def create(cls, path: Path, profile_text: str, meta: dict[str, Any]) -> RunDir:
+    def create(cls, path: Path, profile_text: str, meta: dict[str, Any],
+               files: Mapping[str, Referenced] | None = None) -> RunDir:
+        """A new run directory: the profile, a copy of each file it refers to (``files``,
+        by key path; recorded in meta.json under ``files``), then meta.json, last, so a
+        folder with a meta.json holds everything its run reads."""
         if path.exists() and any(path.iterdir()):
             raise UsageError(f"{path}: run directory exists and is not empty "
                              "(use 'carlatune resume' to continue it)")
         path.mkdir(parents=True, exist_ok=True)
         (path / "signals").mkdir(exist_ok=True)
         run = cls(path)
-        atomic_write(path / "profile.yaml", profile_text)
+        atomic_write(path / "profile.yaml", profile_text.encode("utf-8"))
+        if files is not None:
+            meta = {**meta, "files": run._copy_files(files)}
         run.write_json("meta.json", meta)
         return run
+
+    def _copy_files(self, files: Mapping[str, Referenced]) -> dict[str, dict[str, str]]:
+        folder = self.path / FILES
+        folder.mkdir(exist_ok=True)
+        taken: set[str] = set()
+        entries: dict[str, dict[str, str]] = {}
+        for key, ref in sorted(files.items()):
+            name = copy_name(key, ref.path, taken)
+            taken.add(name)
+            atomic_write(folder / name, ref.data)
+            entries[key] = {"original": str(ref.path), "copy": f"{FILES}/{name}",
+                            "sha256": hashlib.sha256(ref.data).hexdigest()}
+        return entries
 
     @classmethod
     def existing(cls, path: Path) -> RunDir:
@@ -155,7 +206,35 @@ class RunDir:
         return meta
 
     def profile_text(self) -> str:
-        return (self.path / "profile.yaml").read_text()
+        return (self.path / "profile.yaml").read_text(encoding="utf-8")
+
+    def copies(self) -> dict[str, Path] | None:
+        """The run's copies of the files its profile refers to, by key path, each checked
+        against the sha256 meta.json records; None for a run made before run directories
+        held them."""
+        files = self.meta().get("files")
+        if files is None:
+            return None
+        where = f"{self.path / 'meta.json'}: files"
+        if not isinstance(files, dict):
+            raise UsageError(f"{where}: not a mapping")
+        out: dict[str, Path] = {}
+        for key, entry in files.items():
+            if not (isinstance(entry, dict) and isinstance(entry.get("copy"), str)
+                    and isinstance(entry.get("sha256"), str)):
+                raise UsageError(f"{where}.{key}: needs a copy and its sha256")
+            copy = self.path / entry["copy"]
+            what = f"the run's copy of {key} ({entry.get('original', 'its original')})"
+            try:
+                data = copy.read_bytes()
+            except OSError as err:
+                raise UsageError(f"{copy}: cannot read {what}: {err.strerror}") from None
+            if hashlib.sha256(data).hexdigest() != entry["sha256"]:
+                raise UsageError(f"{copy}: {what} was edited: its sha256 is not the one "
+                                 "meta.json records; a run resumes only with the files it "
+                                 "began with")
+            out[key] = copy
+        return out
 
     def save_signals(self, trial: int, signals: dict[str, np.ndarray]) -> None:
         import io

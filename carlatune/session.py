@@ -15,12 +15,14 @@ from typing import Any
 import numpy as np
 
 from carlatune import __version__
+from carlatune.drivers import referenced
 from carlatune.drivers.base import Driver
 from carlatune.drivers.registry import driver_class
 from carlatune.errors import UsageError
 from carlatune.learners import make_learner
 from carlatune.learners.base import Learner
 from carlatune.profile import Profile, load_profile, parse_profile, profile_hash
+from carlatune.profile.load import text_hash
 from carlatune.rundir import RunDir
 from carlatune.trial import written_values
 from carlatune.tuner import ProgressFn, Summary, Tuner
@@ -46,19 +48,25 @@ def build_driver(profile: Profile, mode: str, seed: int) -> Driver:
     """The driver a run uses. A dry run always gets a simulated plant: the profile's own
     (``driver: {sim: ...}``) or, for a field-bus profile, what its ``machine`` names (a
     simulated profile, with its plant options, before a plant: what ``carlatune serve``
-    serves under that name). A dry run never opens a real bus."""
+    serves under that name). A dry run never opens a real bus. The files it reads are
+    reported to :mod:`carlatune.drivers.referenced` (a run directory keeps copies)."""
     from carlatune.drivers.serve.machine import resolve_machine
     from carlatune.drivers.sim.driver import SimDriver
 
     kind, config = profile.driver_kind, profile.driver_config
     if mode == DRY_RUN and kind != "sim":
+        copy = referenced.copy_of("machine")
         try:
-            machine = resolve_machine(profile.machine, near=profile.source.parent)
+            machine = resolve_machine(profile.machine if copy is None else str(copy),
+                                      near=profile.source.parent)
         except UsageError as err:
             raise UsageError(f"{profile.source}: profile {profile.name!r} drives a real "
                              f"machine ({kind}) and its 'machine' ({profile.machine!r}) is "
                              f"not a simulated one: nothing to dry-run against ({err})"
                              ) from err
+        if copy is None and machine.profile is not None:
+            # its plant options shape the dry run: a file the run refers to, like a map
+            referenced.found("machine", machine.profile)
         kind, config = "sim", machine.sim_config()
     cls = SimDriver if kind == "sim" else driver_class(kind)
     try:
@@ -124,6 +132,8 @@ class Plan:
     learner: Learner
     run_path: Path
     meta: dict[str, Any]
+    #: the files the profile refers to, by key path, as the driver was built from them
+    files: Mapping[str, referenced.Referenced] = dataclasses.field(default_factory=dict)
 
     def writes(self) -> dict[str, float]:
         return written_values(self.profile, self.profile.baseline)
@@ -141,7 +151,8 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
     trials = profile.stop.trials if trials is None else trials
     if trials < 1:
         raise UsageError(f"--trials must be at least 1, got {trials}")
-    driver = build_driver(profile, mode, seed)
+    with referenced.recording() as files:
+        driver = build_driver(profile, mode, seed)
     check_channels(profile, driver)
     learner = build_learner(profile, seed, trials)
     run_path = out if out is not None else default_run_dir(profile)
@@ -150,11 +161,11 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
             "profile_hash": profile_hash(profile), "version": __version__,
             "baseline": profile.baseline if baseline else None,
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
-    return Plan(profile, mode, seed, trials, driver, learner, run_path, meta)
+    return Plan(profile, mode, seed, trials, driver, learner, run_path, meta, dict(files))
 
 
 def execute(p: Plan, progress: ProgressFn | None = None) -> Summary:
-    run = RunDir.create(p.run_path, p.profile.text, p.meta)
+    run = RunDir.create(p.run_path, p.profile.text, p.meta, p.files)
     with run, p.driver:
         tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials, progress=progress)
         summary = tuner.tune()
@@ -165,14 +176,25 @@ def execute(p: Plan, progress: ProgressFn | None = None) -> Summary:
 def plan_resume(run_path: Path) -> Plan:
     run = RunDir.existing(run_path)
     meta = run.meta()
-    profile = with_baseline(parse_profile(run.profile_text(), source=run.path / "profile.yaml"),
-                            meta.get("baseline"))
+    profile = with_baseline(_run_profile(run, meta), meta.get("baseline"))
     seed, mode = int(meta["seed"]), str(meta["mode"])
-    driver = build_driver(profile, mode, seed)
+    with referenced.recording(run.copies()):
+        driver = build_driver(profile, mode, seed)
     check_channels(profile, driver)
     return Plan(profile, mode, seed, int(meta["trials"]), driver,
                 build_learner(profile, seed, int(meta["trials"])),
                 run_path, meta)
+
+
+def _run_profile(run: RunDir, meta: Mapping[str, Any]) -> Profile:
+    """The run's copy of its profile, refused when it is not the text the run began with."""
+    text, source = run.profile_text(), run.path / "profile.yaml"
+    recorded = meta.get("profile_hash")
+    if recorded is not None and text_hash(text) != recorded:
+        raise UsageError(f"{source}: edited since the run began (hash {text_hash(text)}, "
+                         f"meta.json records {recorded}); a run resumes only with the "
+                         "profile it began with")
+    return parse_profile(text, source=source)
 
 
 def execute_resume(p: Plan, progress: ProgressFn | None = None) -> Summary:

@@ -12,6 +12,8 @@ from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import Any
 
+from carlatune.drivers import referenced
+
 from carlatune.errors import ProfileError
 from carlatune.names import suggest
 
@@ -91,10 +93,17 @@ class Section:
         return value
 
     def file(self, name: str, base_dir: Path, default: str | None = None) -> Path:
-        """A file name relative to ``base_dir`` (the profile's folder) that must exist."""
+        """A file name relative to ``base_dir`` (the profile's folder) that must exist.
+
+        Reported to :mod:`carlatune.drivers.referenced` (the run directory keeps a copy);
+        while a run resumes, the copy is returned instead."""
         path = Path(self.string(name, default)).expanduser()
+        copy = referenced.copy_of(self.key(name))
+        if copy is not None:
+            return copy
         if not path.is_absolute():
             path = base_dir / path
         if not path.is_file():
             raise self.error(name, f"no such file: {path}")
+        referenced.found(self.key(name), path)
         return path

@@ -81,7 +81,13 @@ def parse_profile(text: str, *, source: Path) -> Profile:
 
 
 def profile_hash(profile: Profile) -> str:
-    return hashlib.sha256(profile.text.encode()).hexdigest()[:16]
+    return text_hash(profile.text)
+
+
+def text_hash(text: str) -> str:
+    """The hash of a profile's text (``profile_hash``), for checking a copy before it is
+    parsed."""
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def _build(doc: dict[str, Any], v: Validator, source: Path, text: str) -> Profile:
