@@ -188,7 +188,10 @@ class RunDir:
         return self.path / "journal.jsonl"
 
     def write_json(self, name: str, data: Any) -> None:
-        atomic_write(self.path / name, json.dumps(data, indent=1, sort_keys=True) + "\n")
+        # keys in the data's own order, never sorted: a learner's state holds its parameters
+        # in the profile's order, and a checkpoint read back in another order would hand
+        # one parameter's draws to another (resume then refuses the journal)
+        atomic_write(self.path / name, json.dumps(data, indent=1) + "\n")
 
     def read_json(self, name: str) -> Any:
         target = self.path / name
