@@ -143,7 +143,8 @@ class RunDir:
 
     def _copy_files(self, files: Mapping[str, Referenced]) -> dict[str, dict[str, str]]:
         folder = self.path / FILES
-        folder.mkdir(exist_ok=True)
+        if files:
+            folder.mkdir(exist_ok=True)
         taken: set[str] = set()
         entries: dict[str, dict[str, str]] = {}
         for key, ref in sorted(files.items()):
