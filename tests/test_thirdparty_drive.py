@@ -10,11 +10,8 @@ carlatune says about the restore is what the drive holds. The drive starts on th
 operator's values (``OPERATOR``), which differ on purpose from the profile's baseline: the
 baseline is only what the first trial measures.
 
-Checks of a promise the product does not keep yet raise :class:`Broken`; the tests that
-meet one are marked ``xfail(strict=True, raises=Broken)``, so any other failure (of the
-harness, or of what the product does today) is reported as a failure, and a kept promise
-turns the test into an unexpected pass. Each test makes its plain checks first and its
-promises last: an expected failure also says that everything before the promise held.
+Each test makes its plain checks first (the exit code, the journal, the messages) and its
+promises last (:func:`promise`, what the drive holds from its own side).
 """
 
 from __future__ import annotations
@@ -61,12 +58,6 @@ WRITTEN = ("kp", "ki", "kd", "sp")
 GAINS = ("kp", "ki", "kd")
 BEFORE = {c: OPERATOR[c] for c in WRITTEN}
 
-NOT_PUT_BACK = ("the restore writes the profile's baseline, not the values the drive held "
-                "before the run, and never puts back the excitation's channel (sp)")
-GAINS_NOT_PUT_BACK = ("the restore writes the profile's baseline gains, not those the machine "
-                      "held before the run")
-ONE_REQUEST_EACH = ("each gain is written in a request of its own, so a refused request in "
-                    "the middle of a set leaves the drive on a mixed set")
 
 
 class Broken(AssertionError):
@@ -363,9 +354,11 @@ def test_a_short_run_completes_against_the_drive(tmp_path: Path) -> None:
             started(tank_profile(tmp_path, port), tmp_path / "run", "--trials", "3") as run:
         done = run.finish()
     assert done.code == 0, done.err
-    assert [r["kind"] for r in done.journal] == ["baseline", "learn", "learn", "learn",
-                                                 "verify", "restore"]
-    assert all(r["status"] == "ok" for r in done.journal), done.journal
+    assert [r["kind"] for r in done.journal] == ["before", "baseline", "learn", "learn",
+                                                 "learn", "verify", "restore"]
+    # what the drive held, read before the first write, in the order it is put back
+    assert done.journal[0]["read"] == list(WRITTEN)
+    assert all(r["status"] == "ok" for r in done.journal[1:]), done.journal
     assert json.loads(done.out.splitlines()[-1])["restored"] is True
     assert all(r.answer == "ok" for r in drive.requests)
     # the baseline trial ran on the profile's baseline, and the excitation reached the drive
@@ -377,7 +370,6 @@ def test_a_short_run_completes_against_the_drive(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-@pytest.mark.xfail(reason=NOT_PUT_BACK, raises=Broken, strict=True)
 def test_normal_end_puts_back_what_the_drive_held(tmp_path: Path) -> None:
     port = free_port()
     with running(port, time_scale=TIME_SCALE) as drive, \
@@ -391,7 +383,6 @@ def test_normal_end_puts_back_what_the_drive_held(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-@pytest.mark.xfail(reason=NOT_PUT_BACK, raises=Broken, strict=True)
 @pytest.mark.parametrize(("lines", "seed"), [(1, 1), (2, 2), (3, 3)])
 def test_sigint_after_journal_lines_puts_back_what_the_drive_held(
         tmp_path: Path, lines: int, seed: int) -> None:
@@ -414,7 +405,6 @@ def sp_on_the_drive(drive: Drive, value: float) -> Callable[[], bool]:
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-@pytest.mark.xfail(reason=NOT_PUT_BACK, raises=Broken, strict=True)
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_a_signal_mid_step_puts_back_what_the_drive_held(tmp_path: Path,
                                                          sig: signal.Signals) -> None:
@@ -422,7 +412,7 @@ def test_a_signal_mid_step_puts_back_what_the_drive_held(tmp_path: Path,
     port = free_port()
     with running(port, time_scale=TIME_SCALE) as drive, \
             started(tank_profile(tmp_path, port), tmp_path / "run", "--trials", "20") as run:
-        run.wait_lines(1)
+        run.wait_lines(2)  # what the drive held, and the baseline trial
         run.wait_until("sp = 60 on the drive", sp_on_the_drive(drive, 60.0))
         run.send(sig)
         done = run.finish()
@@ -434,7 +424,6 @@ def test_a_signal_mid_step_puts_back_what_the_drive_held(tmp_path: Path,
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-@pytest.mark.xfail(reason=NOT_PUT_BACK, raises=Broken, strict=True)
 def test_a_watchdog_stop_puts_back_what_the_drive_held(tmp_path: Path) -> None:
     """The drive starts answering late (0.3 s, 6 machine seconds): slower than the
     watchdog's 2 machine seconds, within the driver's timeout, so it is the watchdog that
@@ -444,7 +433,7 @@ def test_a_watchdog_stop_puts_back_what_the_drive_held(tmp_path: Path) -> None:
                            safety={"watchdog": 2.0})
     with running(port, time_scale=TIME_SCALE) as drive, \
             started(profile, tmp_path / "run", "--trials", "20") as run:
-        run.wait_lines(1)
+        run.wait_lines(2)  # what the drive held, and the baseline trial
         drive.stall = 0.3
         done = run.finish()
         held = drive.holding()
@@ -455,7 +444,6 @@ def test_a_watchdog_stop_puts_back_what_the_drive_held(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-@pytest.mark.xfail(reason=NOT_PUT_BACK, raises=Broken, strict=True)
 def test_an_envelope_stop_puts_back_what_the_drive_held(tmp_path: Path) -> None:
     """The level transmitter fails high (+100 %): the next reading is above the envelope of
     95 %, and ``on_abort: stop`` ends the run."""
@@ -463,7 +451,7 @@ def test_an_envelope_stop_puts_back_what_the_drive_held(tmp_path: Path) -> None:
     profile = tank_profile(tmp_path, port, safety={"on_abort": "stop"})
     with running(port, time_scale=TIME_SCALE) as drive, \
             started(profile, tmp_path / "run", "--trials", "20") as run:
-        run.wait_lines(1)
+        run.wait_lines(2)  # what the drive held, and the baseline trial
         drive.sensor_offset = 100.0
         done = run.finish()
         held = drive.holding()
@@ -474,7 +462,6 @@ def test_an_envelope_stop_puts_back_what_the_drive_held(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-@pytest.mark.xfail(reason=NOT_PUT_BACK, raises=Broken, strict=True)
 @pytest.mark.parametrize("held_meanwhile", [False, True], ids=["at-once", "run-held"])
 def test_a_drive_killed_mid_trial_and_started_again(tmp_path: Path,
                                                     held_meanwhile: bool) -> None:
@@ -488,7 +475,7 @@ def test_a_drive_killed_mid_trial_and_started_again(tmp_path: Path,
                            safety={"max_failures": 1})
     with drive_process(port, state) as first, \
             started(profile, tmp_path / "run", "--trials", "20") as run:
-        run.wait_lines(1)
+        run.wait_lines(2)  # what the drive held, and the baseline trial
         run.wait_until("sp = 60 on the drive", lambda: state_file(state)["sp"] == 60.0)
         if held_meanwhile:
             run.send(signal.SIGSTOP)
@@ -507,7 +494,7 @@ def test_a_drive_killed_mid_trial_and_started_again(tmp_path: Path,
         assert done.code == 4, done.err
     else:
         assert done.code == 5, done.err
-        assert "could not be written back" in done.err
+        assert "could not be put back" in done.err
     restore = done.restore
     promise(holds(restore["written"], BEFORE) and set(restore["written"]) >= set(WRITTEN),
             f"the restore wrote {restore['written']}, not {BEFORE}")
@@ -535,7 +522,6 @@ def collapse(sets: list[tuple[float, ...]]) -> list[tuple[float, ...]]:
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-@pytest.mark.xfail(reason=ONE_REQUEST_EACH, raises=Broken, strict=True)
 def test_a_refused_write_in_the_middle_of_a_set(tmp_path: Path) -> None:
     """The drive refuses (exception 4) the first learning trial's write of ki, the second
     register of the set: that trial fails and no trial samples the level on a mixed set;
@@ -562,7 +548,8 @@ def test_a_refused_write_in_the_middle_of_a_set(tmp_path: Path) -> None:
     after = next(r for r in requests[refused[0]:] if r.function == 4)
     assert any(same_set(gain_set(after.holding), s) for s in ran)
     # the promise: no request leaves the drive on a mixed set (a new kp with the old ki)
-    complete = [gain_set(OPERATOR)] + [gain_set(r["written"]) for r in done.journal]
+    complete = [gain_set(OPERATOR)] + [gain_set(r["written"]) for r in done.journal
+                                        if "written" in r]
     mixed = [gain_set(r.holding) for r in requests if r.is_write
              and not any(same_set(gain_set(r.holding), s) for s in complete)]
     promise(not mixed, f"a write left the drive on a mixed set of gains: {mixed[:3]}")
@@ -603,7 +590,6 @@ def served_fopdt(tmp_path: Path) -> Iterator[tuple[Path, ModbusTcpClient]]:
 
 @pytest.mark.slow
 @pytest.mark.timeout(180)
-@pytest.mark.xfail(reason=GAINS_NOT_PUT_BACK, raises=Broken, strict=True)
 def test_served_machine_normal_end_puts_back_what_it_held(tmp_path: Path) -> None:
     with served_fopdt(tmp_path) as (profile, client), \
             started(profile, tmp_path / "run", "--trials", "1") as run:
@@ -617,11 +603,10 @@ def test_served_machine_normal_end_puts_back_what_it_held(tmp_path: Path) -> Non
 
 @pytest.mark.slow
 @pytest.mark.timeout(180)
-@pytest.mark.xfail(reason=GAINS_NOT_PUT_BACK, raises=Broken, strict=True)
 def test_served_machine_sigint_mid_trial_puts_back_what_it_held(tmp_path: Path) -> None:
     with served_fopdt(tmp_path) as (profile, client), \
             started(profile, tmp_path / "run", "--trials", "5") as run:
-        run.wait_lines(1)
+        run.wait_lines(2)  # what the drive held, and the baseline trial
         run.wait_until("a trial started on the served machine",
                        lambda: served_registers(client)["start"] == 1.0, limit=120)
         run.send(signal.SIGINT)
