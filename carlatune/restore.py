@@ -115,11 +115,14 @@ def put_back(driver: Driver, profile: Profile, before: Before,
     """Write ``before`` back (parameters ramped from ``holding``, then the rest) and read
     back every channel the medium can read. Raises what the driver raises."""
     ramped = set(written_values(profile, profile.baseline))
+    start = profile.trial.start
     first = {c: v for c, v in before.values.items() if c in ramped}
-    rest = {c: v for c, v in before.values.items() if c not in ramped}
+    rest = {c: v for c, v in before.values.items() if c not in ramped and c != start}
     position = ramp(driver, profile, first, holding) if first else {}
     if rest:
         driver.write(rest)
+    if start is not None and start in before.values and start not in ramped:
+        driver.write({start: before.values[start]})  # last: see the module's docstring
     readable = [c for c in before.values if driver.reads_back(c)]
     back = driver.read_back(readable) if readable else None
     back = back or {}

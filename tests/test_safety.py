@@ -161,6 +161,8 @@ def test_every_written_channel_is_put_back_at_its_value_from_before(tmp_path: Pa
     assert not d.writes[0] or d.writes[0] == {"kp": 1.0}  # nothing before the read
     assert journal[-1]["kind"] == "restore" and journal[-1]["verified"] is True
     assert {c: d._latched[c] for c in OPERATOR} == OPERATOR
+    # the machine's gains first, then its set-point under them, the start edge last
+    assert d.writes[-3:] == [{"kp": 2.5}, {"setpoint": 0.25}, {"start": 0.0}]
     assert tuner.summary_result.restored  # type: ignore[attr-defined]
 
 
