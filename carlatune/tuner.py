@@ -238,7 +238,10 @@ class Tuner:
         started = _now()
         written = written_values(self.profile, candidate)
         result = run_trial(self.driver, self.profile, written, self.holding)
-        self.holding = result.holding if result.holding is not None else self._held()
+        # where the machine is: the trial's set, the set put back after one that failed
+        # part-way, or what it reads back (else the last known, the best guess for a ramp)
+        self.holding = result.holding if result.holding is not None else (
+            self._held() or self.holding)
         told = result.reward if result.status == OK else self.penalty()
         rec = self._record(kind, number, candidate, written, result, told, started)
         if kind == LEARN:
