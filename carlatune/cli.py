@@ -1,6 +1,7 @@
 """The command line: a thin click layer over the core (as black's ``main`` over its library).
 
-Click parses; each command module in :mod:`carlatune.commands` calls into the core with
+Click parses; each command module in :mod:`carlatune.commands` (imported when its command
+runs, by :class:`~carlatune.commands.lazy.LazyGroup`) calls into the core with
 plain values; errors become one line on stderr and an exit code here, at one boundary
 (codes in :mod:`carlatune.errors`). ``--debug`` shows the traceback as well.
 """
@@ -15,10 +16,12 @@ from typing import Any
 import click
 
 from carlatune import __version__
+from carlatune.commands import COMMANDS
+from carlatune.commands.lazy import LazyGroup
 from carlatune.errors import EXIT_INTERRUPTED, CarlatuneError, UsageError
 
 
-class Boundary(click.Group):
+class Boundary(LazyGroup):
     """A click group that turns carlatune's errors into one line and a documented exit code."""
 
     def invoke(self, ctx: click.Context) -> Any:
@@ -49,7 +52,7 @@ class Boundary(click.Group):
             ctx.exit(CarlatuneError.exit_code)
 
 
-@click.group(cls=Boundary, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=Boundary, lazy=COMMANDS, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="carlatune")
 @click.option("--debug", is_flag=True, help="Show tracebacks and debug logging.")
 @click.pass_context
@@ -68,12 +71,3 @@ def main(ctx: click.Context, debug: bool) -> None:
     # pymodbus logs every retry at WARNING; its errors reach the user as DriverError lines.
     logging.getLogger("pymodbus").setLevel(logging.DEBUG if debug else logging.CRITICAL)
 
-
-def _register() -> None:
-    from carlatune.commands import COMMANDS
-
-    for command in COMMANDS:
-        main.add_command(command)
-
-
-_register()

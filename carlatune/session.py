@@ -2,6 +2,10 @@
 
 This is the core the CLI calls (as black's ``format_file_contents`` under its ``main``):
 plain arguments in, a :class:`~carlatune.tuner.Summary` out, errors as exceptions.
+
+numpy, the learners, the loop and the run directory are imported by the functions that use
+them: the profile is loaded first, so a misspelled name or a broken profile is refused
+before any of them loads (docs/performance.md, Start-up).
 """
 
 from __future__ import annotations
@@ -10,23 +14,20 @@ import dataclasses
 import datetime as _dt
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from carlatune import __version__
 from carlatune.drivers import referenced
-from carlatune.drivers.base import Driver
 from carlatune.drivers.registry import driver_class
 from carlatune.errors import UsageError
-from carlatune.learners import make_learner
-from carlatune.learners.base import Learner
-from carlatune.preflight import preflight
 from carlatune.profile import Profile, load_profile, parse_profile, profile_hash
 from carlatune.profile.load import text_hash
-from carlatune.rundir import RunDir
-from carlatune.trial import written_values
-from carlatune.tuner import ProgressFn, Summary, Tuner
+
+if TYPE_CHECKING:
+    from carlatune.drivers.base import Driver
+    from carlatune.learners.base import Learner
+    from carlatune.rundir import RunDir
+    from carlatune.tuner import ProgressFn, Summary
 
 DRY_RUN, RUN = "dry-run", "run"
 
@@ -34,6 +35,8 @@ DRY_RUN, RUN = "dry-run", "run"
 def plant_seed(seed: int) -> int:
     """The simulated plant's seed: derived from the run's seed, independent of the learner's
     stream (so changing one never shifts the other)."""
+    import numpy as np
+
     return int(np.random.SeedSequence([seed, 1]).generate_state(1)[0])
 
 
@@ -81,6 +84,8 @@ def build_learner(profile: Profile, seed: int, trials: int | None = None) -> Lea
     """The profile's learner, told what the loop knows (its hints): the baseline values and
     the trial budget (``trials``, the profile's ``stop.trials`` when not given). Learners
     use them only where their options say so; see docs/algorithms.md."""
+    from carlatune.learners import make_learner
+
     hints = {"baseline": dict(profile.baseline),
              "trials": profile.stop.trials if trials is None else trials}
     try:
@@ -116,6 +121,8 @@ class Plan:
     files: Mapping[str, referenced.Referenced] = dataclasses.field(default_factory=dict)
 
     def writes(self) -> dict[str, float]:
+        from carlatune.trial import written_values
+
         return written_values(self.profile, self.profile.baseline)
 
 
@@ -133,6 +140,8 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
         raise UsageError(f"--trials must be at least 1, got {trials}")
     with referenced.recording() as files:
         driver = build_driver(profile, mode, seed)
+    from carlatune.preflight import preflight
+
     preflight(profile, driver)
     learner = build_learner(profile, seed, trials)
     run_path = out if out is not None else default_run_dir(profile)
@@ -145,6 +154,9 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
 
 
 def execute(p: Plan, progress: ProgressFn | None = None) -> Summary:
+    from carlatune.rundir import RunDir
+    from carlatune.tuner import Tuner
+
     run = RunDir.create(p.run_path, p.profile.text, p.meta, p.files)
     with run, p.driver:
         tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials, progress=progress)
@@ -154,6 +166,9 @@ def execute(p: Plan, progress: ProgressFn | None = None) -> Summary:
 
 
 def plan_resume(run_path: Path) -> Plan:
+    from carlatune.preflight import preflight
+    from carlatune.rundir import RunDir
+
     run = RunDir.existing(run_path)
     meta = run.meta()
     profile = with_baseline(_run_profile(run, meta), meta.get("baseline"))
@@ -178,6 +193,9 @@ def _run_profile(run: RunDir, meta: Mapping[str, Any]) -> Profile:
 
 
 def execute_resume(p: Plan, progress: ProgressFn | None = None) -> Summary:
+    from carlatune.rundir import RunDir
+    from carlatune.tuner import Tuner
+
     run = RunDir.existing(p.run_path)
     with run, p.driver:
         tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials, progress=progress)

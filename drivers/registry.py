@@ -8,7 +8,6 @@ pymodbus or python-can.
 from __future__ import annotations
 
 import importlib
-from importlib.metadata import entry_points
 
 from carlatune.drivers.base import Driver
 
@@ -26,6 +25,9 @@ ENTRY_POINT_GROUP = "carlatune.drivers"
 
 def available() -> dict[str, str]:
     """Every known driver name and its import target (built-ins win over plugins)."""
+    # importlib.metadata costs more to import than the rest of a refused command line
+    from importlib.metadata import entry_points
+
     found = {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
     found.update(BUILTIN)
     return found

@@ -10,9 +10,11 @@ from __future__ import annotations
 BENCHES: dict[str, tuple[str, str]] = {
     "learners": ("carlatune.bench.learners", "CARLA variants, ESCARLA and baselines on the "
                  "thesis test functions; speed of the mixture form"),
-    "machines": ("carlatune.bench.machines", "dry runs of every simulated machine over seeds"),
-    "io": ("carlatune.bench.io", "sampling rate and jitter over Modbus TCP on loopback"),
-    "peers": ("carlatune.bench.peers", "the default learner against Optuna and CMA-ES"),
-    "plants": ("carlatune.bench.plants", "steps per second of every simulated plant, bare "
+    "machines": ("carlatune.bench.machines", "Dry runs of every simulated machine over seeds"),
+    "io": ("carlatune.bench.io", "Sampling rate and jitter over Modbus TCP on loopback"),
+    "peers": ("carlatune.bench.peers", "The default learner against Optuna and CMA-ES"),
+    "plants": ("carlatune.bench.plants", "Steps per second of every simulated plant, bare "
                "and through the driver"),
+    "startup": ("carlatune.bench.startup", "Start-up of --help and of a refused profile name, "
+                "against python -c pass"),
 }

@@ -32,6 +32,7 @@ import click
 import numpy as np
 from scipy import stats
 
+from carlatune.bench.tables import table
 from carlatune.learners import CARLA, ESCARLA, make_learner
 from carlatune.learners.automaton import CARLA_OPTIONS, Automaton
 from carlatune.learners.grid_reference import GridCARLA
@@ -261,23 +262,6 @@ def bench_memory(tells: int, accuracy_tells: int, seed: int) -> dict[str, Any]:
             "folded_bells": agent.mix.folded, "state_json_bytes": size,
             "accuracy_tells": accuracy_tells, "cdf_sup_difference": sup,
             "uncapped_bells": exact.mix.added}
-
-
-def _fmt(v: Any) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, float):
-        return f"{v:.4f}" if abs(v) >= 1e-3 or v == 0 else f"{v:.2e}"
-    return str(v)
-
-
-def table(title: str, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    cells = [list(header)] + [[_fmt(v) for v in r] for r in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
-    lines = [title, "  ".join(h.ljust(w) for h, w in zip(cells[0], widths, strict=True))]
-    lines.append("  ".join("-" * w for w in widths))
-    lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells[1:]]
-    return "\n".join(lines)
 
 
 def render(results: dict[str, Any]) -> str:

@@ -24,7 +24,7 @@ from typing import Any
 
 import click
 
-from carlatune.bench.learners import table
+from carlatune.bench.tables import table
 from carlatune.errors import UsageError
 from carlatune.names import suggest
 

@@ -2,42 +2,32 @@
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
 import click
 
 from carlatune.bench import BENCHES
+from carlatune.commands.lazy import LazyGroup
 from carlatune.errors import NotBuiltError, UsageError
 from carlatune.names import suggest
 
 
-class BenchGroup(click.Group):
+class BenchGroup(LazyGroup):
     """Subcommands imported lazily, so one benchmark's heavy imports never slow another."""
 
-    def list_commands(self, ctx: click.Context) -> list[str]:
-        return sorted(BENCHES)
-
-    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
-        if name not in BENCHES:
-            return None
+    def load(self, name: str) -> click.Command:
         module_name, help_text = BENCHES[name]
         try:
-            module: Any = importlib.import_module(module_name)
+            return super().load(name)
         except ModuleNotFoundError as err:
             if err.name != module_name:
                 raise
 
-            @click.command(name, help=f"{help_text} [not built yet]",
-                           context_settings={"ignore_unknown_options": True})
-            @click.argument("args", nargs=-1, type=click.UNPROCESSED)
-            def pending(args: tuple[str, ...]) -> None:
-                raise NotBuiltError(f"'carlatune bench {name}' is not built yet") from None
+        @click.command(name, help=f"{help_text} [not built yet]",
+                       context_settings={"ignore_unknown_options": True})
+        @click.argument("args", nargs=-1, type=click.UNPROCESSED)
+        def pending(args: tuple[str, ...]) -> None:
+            raise NotBuiltError(f"'carlatune bench {name}' is not built yet") from None
 
-            return pending
-        command = module.command
-        assert isinstance(command, click.Command)
-        return command
+        return pending
 
     def resolve_command(self, ctx: click.Context,
                         args: list[str]) -> tuple[str | None, click.Command | None, list[str]]:
@@ -47,6 +37,6 @@ class BenchGroup(click.Group):
         return super().resolve_command(ctx, args)
 
 
-@click.group("bench", cls=BenchGroup)
+@click.group("bench", cls=BenchGroup, lazy=BENCHES)
 def bench() -> None:
     """Benchmarks that print tables of measured numbers (seeds fixed)."""

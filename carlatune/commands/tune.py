@@ -9,7 +9,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -17,8 +17,9 @@ from carlatune import session
 from carlatune.errors import SafetyStop
 from carlatune.profile.model import Profile
 from carlatune.progress import Progress
-from carlatune.restore import profile_values, written_channels
-from carlatune.tuner import Summary
+
+if TYPE_CHECKING:
+    from carlatune.tuner import Summary
 
 
 @contextmanager
@@ -135,6 +136,8 @@ def run(profile: str, trials: int | None, seed: int | None, out: Path | None,
 
 
 def _confirm(plan: session.Plan, yes: bool) -> None:
+    from carlatune.restore import profile_values, written_channels
+
     p = plan.profile
     err = sys.stderr
     click.echo(f"profile {p.name}: {plan.trials} trials through the {p.driver_kind} driver "

@@ -10,7 +10,6 @@ from typing import Any
 import yaml
 
 from carlatune.errors import ProfileError, UsageError
-from carlatune.metrics import METRICS
 from carlatune.names import suggest
 from carlatune.profile.model import (
     Derived,
@@ -91,6 +90,9 @@ def text_hash(text: str) -> str:
 
 
 def _build(doc: dict[str, Any], v: Validator, source: Path, text: str) -> Profile:
+    # the metrics need numpy: imported once a profile is there to check, never to find one
+    from carlatune.metrics import METRICS
+
     drivers = doc["driver"]
     if len(drivers) != 1:
         raise v.fail(("driver",), f"exactly one driver, got {', '.join(drivers)}")
