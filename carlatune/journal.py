@@ -42,9 +42,11 @@ def append(path: Path, record: dict[str, Any], *, durable: bool = True) -> None:
             os.fsync(fh.fileno())
 
 
-def read_journal(path: Path, *, repair: bool = False) -> list[dict[str, Any]]:
-    """All whole records. A torn last line is dropped with a warning (and cut from the file
-    when ``repair``); a bad line elsewhere means the file was edited: an error."""
+def read_journal(path: Path, *, repair: bool = False, warn: bool = True
+                 ) -> list[dict[str, Any]]:
+    """All whole records. A torn last line is dropped with a warning (unless ``warn`` is
+    False, for a look ahead of the read that repairs it) and cut from the file when
+    ``repair``; a bad line elsewhere means the file was edited: an error."""
     if not path.exists():
         return []
     raw = path.read_bytes()
@@ -65,8 +67,9 @@ def read_journal(path: Path, *, repair: bool = False) -> list[dict[str, Any]]:
                 raise ValueError("no final newline")
         except ValueError as err:
             if last:
-                log.warning("%s: dropping a torn last line (%d bytes): %s", path, len(line),
-                            err)
+                if warn:
+                        log.warning("%s: dropping a torn last line (%d bytes): %s", path,
+                                len(line), err)
                 if repair:
                     with open(path, "r+b") as fh:
                         fh.truncate(good_bytes)

@@ -119,6 +119,8 @@ class Plan:
     meta: dict[str, Any]
     #: the files the profile refers to, by key path, as the driver was built from them
     files: Mapping[str, referenced.Referenced] = dataclasses.field(default_factory=dict)
+    #: a resumed run's learning trials done so far (None: a new run)
+    done: int | None = None
 
     def writes(self) -> dict[str, float]:
         from carlatune.trial import written_values
@@ -166,6 +168,7 @@ def execute(p: Plan, progress: ProgressFn | None = None) -> Summary:
 
 
 def plan_resume(run_path: Path) -> Plan:
+    from carlatune.journal import read_journal
     from carlatune.preflight import preflight
     from carlatune.rundir import RunDir
 
@@ -176,9 +179,10 @@ def plan_resume(run_path: Path) -> Plan:
     with referenced.recording(run.copies()):
         driver = build_driver(profile, mode, seed)
     preflight(profile, driver)
+    done = sum(r.get("kind") == "learn" for r in read_journal(run.journal_path, warn=False))
     return Plan(profile, mode, seed, int(meta["trials"]), driver,
                 build_learner(profile, seed, int(meta["trials"])),
-                run_path, meta)
+                run_path, meta, done=done)
 
 
 def _run_profile(run: RunDir, meta: Mapping[str, Any]) -> Profile:

@@ -71,3 +71,19 @@ def kill_when_held(proc: subprocess.Popen[str], flag: Path, limit: float = 120.0
         proc.send_signal(signal.SIGKILL)
         proc.communicate()
     return int(flag.read_text())
+
+
+def in_terminal(*args: str, typed: str) -> subprocess.CompletedProcess[str]:
+    """``carlatune(*args)`` with its stdin a terminal (a pty) on which ``typed`` is typed, as
+    an operator answering a prompt; stdout and stderr are captured apart."""
+    import pty
+
+    controller, terminal = pty.openpty()
+    try:
+        os.write(controller, typed.encode())
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        return subprocess.run(command(*args), stdin=terminal, capture_output=True, text=True,
+                              env=env, timeout=120)
+    finally:
+        os.close(terminal)
+        os.close(controller)

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from carlatune import session
-from carlatune.errors import SafetyStop
+from carlatune.errors import SafetyStop, UsageError
 from carlatune.profile.model import Profile
 from carlatune.progress import Progress
 
@@ -140,7 +140,9 @@ def _confirm(plan: session.Plan, yes: bool) -> None:
 
     p = plan.profile
     err = sys.stderr
-    click.echo(f"profile {p.name}: {plan.trials} trials through the {p.driver_kind} driver "
+    trials = (f"{plan.trials} trials" if plan.done is None else f"{plan.done} of {plan.trials} "
+              f"trials done, {max(plan.trials - plan.done, 0)} to go,")
+    click.echo(f"profile {p.name}: {trials} through the {p.driver_kind} driver "
                f"({plan.driver.address() or _where(p.driver_config)})", file=err)
     click.echo("writes, within these limits (the baseline first):", file=err)
     for param in p.parameters.values():
@@ -168,10 +170,16 @@ def _confirm(plan: session.Plan, yes: bool) -> None:
     if yes:
         return
     if not sys.stdin.isatty():
-        raise click.UsageError("refusing to write to a machine without confirmation: "
-                               "run in a terminal or pass --yes")
-    if not click.confirm("write to the machine and start tuning?", default=False, err=True):
-        raise click.Abort
+        raise UsageError("refusing to write to a machine without confirmation: "
+                         "run in a terminal or pass --yes")
+    try:
+        go = click.confirm("write to the machine and start tuning?", default=False, err=True)
+    except click.Abort:  # Ctrl-C or end of input at the prompt: end its line first
+        click.echo(err=True)
+        raise KeyboardInterrupt from None
+    if not go:
+        click.echo("carlatune: declined: nothing written", err=True)
+        raise click.exceptions.Exit(0)
 
 
 def _said_by(profile: Profile, channel: str, where: str) -> str:
