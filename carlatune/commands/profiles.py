@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import click
 
 from carlatune.profile import builtin_names, load_profile
@@ -14,10 +16,21 @@ def profiles() -> None:
 
 
 @profiles.command("list")
-def list_profiles() -> None:
-    """Built-in profiles, one a line: name, machine, driver, description."""
-    for name in builtin_names():
-        p = load_profile(name)
+@click.option("--json", "as_json", is_flag=True,
+              help="A JSON list instead: name, machine, driver, learner, trials, parameters "
+                   "(with units and bounds), description.")
+def list_profiles(as_json: bool) -> None:
+    """Built-in profiles, one a line: name, driver, description."""
+    loaded = {name: load_profile(name) for name in builtin_names()}
+    if as_json:
+        click.echo(json.dumps([{
+            "name": name, "machine": p.machine, "driver": p.driver_kind,
+            "learner": p.learner.type, "trials": p.stop.trials,
+            "parameters": {n: {"low": q.low, "high": q.high, "baseline": q.baseline,
+                               "unit": q.unit} for n, q in p.parameters.items()},
+            "description": p.description} for name, p in loaded.items()], indent=1))
+        return
+    for name, p in loaded.items():
         click.echo(f"{name:<28} {p.driver_kind:<7} {p.description}")
 
 
@@ -47,7 +60,7 @@ def validate(files: tuple[str, ...]) -> None:
 def derivations() -> None:
     """Derivations a profile's `derived:` section can use, with what they compute."""
     from carlatune.derived import DERIVATIONS, derivation
+    from carlatune.plaintext import summary
 
     for name in sorted(DERIVATIONS):
-        first = (derivation(name).__doc__ or "").strip().split("\n\n")[0]
-        click.echo(f"{name:<24} {' '.join(first.split())}")
+        click.echo(f"{name:<24} {summary(derivation(name).__doc__)}")
