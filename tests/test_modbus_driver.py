@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from carlatune.drivers.modbus.driver import ModbusDriver
+from carlatune.drivers.modbus.driver import ModbusDriver, exception_text
 from carlatune.drivers.registry import driver_class
 from pymodbus.pdu import ModbusPDU
 
@@ -90,6 +90,38 @@ def test_exception_responses_name_register_and_meaning(served: ServedModbus,
             d.write({"u": 50.0})
         # the connection survives an exception response
         assert d.read(["u"])["u"] == 0.0
+
+
+@pytest.mark.timeout(20)
+def test_exception_responses_say_what_to_check(served: ServedModbus, tmp_path: Path) -> None:
+    data = yaml.safe_load(served.map_text)
+    data["channels"]["ghost"] = {"table": "input", "address": 100, "type": "uint16"}
+    (tmp_path / "ghost.yaml").write_text(yaml.safe_dump(data))
+    config = {"map": "ghost.yaml", "url": str(served.url), "timeout": 0.3, "retries": 0}
+    with ModbusDriver.from_config(config, base_dir=tmp_path) as d, \
+            pytest.raises(DriverError) as err:
+        d.read(["ghost"])
+    assert str(err.value) == (
+        "reading 'ghost' (input 100): Modbus exception 2 (illegal data address: the device "
+        "has no register at that address): check the map's address and its base: addresses "
+        "are 0-based, as on the wire (a manual's register 40001 or 1 is holding 0)")
+    # a unit the server does not have: pymodbus' server, as many gateways, answers 4
+    wrong = {**config, "device_id": 7, "retries": 2}
+    with ModbusDriver.from_config(wrong, base_dir=tmp_path) as d:
+        asked = len(served.requests)
+        with pytest.raises(DriverError) as err:
+            d.read(["y"])
+        assert len(served.requests) == asked + 1  # an answer: not retried
+    assert "Modbus exception 4 (device failure" in str(err.value)
+    assert "check device_id (7): a gateway, or a server holding several units" in str(err.value)
+    assert exception_text(11, 3) == (
+        "Modbus exception 11 (gateway target device failed to respond): check device_id (3), "
+        "and that the device behind the gateway is powered and wired (serial line, baud "
+        "rate, parity)")
+    assert exception_text(10, 3).endswith("check device_id (3) and the gateway's routing: it "
+                                          "has no path to that unit")
+    assert exception_text(6, 1) == "Modbus exception 6 (device busy: try again later)"
+    assert exception_text(99, 1) == "Modbus exception 99 (unknown code)"
 
 
 def test_pymodbus_waits_the_configured_timeout_and_never_retries_by_itself(

@@ -46,7 +46,7 @@ log = logging.getLogger("carlatune.drivers.modbus")
 
 EXCEPTION_MEANINGS: dict[int, str] = {
     1: "illegal function: the device does not support this request",
-    2: "illegal data address: the device has no such register",
+    2: "illegal data address: the device has no register at that address",
     3: "illegal data value: the device refused the value",
     4: "device failure: the device could not perform the request",
     5: "acknowledge: the device is busy with a long operation",
@@ -56,12 +56,34 @@ EXCEPTION_MEANINGS: dict[int, str] = {
     11: "gateway target device failed to respond",
 }
 
+#: what to check for each code, as the operator can act on it (docs/drivers.md, Exception
+#: codes); ``{device_id}`` is the unit the request went to
+EXCEPTION_HINTS: dict[int, str] = {
+    1: "check the channel's table (holding, input, coil, discrete) against the device's "
+       "manual",
+    2: "check the map's address and its base: addresses are 0-based, as on the wire (a "
+       "manual's register 40001 or 1 is holding 0)",
+    3: "check the channel's low and high, type, scale and offset against the device's "
+       "manual",
+    4: "check device_id ({device_id}): a gateway, or a server holding several units, "
+       "answers 4 for a unit it does not have; otherwise the device's own diagnostics say "
+       "why",
+    8: "the device reports a memory fault: see its diagnostics",
+    10: "check device_id ({device_id}) and the gateway's routing: it has no path to that "
+        "unit",
+    11: "check device_id ({device_id}), and that the device behind the gateway is powered "
+        "and wired (serial line, baud rate, parity)",
+}
+
 SECTION_KEYS = ("url", "device_id", "timeout", "retries", "backoff", "backoff_max",
                 "verify_writes", "time_scale", "map")
 
 
-def exception_text(code: int) -> str:
-    return f"Modbus exception {code} ({EXCEPTION_MEANINGS.get(code, 'unknown code')})"
+def exception_text(code: int, device_id: int) -> str:
+    """A device's exception response: the code, what it means, and what to check."""
+    text = f"Modbus exception {code} ({EXCEPTION_MEANINGS.get(code, 'unknown code')})"
+    hint = EXCEPTION_HINTS.get(code)
+    return text if hint is None else f"{text}: {hint.format(device_id=device_id)}"
 
 
 class ModbusDriver(Driver):
@@ -194,7 +216,7 @@ class ModbusDriver(Driver):
         response: ModbusPDU = self._with_retries(what, request)
         if response.isError():
             code = int(getattr(response, "exception_code", 0))
-            raise DriverError(f"{what}: {exception_text(code)}")
+            raise DriverError(f"{what}: {exception_text(code, self.device_id)}")
         return response
 
     def _read_block(self, block: Block) -> list[int]:
