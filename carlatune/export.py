@@ -4,6 +4,11 @@ Everything comes from the run directory (profile copy, meta, journal, checkpoint
 run can be exported at any time, also after a crash. The recommended values are those of
 the verification trial when the run got that far, else the learner's last recommendation.
 The yaml form can be fed back as ``--baseline`` of a later run.
+
+Every form states the run's state (:data:`STATES`): ``run.state`` in yaml and json (with a
+comment line in yaml when not verified), a ``run_state`` column in csv, and the header
+comment in Structured Text, so that values from an unfinished or unverified run are never
+taken for measured ones.
 """
 
 from __future__ import annotations
@@ -26,6 +31,17 @@ from carlatune.rundir import RunDir
 
 FORMATS = ("yaml", "json", "csv", "st")
 FORMAT_VERSION = 1
+
+VERIFIED, NOT_VERIFIED, UNFINISHED = "verified", "not verified", "unfinished"
+#: a run's state -> what it says of the exported values
+STATES: dict[str, str] = {
+    VERIFIED: "the recommended values were measured in the run's verification trial",
+    NOT_VERIFIED: "the run ended without a verification trial (stop.verify: false): the "
+                  "values are the learner's recommendation, never measured on their own",
+    UNFINISHED: "the run stopped before its end (interrupted, or it crashed): the values are "
+                "the learner's last recommendation, not verified; carlatune resume "
+                "continues it",
+}
 
 
 def run_profile(run: RunDir) -> Profile:
@@ -61,6 +77,8 @@ def gains(run: RunDir) -> dict[str, Any]:
 
     base_rec = by_kind.get("baseline", [None])[0]
     restore = by_kind.get("restore", [])
+    state = run_state(profile, int(meta.get("trials", 0)), len(learn), bool(verify),
+                      bool(restore), ckpt.get("convergence"))
     return {
         "carlatune_gains": FORMAT_VERSION,
         "profile": {"name": profile.name, "machine": profile.machine,
@@ -71,8 +89,7 @@ def gains(run: RunDir) -> dict[str, Any]:
                 "trials": len(learn), "failed": sum(1 for r in learn if r["status"] != "ok"),
                 "learner": profile.learner.type,
                 "convergence": ckpt.get("convergence"),
-                "finished": bool(verify) or (bool(restore) and len(learn) >= meta.get(
-                    "trials", 0)),
+                "state": state, "finished": state != UNFINISHED,
                 "restored": bool(restore) and restore[-1]["status"] == "ok"},
         "parameters": {
             name: {"value": float(recommended[name]), "unit": p.unit,
@@ -84,19 +101,36 @@ def gains(run: RunDir) -> dict[str, Any]:
     }
 
 
+def run_state(profile: Profile, budget: int, learned: int, verified: bool, ended: bool,
+              convergence: float | None) -> str:
+    """:data:`VERIFIED`, :data:`NOT_VERIFIED` or :data:`UNFINISHED`. A run has ended when
+    it put the machine's values back (its restore line) after its last learning trial: the
+    budget reached, or the learner's convergence at the profile's ``stop.convergence``; a
+    run that was to verify and did not is unfinished (resume runs the verification)."""
+    if verified:
+        return VERIFIED
+    stop = profile.stop.convergence
+    converged = stop is not None and convergence is not None and convergence >= stop
+    if ended and (learned >= budget or converged) and not profile.stop.verify:
+        return NOT_VERIFIED
+    return UNFINISHED
+
+
 def render(data: Mapping[str, Any], fmt: str) -> str:
+    state = data["run"]["state"]
     if fmt == "yaml":
-        return "# carlatune tuned gains; feed back with --baseline\n" + yaml.safe_dump(
-            dict(data), sort_keys=False, default_flow_style=False)
+        note = "" if state == VERIFIED else f"# run {state}: {STATES[state]}\n"
+        return ("# carlatune tuned gains; feed back with --baseline\n" + note
+                + yaml.safe_dump(dict(data), sort_keys=False, default_flow_style=False))
     if fmt == "json":
         return json.dumps(data, indent=2) + "\n"
     if fmt == "csv":
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["parameter", "value", "unit", "baseline", "low", "high"])
+        w.writerow(["parameter", "value", "unit", "baseline", "low", "high", "run_state"])
         for name, p in data["parameters"].items():
             w.writerow([name, repr(p["value"]), p["unit"], repr(p["baseline"]), p["low"],
-                        p["high"]])
+                        p["high"], state])
         return buf.getvalue()
     if fmt == "st":
         return _structured_text(data)
@@ -123,8 +157,11 @@ def _structured_text(data: Mapping[str, Any]) -> str:
     prof, run = data["profile"], data["run"]
     lines = [f"(* {_st_comment('carlatune ' + data['tool']['version'])}: tuned gains of "
              f"profile {_st_comment(prof['name'])} (hash {prof['hash']}), "
-             f"{run['trials']} trials, {_st_comment(str(data['date']))} *)",
-             "VAR_GLOBAL CONSTANT"]
+             f"{run['trials']} trials, run {run['state']}, "
+             f"{_st_comment(str(data['date']))} *)"]
+    if run["state"] != VERIFIED:
+        lines.append(f"(* {_st_comment(STATES[run['state']])} *)")
+    lines.append("VAR_GLOBAL CONSTANT")
     for name, p in data["parameters"].items():
         ident = st_identifier(prof["name"], name)
         note = f"{p['unit']}; " if p["unit"] else ""

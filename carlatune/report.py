@@ -406,7 +406,8 @@ def _values(values: Mapping[str, Any] | None) -> str:
 def _summary_rows(data: RunData) -> list[tuple[str, Any]]:
     s, meta, prof = data.summary, data.meta, data.profile
     run = s["run"]
-    state = "finished" if run["finished"] else "interrupted (no verification trial)"
+    state = {"verified": "finished", "not verified": "finished, not verified (stop.verify: "
+             "false)"}.get(run["state"], "interrupted (no verification trial)")
     return [("profile", prof.name), ("description", prof.description),
             ("machine", prof.machine), ("mode", run["mode"]), ("seed", run["seed"]),
             ("learner", run["learner"]), ("trials", run["trials"]),
