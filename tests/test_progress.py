@@ -74,7 +74,12 @@ def warnings_to() -> Iterator[Attach]:
         handlers.append(handler)
         return handler
 
+    # whatever an earlier command of this process set ("carlatune bench peers" quiets it)
+    quieted = logging.getLogger("carlatune")
+    level = quieted.level
+    quieted.setLevel(logging.WARNING)
     yield attach
+    quieted.setLevel(level)
     for handler in handlers:
         logging.getLogger().removeHandler(handler)
 
