@@ -4,8 +4,9 @@ This is the core the CLI calls (as black's ``format_file_contents`` under its ``
 plain arguments in, a :class:`~carlatune.tuner.Summary` out, errors as exceptions.
 
 numpy, the learners, the loop and the run directory are imported by the functions that use
-them: the profile is loaded first, so a misspelled name or a broken profile is refused
-before any of them loads (docs/performance.md, Start-up).
+them: the profile is loaded first, so a misspelled profile name is refused before any of
+them loads, and a profile that does not validate before the learners and the loop do
+(docs/performance.md, Start-up).
 """
 
 from __future__ import annotations
