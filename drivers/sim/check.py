@@ -4,7 +4,12 @@
 at the first breach of the plant contract (``drivers/sim/plant.py``, docs/architecture.md):
 channels well formed, ``reset`` returning every output, the same seed giving the same
 rollout, outputs finite and inside their limits under random inputs inside the input limits,
-and ``start``/``done`` behaving as the trial protocol needs.
+an output named as an input reading back what that input holds, and ``start``/``done``
+behaving as the trial protocol needs.
+
+A plant with neither ``start`` nor ``done`` runs continuously, as a drive running its own
+loop does (the process plant): a profile drives it with ``trial.start: null``, so it needs
+no finite ``trial_time`` and no trial protocol; everything else is checked alike.
 """
 
 from __future__ import annotations
@@ -49,6 +54,15 @@ def _check_outputs(plant: Plant, out: Mapping[str, float], when: str) -> None:
                                f"[{ch.low:g}, {ch.high:g}] {ch.unit}".rstrip())
 
 
+def _check_read_back(plant: Plant, out: Mapping[str, float], held: Mapping[str, float],
+                     when: str) -> None:
+    """An output named as an input reads back the value that input holds."""
+    for name in sorted(set(out) & set(plant.inputs)):
+        if out[name] != held[name]:
+            raise _fail(plant, f"{when}: output {name!r} = {out[name]!r} does not read back "
+                               f"input {name!r} = {held[name]!r}")
+
+
 def _random_inputs(plant: Plant, rng: random.Random, start: float) -> dict[str, float]:
     values: dict[str, float] = {}
     for name, ch in plant.inputs.items():
@@ -66,16 +80,22 @@ def _rollout(plant: Plant, seed: int, steps: int) -> list[dict[str, float]]:
     rng = random.Random(seed + 7919)
     trace = [plant.reset(seed=seed)]
     _check_outputs(plant, trace[0], f"reset(seed={seed})")
+    _check_read_back(plant, trace[0], plant.defaults(), f"reset(seed={seed})")
     start = 0.0
+    continuous = "start" not in plant.inputs
     inputs = _random_inputs(plant, rng, start)
     for k in range(steps):
         if rng.random() < 0.05:
             start = 1.0 - start
-            if start:
+            if continuous:
                 inputs = _random_inputs(plant, rng, start)
-            inputs["start"] = start
+            else:
+                if start:
+                    inputs = _random_inputs(plant, rng, start)
+                inputs["start"] = start
         out = plant.step(inputs)
         _check_outputs(plant, out, f"step {k} of a random rollout")
+        _check_read_back(plant, out, inputs, f"step {k} of a random rollout")
         trace.append(dict(out))
     return trace
 
@@ -94,15 +114,18 @@ def check_plant(plant: Plant, *, seed: int = 0, steps: int = 400) -> None:
         raise _fail(plant, "has no registry name")
     if not (isinstance(plant.dt, float | int) and math.isfinite(plant.dt) and plant.dt > 0):
         raise _fail(plant, f"dt must be a positive number, got {plant.dt!r}")
-    if not (math.isfinite(plant.trial_time) and plant.trial_time > 0):
-        raise _fail(plant, f"trial_time must be finite and positive, got {plant.trial_time!r}")
     _check_channels(plant, "inputs", plant.inputs)
     _check_channels(plant, "outputs", plant.outputs)
-    start = plant.inputs.get("start")
-    if start is None or not (start.low <= 0.0 and start.high >= 1.0):
-        raise _fail(plant, "needs a 'start' input that takes 0 and 1")
-    if "done" not in plant.outputs:
-        raise _fail(plant, "needs a 'done' output")
+    continuous = "start" not in plant.inputs and "done" not in plant.outputs
+    if not continuous:
+        start = plant.inputs.get("start")
+        if start is None or not (start.low <= 0.0 and start.high >= 1.0):
+            raise _fail(plant, "needs a 'start' input that takes 0 and 1")
+        if "done" not in plant.outputs:
+            raise _fail(plant, "needs a 'done' output")
+        if not (math.isfinite(plant.trial_time) and plant.trial_time > 0):
+            raise _fail(plant, f"trial_time must be finite and positive, got "
+                               f"{plant.trial_time!r}")
     defaults = plant.defaults()
     if set(defaults) != set(plant.inputs):
         raise _fail(plant, f"defaults() gives {sorted(defaults)}, "
@@ -118,6 +141,8 @@ def check_plant(plant: Plant, *, seed: int = 0, steps: int = 400) -> None:
         if a != b:
             diff = sorted(n for n in a if a[n] != b[n])
             raise _fail(plant, f"not deterministic for seed {seed}: step {k} differs in {diff}")
+    if continuous:
+        return
 
     # start and done: idle before a trial, a rising edge begins one, done within trial_time,
     # held high start begins nothing more, the next edge begins the next trial

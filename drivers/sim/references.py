@@ -4,8 +4,8 @@ Each function takes the plant (its options set the answer) and returns what a pe
 would find, computed from the model rather than by search where the model allows it:
 the LQR gains of the state-feedback plants (``scipy.linalg``), the stroke that puts the
 linear motor's first firing at ``t0``, the tractor's true slip factor, the flat-winding
-turning points, SIMC gains for the FOPDT loop, and a Monte-Carlo map of the reservoirs'
-expected cost.
+turning points, SIMC gains for the FOPDT loop and the process plant, and a Monte-Carlo map
+of the reservoirs' expected cost.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import scipy.optimize
 from carlatune.drivers.sim.fopdt_pid import FopdtPid
 from carlatune.drivers.sim.linear_motor import LinearMotor
 from carlatune.drivers.sim.plant import run_episode
+from carlatune.drivers.sim.process import Process
 from carlatune.drivers.sim.reservoirs import Reservoirs
 from carlatune.drivers.sim.state_feedback import StateFeedbackPlant
 from carlatune.drivers.sim.tractor import Tractor, tractor_gains_from_slip
@@ -151,6 +152,31 @@ def fopdt_ziegler_nichols_gains(plant: FopdtPid) -> dict[str, float]:
     kc = 1.2 * plant.time_constant / (plant.gain * plant.dead_time)
     ti, td = 2.0 * plant.dead_time, 0.5 * plant.dead_time
     return {"kp": kc, "ki": kc / ti, "kd": kc * td}
+
+
+# -- process plant ------------------------------------------------------------------------------
+def process_simc_gains(plant: Process, tau_c: float | None = None) -> dict[str, float]:
+    """Skogestad's SIMC rules for the process plant's model (``tau_c`` defaults to the dead
+    time), as a series PID ``Kc (1 + 1/(Ti s)) (1 + Td s)``: FOPDT ``Kc = T / (K (tau_c +
+    L))``, ``Ti = min(T, 4 (tau_c + L))``; SOPDT the same with ``T1`` and ``Td = T2``;
+    integrating ``Kc = 1 / (K (tau_c + L))``, ``Ti = 4 (tau_c + L)``, ``Td`` its lag. Given
+    as ``kp``, ``ki``, ``kd`` in the plant's ``form``."""
+    p = plant.parameters
+    tc = p["L"] if tau_c is None else tau_c
+    if tc + p["L"] <= 0:
+        raise UsageError("SIMC needs tau_c + dead time > 0")
+    closed = tc + p["L"]
+    if plant.model == "integrating":
+        kc, ti, td = 1.0 / (p["K"] * closed), 4.0 * closed, p.get("T", 0.0)
+    else:
+        lag = p["T"] if plant.model == "fopdt" else p["T1"]
+        kc, ti = lag / (p["K"] * closed), min(lag, 4.0 * closed)
+        td = 0.0 if plant.model == "fopdt" else p["T2"]
+    if plant.form == "series":
+        return {"kp": kc, "ki": 1.0 / ti, "kd": td}
+    if plant.form == "ideal":
+        return {"kp": kc * (1.0 + td / ti), "ki": 1.0 / (ti + td), "kd": ti * td / (ti + td)}
+    return {"kp": kc * (1.0 + td / ti), "ki": kc / ti, "kd": kc * td}
 
 
 # -- reservoirs ---------------------------------------------------------------------------------
