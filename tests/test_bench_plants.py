@@ -16,8 +16,10 @@ def test_quick_run_measures_every_builtin_plant() -> None:
     assert r.exit_code == 0, r.output
     res = json.loads(r.stdout)
     assert sorted(res["plants"]) == builtin_plants()
+    profiles = plant_profiles()
+    assert profiles["process"] == "pid-loop-sim"  # the simulated drive of the templates
     for name, row in res["plants"].items():
-        assert row["profile"] == name
+        assert row["profile"] == profiles[name]
         # measured (the numbers themselves depend on the machine and its load)
         assert row["steps_per_s"] > 0 and row["driver_s"] > 0
         assert all(len(v) == res["settings"]["rounds"] for v in row["rounds"].values())

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 from carlatune.drivers.serve import profiles as gen
+from carlatune.drivers.serve.maps import HAND_WRITTEN
 
 from carlatune import session
 from carlatune.profile import load_profile
@@ -60,8 +61,16 @@ def test_shipped_fieldbus_profiles_match_the_generator(root: Path) -> None:
     made = gen.generated_files(directory)
     # every simulated profile has its two field-bus profiles, plant options or not
     sims = [p for p in directory.glob("*.yaml") if "sim" in yaml.safe_load(p.read_text())["driver"]]
-    assert {s.path for s in gen.sources(directory)} == set(sims)
-    for path in sims:
+    # but the process plant's: its maps are hand-written, and so are its twins, the
+    # templates a user copies, which name it as their machine
+    hand = {p for p in sims
+            if yaml.safe_load(p.read_text())["driver"]["sim"]["plant"] in HAND_WRITTEN}
+    assert hand == {directory / "pid-loop-sim.yaml"}
+    for twin in ("pid-loop", "pid-loop-can"):
+        assert yaml.safe_load((directory / f"{twin}.yaml").read_text())["machine"] == \
+            "pid-loop-sim"
+    assert {s.path for s in gen.sources(directory)} == set(sims) - hand
+    for path in set(sims) - hand:
         assert {f"{path.stem}-modbus.yaml", f"{path.stem}-can.yaml"} <= set(made)
     for optioned in ("fopdt-pid", "wire-winder", "wire-winder-round"):
         assert f"{optioned}-modbus.yaml" in made and f"{optioned}-can.yaml" in made

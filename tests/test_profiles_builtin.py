@@ -108,3 +108,41 @@ def test_wire_winder_exploration_does_not_narrow_over_the_budget(name: str,
     # the round bobbin's optimum drifts: a schedule would narrow the spread to its end value
     # by a quarter of the budget and stop following it
     assert learner.spread_now() == start == pytest.approx(0.03)
+
+
+def test_the_pid_loop_templates_rehearse_the_trial_of_their_simulated_drive() -> None:
+    sim = load_profile("pid-loop-sim")
+    assert sim.driver_config["plant"] == "process"
+    for name in ("pid-loop", "pid-loop-can"):
+        template = load_profile(name)
+        assert template.machine == "pid-loop-sim" and template.trial.start is None
+        assert template.parameters == sim.parameters and template.trial == sim.trial
+        assert template.reward == sim.reward and template.stop == sim.stop
+        assert {n: s for n, s in template.signals.items() if n != "sp"} == \
+            {n: s for n, s in sim.signals.items() if n != "sp"}
+        # the reward is carlatune's, from recorded signals: no plant-computed cost
+        assert {t.signal for t in template.reward.terms} <= {"pv", "u"}
+    assert load_profile("pid-loop").signals["sp"].read == "sp"
+    can = load_profile("pid-loop-can")
+    # a CAN command cannot be read back: the drive's working set-point is recorded, and
+    # the set-point put back at the end is the profile's
+    assert can.signals["sp"].read == "sp_active" and can.safety.restore == {"sp": 50.0}
+
+
+@pytest.mark.parametrize("name", ["pid-loop", "pid-loop-can"])
+def test_a_plain_dry_run_of_a_template_runs_on_its_simulated_drive(name: str,
+                                                                   tmp_path: Path) -> None:
+    import json
+
+    out = tmp_path / "run"
+    result = CliRunner().invoke(main, ["dry-run", name, "--trials", "3", "--quiet",
+                                       "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    records = read_journal(out / "journal.jsonl")
+    assert [r["kind"] for r in records] == ["before", "baseline", "learn", "learn", "learn",
+                                            "verify", "restore"]
+    assert all(r["status"] == "ok" for r in records if r["kind"] != "before")
+    # the drive's settings before the run were read (from the simulated drive) and put back
+    assert dict(records[0]["values"]) == {"kp": 1.0, "ki": 0.1, "kd": 0.0, "sp": 50.0}
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["files"]["machine"]["original"].endswith("pid-loop-sim.yaml")

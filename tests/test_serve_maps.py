@@ -82,3 +82,33 @@ def test_serve_listens_where_the_map_points_unless_told() -> None:
     assert str(can_bus(section, "")) == (f"udp_multicast:{maps.DEFAULT_CAN_GROUP},"
                                          f"port={maps.DEFAULT_CAN_PORT}")
     assert str(can_bus(section, "virtual:x")) == "virtual:x"
+
+
+def test_the_process_plant_is_served_with_the_templates_hand_written_maps(root: Path
+                                                                         ) -> None:
+    from carlatune.drivers.serve.machine import resolve_machine
+    from carlatune.drivers.serve.run import machine_can_files, machine_modbus_map
+
+    assert maps.served_stem("process") == "pid-loop"
+    for name in ("pid-loop-sim", "process"):  # the templates' machine, and the bare plant
+        machine = resolve_machine(name)
+        plant = machine.build()
+        mmap = machine_modbus_map(machine.plant, plant)
+        modbus_coverage(plant, mmap.registers)
+        # the map a user copies: readings are scaled integers, as on a real drive
+        assert (mmap.registers["pv"].type, mmap.registers["pv"].scale) == ("int16", 0.01)
+        section, db = machine_can_files(machine.plant, plant)
+        layout = CanLayout.build(db, [str(k) for k in section.mapping("commands")], "commands")
+        # the set-point is a command: its read-back needs no frame, the drive reports
+        # the set-point it works to instead
+        can_coverage(plant, layout)
+        assert "sp" in layout.inputs() and "sp" not in layout.outputs()
+    assert "sp_active" in resolve_machine("pid-loop-sim").build().outputs
+    assert (root / "profiles" / "maps" / "pid-loop.modbus.yaml").is_file()
+
+
+def test_a_missing_hand_written_map_is_reported(tmp_path: Path) -> None:
+    maps.write_files(tmp_path, ["process"])
+    assert list(tmp_path.iterdir()) == []  # the generator writes none of them
+    assert maps.stale_files(tmp_path, ["process"]) == [
+        "pid-loop.modbus.yaml: missing", "pid-loop.can.yaml: missing", "pid-loop.dbc: missing"]

@@ -1,11 +1,13 @@
 """``carlatune bench plants``: how fast each simulated plant runs, bare and through the driver.
 
 Each built-in plant runs with the options and the baseline values of the profile named after
-it (``tractor`` for the tractor, ...), two ways:
+it (``tractor`` for the tractor, ...; the process plant, which stands for a user's drive,
+has the ``pid-loop-sim`` profile that names it as its machine), two ways:
 
 * bare: trials back to back for ``--seconds`` of wall time, one ``plant.step`` call per
-  step (start, step until ``done``, release), giving the plant steps per second and the
-  steps of one trial;
+  step (start, step until ``done``, release; a plant that runs continuously, with no start
+  edge, steps the profile's ``settle`` and ``duration``), giving the plant steps per second
+  and the steps of one trial;
 * through ``SimDriver``: ``--trials`` trials of the profile by the trial runner
   (:func:`carlatune.trial.run_trial`, which reads the signals and ``done`` after every
   step), what a dry run spends on its plant without the learner, journal or checkpoints.
@@ -30,15 +32,26 @@ from carlatune.names import suggest
 
 
 def plant_profiles() -> dict[str, str]:
-    """Built-in plant -> the built-in profile named after it (every built-in plant has one)."""
+    """Built-in plant -> the built-in profile named after it, else the first built-in
+    simulated profile whose machine it is (every built-in plant has one or the other)."""
     from carlatune.drivers.sim.plant import builtin_plants
-    from carlatune.profile import builtin_names
+    from carlatune.profile import builtin_names, load_profile
 
-    names = set(builtin_names())
-    missing = [p for p in builtin_plants() if p not in names]
+    names = builtin_names()
+    out: dict[str, str] = {}
+    for plant in builtin_plants():
+        if plant in names:
+            out[plant] = plant
+            continue
+        machines = [n for n in sorted(names) if (p := load_profile(n)).driver_kind == "sim"
+                    and p.machine == plant]
+        if machines:
+            out[plant] = machines[0]
+    missing = [p for p in builtin_plants() if p not in out]
     if missing:
-        raise UsageError(f"no profile named after the plant(s) {', '.join(missing)}")
-    return {p: p for p in builtin_plants()}
+        raise UsageError(f"no profile named after the plant(s) {', '.join(missing)} or "
+                         "simulating them")
+    return out
 
 
 def _baseline_inputs(profile: Any, plant: Any) -> dict[str, float]:
@@ -57,10 +70,17 @@ def bare_round(profile_name: str, seconds: float, seed: int) -> tuple[float, flo
     plant = make_plant(str(cfg["plant"]), **dict(cfg.get("options") or {}))
     plant.reset(seed=seed)
     inputs = _baseline_inputs(profile, plant)
+    continuous = "start" not in plant.inputs
+    per_trial = round((profile.trial.settle + profile.trial.duration) / plant.dt)
     steps = trials = 0
     start = time.perf_counter()
     while True:
-        steps += run_episode(plant, inputs)[1]
+        if continuous:
+            for _ in range(per_trial):
+                plant.step(inputs)
+            steps += per_trial
+        else:
+            steps += run_episode(plant, inputs)[1]
         trials += 1
         elapsed = time.perf_counter() - start
         if elapsed >= seconds:

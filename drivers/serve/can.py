@@ -27,12 +27,14 @@ log = logging.getLogger("carlatune.serve")
 
 
 def check_coverage(plant: Plant, layout: CanLayout) -> None:
+    """Every plant input in a command frame, every output in a received frame; an output
+    named as an input reads that input back, which a CAN command cannot: it needs none."""
     inputs, outputs = layout.inputs(), layout.outputs()
     for name in plant.inputs:
         if name not in inputs:
             raise UsageError(f"DBC: plant input {name!r} is in no command frame")
     for name in plant.outputs:
-        if name not in outputs:
+        if name not in outputs and name not in plant.inputs:
             raise UsageError(f"DBC: plant output {name!r} is in no received frame")
 
 

@@ -5,7 +5,9 @@ name) or a registered plant. A profile gives its plant *and* its ``driver.sim.op
 plant runs with its defaults. Where a profile and a plant share a name (``linear-motor``) the
 profile wins: a field-bus twin names its source profile in ``machine``, and the served machine
 must be the one its dry run simulates. The register map and DBC stay the plant's
-(``profiles/maps/<plant>.*``): options change the physics, not the channels.
+(``profiles/maps/<plant>.*``, or the hand-written files of
+:data:`carlatune.drivers.serve.maps.HAND_WRITTEN`): options change the physics, not the
+channels (a process plant whose options rename its channels needs a map of those names).
 """
 
 from __future__ import annotations

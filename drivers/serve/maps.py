@@ -17,6 +17,12 @@ written into its map files so that ``serve`` and the profile read it from one pl
 One map serves a plant under every option set its built-in profiles give it (``serve
 wire-winder-round`` reads ``wire-winder``'s files), so each channel's limits are the widest
 of the plant's defaults and of those option sets: round flanges move further than flat ones.
+
+A plant that stands for a user's own drive has hand-written files instead
+(:data:`HAND_WRITTEN`): the process plant is served with the register map and DBC of the
+``pid-loop`` templates, the layout of a real drive (scaled integer readings, a working
+set-point in a status frame) that a generator from channels would not write, so that the
+template a user copies is the one ``carlatune serve`` rehearses it against.
 """
 
 from __future__ import annotations
@@ -46,6 +52,20 @@ STATUS_BASE_ID = 0x200
 SIGNALS_PER_FRAME = 2
 
 MAPS_DIR = Path(__file__).resolve().parents[2] / "profiles" / "maps"
+
+#: plant -> the stem of its hand-written files in profiles/maps (<stem>.modbus.yaml,
+#: <stem>.can.yaml, <stem>.dbc), which the generator leaves alone
+HAND_WRITTEN: dict[str, str] = {"process": "pid-loop"}
+
+
+def served_stem(plant: str) -> str:
+    """The stem of the map files ``carlatune serve`` reads for ``plant``."""
+    return HAND_WRITTEN.get(plant, plant)
+
+
+def hand_written_files(plant: str) -> list[str]:
+    stem = HAND_WRITTEN[plant]
+    return [f"{stem}.modbus.yaml", f"{stem}.can.yaml", f"{stem}.dbc"]
 
 
 def header(machine: str) -> str:
@@ -165,13 +185,20 @@ def generated_files(machine: str, plant: Plant | None = None) -> dict[str, str]:
 
 
 def stale_files(directory: Path, machines: Sequence[str]) -> list[str]:
-    """Files that differ from the generator, are missing, or belong to no machine."""
+    """Files that differ from the generator, are missing, or belong to no machine (a
+    hand-written machine's files must be there; their text is the author's)."""
     expected: dict[str, str] = {}
+    hand_written: list[str] = []
     for machine in machines:
-        expected.update(generated_files(machine))
+        if machine in HAND_WRITTEN:
+            hand_written += hand_written_files(machine)
+        else:
+            expected.update(generated_files(machine))
     problems = differences(directory, expected)
+    problems += [f"{name}: missing" for name in hand_written
+                 if not (directory / name).is_file()]
     for path in sorted(directory.glob("*")):
-        if path.suffix in (".yaml", ".dbc") and path.name not in expected:
+        if path.suffix in (".yaml", ".dbc") and path.name not in (*expected, *hand_written):
             problems.append(f"{path.name}: no registered plant generates it")
     return problems
 
@@ -179,7 +206,8 @@ def stale_files(directory: Path, machines: Sequence[str]) -> list[str]:
 def write_files(directory: Path, machines: Sequence[str]) -> list[Path]:
     files: dict[str, str] = {}
     for machine in machines:
-        files.update(generated_files(machine))
+        if machine not in HAND_WRITTEN:
+            files.update(generated_files(machine))
     return write_texts(directory, files)
 
 

@@ -30,6 +30,7 @@ from carlatune.drivers.serve.generated import (
     generator_main,
     write_texts,
 )
+from carlatune.drivers.serve.maps import HAND_WRITTEN
 
 from carlatune.errors import UsageError
 
@@ -56,7 +57,9 @@ def header(source: Path, medium: str) -> str:
 
 def read_source(path: Path) -> Source | None:
     """The profile at ``path`` if field-bus profiles are generated from it: a simulated
-    profile (its plant options included: ``serve`` takes the profile's name)."""
+    profile (its plant options included: ``serve`` takes the profile's name) of a plant
+    whose maps are generated. A plant with hand-written maps (the process plant, served
+    with the ``pid-loop`` maps) has hand-written field-bus profiles too: the templates."""
     text = path.read_text(encoding="utf-8")
     if text.startswith(MARK):
         return None
@@ -67,6 +70,8 @@ def read_source(path: Path) -> Source | None:
     driver = data.get("driver") if isinstance(data, dict) else None
     sim = driver.get("sim") if isinstance(driver, dict) else None
     if not isinstance(sim, dict) or not isinstance(sim.get("plant"), str):
+        return None
+    if sim["plant"] in HAND_WRITTEN:
         return None
     return Source(path, text, sim["plant"])
 

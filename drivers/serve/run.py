@@ -3,7 +3,8 @@
 The machine is a simulated profile's plant with its options, or a bare plant
 (:mod:`carlatune.drivers.serve.machine` says which a name means). The register map, DBC
 and bus come from the plant's files in ``profiles/maps/`` (the same files its profiles read,
-so with no address given the server listens where the profile points); a registered plant
+so with no address given the server listens where the profile points; the process plant's
+are the hand-written ``pid-loop`` files, :data:`maps.HAND_WRITTEN`); a registered plant
 without shipped files is served with the generator's maps.
 SIGTERM ends the serve normally (exit 0); Ctrl-C ends it as an interruption (exit 130).
 Either way the listener is closed and the bus shut down first.
@@ -42,7 +43,7 @@ def shipped_maps_dir() -> Path:
 
 
 def machine_modbus_map(machine: str, plant: Plant) -> ModbusMap:
-    path = shipped_maps_dir() / f"{machine}.modbus.yaml"
+    path = shipped_maps_dir() / f"{maps.served_stem(machine)}.modbus.yaml"
     if path.is_file():
         return load_modbus_map(path)
     return parse_modbus_map(yaml.safe_load(maps.modbus_map_text(machine, plant)),
@@ -50,7 +51,7 @@ def machine_modbus_map(machine: str, plant: Plant) -> ModbusMap:
 
 
 def machine_can_files(machine: str, plant: Plant) -> tuple[Section, Database]:
-    path = shipped_maps_dir() / f"{machine}.can.yaml"
+    path = shipped_maps_dir() / f"{maps.served_stem(machine)}.can.yaml"
     if path.is_file():
         section = Section(yaml.safe_load(path.read_text(encoding="utf-8")), str(path), MAP_KEYS)
         db = load_database(path.parent / section.string("dbc"), section.key("dbc"))

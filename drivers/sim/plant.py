@@ -60,6 +60,7 @@ PLANTS: dict[str, str] = {
     "double-integrator": "carlatune.drivers.sim.double_integrator:DoubleIntegrator",
     "dc-motor": "carlatune.drivers.sim.dc_motor:DCMotor",
     "fopdt-pid": "carlatune.drivers.sim.fopdt_pid:FopdtPid",
+    "process": "carlatune.drivers.sim.process:Process",
 }
 
 
