@@ -45,17 +45,25 @@ def with_baseline(profile: Profile, baseline: Mapping[str, float] | None) -> Pro
     return dataclasses.replace(profile, parameters=params)
 
 
-def build_driver(profile: Profile, mode: str, seed: int) -> Driver:
+def build_driver(profile: Profile, mode: str, seed: int,
+                 model: Mapping[str, Any] | None = None) -> Driver:
     """The driver a run uses. A dry run always gets a simulated plant: the profile's own
     (``driver: {sim: ...}``) or, for a field-bus profile, what its ``machine`` names (a
     simulated profile, with its plant options, before a plant: what ``carlatune serve``
     serves under that name). A dry run never opens a real bus. The files it reads are
-    reported to :mod:`carlatune.drivers.referenced` (a run directory keeps copies)."""
+    reported to :mod:`carlatune.drivers.referenced` (a run directory keeps copies).
+
+    ``model``: the ``driver.sim`` section of a process model (``dry-run --model``,
+    :func:`carlatune.process_model.plant_config`), simulated instead of either."""
     from carlatune.drivers.serve.machine import resolve_machine
     from carlatune.drivers.sim.driver import SimDriver
 
     kind, config = profile.driver_kind, profile.driver_config
-    if mode == DRY_RUN and kind != "sim":
+    if model is not None:
+        if mode != DRY_RUN:
+            raise UsageError("--model: only a dry run simulates a process model")
+        kind, config = "sim", model
+    elif mode == DRY_RUN and kind != "sim":
         copy = referenced.copy_of("machine")
         try:
             machine = resolve_machine(profile.machine if copy is None else str(copy),
@@ -122,7 +130,12 @@ class Plan:
 def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
          seed: int | None = None, out: Path | None = None,
          baseline: Mapping[str, float] | None = None,
-         baseline_from: Callable[[Profile], Mapping[str, float]] | None = None) -> Plan:
+         baseline_from: Callable[[Profile], Mapping[str, float]] | None = None,
+         model: str | None = None) -> Plan:
+    """``model``: a process model (SPEC or file, :mod:`carlatune.process_model`) a dry run
+    simulates under the profile's channel names, recorded in meta.json for ``resume``."""
+    from carlatune import process_model
+
     profile = load_profile(profile_ref)
     if baseline_from is not None:
         baseline = baseline_from(profile)
@@ -131,8 +144,12 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
     trials = profile.stop.trials if trials is None else trials
     if trials < 1:
         raise UsageError(f"--trials must be at least 1, got {trials}")
+    simulated: dict[str, Any] | None = None
+    if model is not None:
+        parsed = process_model.parse_model(model)
+        simulated = process_model.plant_config(parsed, profile)
     with referenced.recording() as files:
-        driver = build_driver(profile, mode, seed)
+        driver = build_driver(profile, mode, seed, simulated)
     preflight(profile, driver)
     learner = build_learner(profile, seed, trials)
     run_path = out if out is not None else default_run_dir(profile)
@@ -141,6 +158,8 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
             "profile_hash": profile_hash(profile), "version": __version__,
             "baseline": profile.baseline if baseline else None,
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
+    if simulated is not None:
+        meta["model"] = process_model.meta_record(parsed, simulated)
     return Plan(profile, mode, seed, trials, driver, learner, run_path, meta, dict(files))
 
 
@@ -158,8 +177,9 @@ def plan_resume(run_path: Path) -> Plan:
     meta = run.meta()
     profile = with_baseline(_run_profile(run, meta), meta.get("baseline"))
     seed, mode = int(meta["seed"]), str(meta["mode"])
+    model = meta.get("model")
     with referenced.recording(run.copies()):
-        driver = build_driver(profile, mode, seed)
+        driver = build_driver(profile, mode, seed, model["sim"] if model else None)
     preflight(profile, driver)
     return Plan(profile, mode, seed, int(meta["trials"]), driver,
                 build_learner(profile, seed, int(meta["trials"])),

@@ -16,7 +16,9 @@ references of :mod:`carlatune.drivers.sim.references`:
 - reservoirs: the joint action each ESCARLA phase converged to, and which corner it is;
 - double integrator, DC motor: the tuned gains' episode cost over the LQR's;
 - FOPDT loop: the tuned PID's reward against SIMC and Ziegler-Nichols on the profile's
-  own reward.
+  own reward;
+- the pid-loop templates' simulated drive (the process plant): the tuned PID's reward
+  against the baseline it starts from and SIMC's, on the profile's own reward.
 
 Tables give the median and the quartiles over seeds (``--json``: every seed's values too).
 """
@@ -352,6 +354,23 @@ def _fopdt(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[s
     return out
 
 
+def _process(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[str, Value]:
+    from carlatune.drivers.sim.process import Process
+    from carlatune.drivers.sim.references import process_simc_gains
+
+    assert isinstance(plant, Process)
+    tuned = obs.final
+    rules = {"tuned": tuned, "baseline": dict(profile.baseline),
+             "SIMC": process_simc_gains(plant)}
+    scores = {name: _profile_reward(profile, obs.seed, gains) for name, gains in rules.items()}
+    out: dict[str, Value] = {f"reward, {name}": score for name, score in scores.items()}
+    for n in profile.parameters:
+        out[f"tuned {n}"] = tuned[n]
+    out["tuned beats the baseline"] = "yes" if scores["tuned"] > scores["baseline"] else "no"
+    out["tuned beats SIMC"] = "yes" if scores["tuned"] > scores["SIMC"] else "no"
+    return out
+
+
 CASES: dict[str, Case] = {c.profile: c for c in (
     Case("linear-motor", 150, 20, "after 100 trials most rewards high, policy near the "
          "optimal stroke", _linear_motor("time"), policy_at=(50, 100, 150)),
@@ -374,6 +393,8 @@ CASES: dict[str, Case] = {c.profile: c for c in (
          _state_feedback),
     Case("fopdt-pid", 300, 10, "tuned PID beats SIMC and Ziegler-Nichols on the profile's "
          "reward", _fopdt),
+    Case("pid-loop-sim", 30, 10, "in the template's 30 trials the tuned PID beats the "
+         "baseline on the profile's reward", _process),
 )}
 
 

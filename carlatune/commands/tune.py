@@ -112,12 +112,17 @@ def _run(plan: session.Plan, quiet: bool, as_json: bool, resume: bool = False) -
 @click.command("dry-run")
 @click.argument("profile")
 @_options
+@click.option("--model", metavar="SPEC", default=None,
+              help="Simulate this process model under the profile's own channels instead "
+                   "of its machine: fopdt:K=2,T=5,L=0.5, sopdt:K=2,T1=5,T2=1,L=0.5, "
+                   "integrating:K=0.1,L=1, or a model file (docs/profiles.md).")
 def dry_run(profile: str, trials: int | None, seed: int | None, out: Path | None,
-            baseline_file: Path | None, as_json: bool, quiet: bool) -> None:
+            baseline_file: Path | None, as_json: bool, quiet: bool,
+            model: str | None) -> None:
     """Tune PROFILE (a built-in name or a file) against its simulated plant, in simulated
     time. Never opens a real bus."""
     plan = session.plan(profile, mode=session.DRY_RUN, trials=trials, seed=seed, out=out,
-                        baseline_from=_baseline_from(baseline_file))
+                        baseline_from=_baseline_from(baseline_file), model=model)
     _run(plan, quiet, as_json)
 
 
