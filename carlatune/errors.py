@@ -7,11 +7,15 @@
      |    +-- ProfileError         exit 2  a profile that does not load or validate
      +-- NotBuiltError             exit 3  a command or option that is not built yet
      +-- DriverError               exit 4  the medium failed: connection, timeout, protocol
-     |    +-- DriverTimeout        exit 4  no answer within the configured timeout
-     +-- SafetyStop                exit 5  an envelope, watchdog or limit ended the run
+     |    +-- LinkError            exit 4  the link failed: connection refused or lost, bus
+     |         |                           error (an outage, which may pass)
+     |         +-- DriverTimeout   exit 4  no answer within the configured timeout
+     +-- SafetyStop                exit 5  an envelope, watchdog or limit ended the run, or
+     |                                     the values from before the run were not put back
      +-- RunLocked                 exit 6  another process holds the run directory
 
-    Ctrl-C / SIGTERM               exit 130
+    SIGINT (Ctrl-C), SIGTERM,      exit 130 once the values from before the run are put
+    SIGHUP, SIGQUIT                         back (5 if they could not be)
 
 The CLI turns these into one line on stderr at a single boundary (``carlatune.cli``);
 ``--debug`` shows the traceback as well. The core raises them and never calls ``sys.exit``.
@@ -62,8 +66,25 @@ class DriverError(CarlatuneError):
     exit_code = 4
 
 
-class DriverTimeout(DriverError):
+class LinkError(DriverError):
+    """The link to the machine failed, not a request on it: a connection refused or lost, a
+    bus error. Unlike a refused value or an undecodable frame this is an outage, which may
+    pass: the loop waits before the next trial and the restore keeps trying."""
+
+
+class DriverTimeout(LinkError):
     """No answer within the configured timeout and retries."""
+
+
+def is_link_failure(err: BaseException) -> bool:
+    """Whether ``err``, or an error it was raised from, is a :class:`LinkError` (a set that
+    failed part-way wraps the driver's error)."""
+    seen: BaseException | None = err
+    while seen is not None:
+        if isinstance(seen, LinkError):
+            return True
+        seen = seen.__cause__
+    return False
 
 
 class SafetyStop(CarlatuneError):

@@ -27,7 +27,7 @@ from carlatune.drivers.modbus.mapfile import read_yaml
 from carlatune.drivers.section import Section
 from carlatune.drivers.serve.clock import ScaledClock
 
-from carlatune.errors import DriverError, DriverTimeout, ProfileError
+from carlatune.errors import DriverError, DriverTimeout, LinkError, ProfileError
 
 log = logging.getLogger("carlatune.drivers.can")
 
@@ -167,7 +167,7 @@ class CanDriver(Driver):
                                                      can.broadcastmanager.ModifiableCyclicTaskABC):
                     task.modify_data(msg)
             except can.CanError as err:
-                raise DriverError(f"sending {frame_label(frame)}: CAN bus error: {err}") from err
+                raise LinkError(f"sending {frame_label(frame)}: CAN bus error: {err}") from err
             self._commanded[frame_name] = signals
 
     def _encode(self, frame: Message, signals: Mapping[str, float]) -> bytes:
@@ -192,7 +192,7 @@ class CanDriver(Driver):
         deadline = self._opened_at + self.timeout
         while True:
             if rx.error is not None:
-                raise DriverError(f"{what}: CAN bus error on {self.bus_config}: {rx.error}")
+                raise LinkError(f"{what}: CAN bus error on {self.bus_config}: {rx.error}")
             bad = rx.bad.get(frame.frame_id)
             sample = rx.latest.get(name)
             if bad is not None and (sample is None or bad[0] >= sample.at):

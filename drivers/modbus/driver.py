@@ -3,9 +3,12 @@
 The loop is synchronous, so the sync clients fit: one request at a time, no event loop.
 pymodbus' own retries are switched off (``retries=0``) and done here instead, because a
 timed-out request may still be answered later and a reused connection would then hand that
-stale answer to the next request: after a timeout or a lost connection the socket is
-closed, and the retry reconnects after a backoff that doubles up to ``backoff_max``. The
-worst case of one request is therefore bounded:
+stale answer to the next request: after a timeout, a lost connection or an interrupted
+request the socket is closed, and the next try reconnects (after a backoff that doubles up
+to ``backoff_max``, or at the next request once the retries are spent: a machine that comes
+back is found again without reopening the driver). A refused or lost connection and a
+timeout raise ``LinkError`` (an outage, which the loop waits out). The worst case of one
+request is therefore bounded:
 ``(retries + 1) * timeout + sum(backoffs)``, never pymodbus' default of about 12 s.
 
 Exception responses are answers, not failures of the medium: they are not retried and
@@ -40,7 +43,7 @@ from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOEx
 from pymodbus.framer import FramerType
 from pymodbus.pdu import ModbusPDU
 
-from carlatune.errors import DriverError, DriverTimeout, ProfileError, UsageError
+from carlatune.errors import DriverError, DriverTimeout, LinkError, ProfileError, UsageError
 
 log = logging.getLogger("carlatune.drivers.modbus")
 
@@ -179,16 +182,24 @@ class ModbusDriver(Driver):
                     f"{what}: no answer within {self.timeout:g} s")
                 log.debug("%s: %s", what, err)
             except ConnectionException as err:
-                failure = DriverError(f"{what}: connection to {self.url} failed: "
-                                      f"{_reason(err)}")
+                failure = LinkError(f"{what}: connection to {self.url} failed: "
+                                    f"{_reason(err)}")
             except ModbusException as err:
                 failure = DriverError(f"{what}: {_reason(err)}")
             except OSError as err:
-                failure = DriverError(f"{what}: {err}")
-            assert self._client is not None
-            self._client.close()
+                failure = LinkError(f"{what}: {err}")
+            except BaseException:
+                # interrupted mid-request (a signal): its answer may still come, and must
+                # not be taken for the answer to the next request (the restore's)
+                self._drop_connection()
+                raise
+            self._drop_connection()
         attempts = self.retries + 1
         raise type(failure)(f"{failure} ({attempts} attempt{'s' * (attempts > 1)})")
+
+    def _drop_connection(self) -> None:
+        if self._client is not None:
+            self._client.close()
 
     def _checked(self, what: str, request: Callable[[], ModbusPDU]) -> ModbusPDU:
         response: ModbusPDU = self._with_retries(what, request)
