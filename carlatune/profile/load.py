@@ -148,7 +148,8 @@ def _build(doc: dict[str, Any], v: Validator, source: Path, text: str) -> Profil
     stop = Stop(doc["stop"]["trials"], doc["stop"]["convergence"], doc["stop"]["verify"])
     sd = doc["safety"]
     safety = Safety(sd["watchdog"], sd["max_failures"], sd["on_abort"],
-                    dict(sd["abort_writes"]), dict(sd["restore"]))
+                    dict(sd["abort_writes"]), dict(sd["restore"]),
+                    float(sd["restore_window"]))
     return Profile(doc["name"], doc["description"], doc["machine"], doc["seed"], kind,
                    config, params, derived, signals, trial, reward, learner, stop, safety,
                    source, text, dict(v.lines))

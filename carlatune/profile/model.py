@@ -106,6 +106,8 @@ class Safety:
     abort_writes: Mapping[str, float]
     #: values to put back where the machine cannot be read (carlatune/restore.py)
     restore: Mapping[str, float]
+    #: wall-clock seconds the restore keeps trying while the machine does not answer
+    restore_window: float = 60.0
 
 
 @dataclass(frozen=True)

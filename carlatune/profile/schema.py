@@ -172,13 +172,20 @@ PROFILE = Field("object", "A tuning job on one machine.", fields={
         "watchdog": _num("Longest a reading may take, seconds; a slower one (a stale or "
                          "silent machine) ends the run with a safety stop.", nullable=True,
                          default=None, exclusive_minimum=0.0),
-        "max_failures": Field("integer", "Failed trials in a row that end the run.",
-                              default=3, minimum=1),
+        "max_failures": Field("integer", "Failed trials in a row that end the run; after a "
+                              "trial that failed on the link to the machine (connection "
+                              "refused or lost, no answer) the next waits 0.5 s, doubling "
+                              "up to 5 s.", default=3, minimum=1),
         "on_abort": _str("After a trial aborted by a signal envelope: `continue` tuning, or "
                          "`stop` the run.", default="continue", choices=("continue", "stop")),
         "abort_writes": Field("map", "Channel -> value written right after an aborted "
                               "trial (e.g. a restart command).", default={},
                               values=_num("value")),
+        "restore_window": _num("Seconds of wall-clock time the restore keeps trying to put "
+                               "back the values from before the run while the machine "
+                               "does not answer, reconnecting 0.5 s, doubling up to 5 s, "
+                               "apart; past it the run ends with a safety stop (0: one "
+                               "try).", default=60.0, minimum=0.0, maximum=86400.0),
         "restore": Field("map", "Channel -> value put back at the end where the machine "
                          "cannot be read before the run (a CAN command, a write-only "
                          "register); a channel that can be read is put back at the value "
