@@ -20,15 +20,15 @@ writes' channels, then the start edge.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from carlatune.drivers.base import Driver
-from carlatune.errors import UsageError
+from carlatune.errors import DriverError, UsageError
 from carlatune.profile.model import Profile
 from carlatune.profile.yamlpos import key_text
-from carlatune.trial import ramp, written_values
+from carlatune.trial import SetWriteError, ramp, written_values
 
 #: read-back tolerance: a float32 register holds about 7 significant digits
 REL_TOL, ABS_TOL = 1e-6, 1e-9
@@ -103,32 +103,64 @@ def capture(driver: Driver, profile: Profile) -> Before:
 class Outcome:
     ok: bool
     error: str | None
-    #: channels read back and found right; the others were sent, not verified
+    #: channels read back and found right
     verified: tuple[str, ...]
+    #: channels not read back: the medium cannot tell, or the attempt failed first
     unverified: tuple[str, ...]
-    #: what the machine holds now for the ramped channels (the ramp's confirmed position)
+    #: channels not known to be put back: not sent, or read back wrong, or sent and not
+    #: read back because the attempt failed first (the ones to check on the machine)
+    missing: tuple[str, ...]
+    #: what the machine holds now for the ramped channels (the ramp's confirmed position;
+    #: empty: not known)
     position: dict[str, float]
 
 
 def put_back(driver: Driver, profile: Profile, before: Before,
-             holding: Mapping[str, float] | None) -> Outcome:
+             holding: Mapping[str, float] | None, *, reread: bool = False) -> Outcome:
     """Write ``before`` back (parameters ramped from ``holding``, then the rest) and read
-    back every channel the medium can read. Raises what the driver raises."""
+    back every channel the medium can read. ``reread``: read the ramped channels first and
+    ramp from what the machine holds (after a failed attempt, or a machine restarted on its
+    own values, ``holding`` may be wrong). A driver error ends the attempt and is in the
+    outcome, with what was sent before it; anything else is raised."""
     ramped = set(written_values(profile, profile.baseline))
     first = {c: v for c, v in before.values.items() if c in ramped}
     rest = {c: v for c, v in before.values.items() if c not in ramped}
-    position = ramp(driver, profile, first, holding) if first else {}
-    if rest:
-        driver.write(rest)
     readable = [c for c in before.values if driver.reads_back(c)]
-    back = driver.read_back(readable) if readable else None
-    back = back or {}
+    sent: list[str] = []
+    position: dict[str, float] = {}
+    back: dict[str, float] = {}
+    error = None
+    try:
+        if first:
+            if reread and all(driver.reads_back(c) for c in first):
+                holding = driver.read_back(list(first))
+            try:
+                position = ramp(driver, profile, first, holding)
+            except SetWriteError as err:
+                position = dict(err.position or {})
+                raise
+            sent += first
+        if rest:
+            driver.write(rest)
+            sent += rest
+        back = (driver.read_back(readable) if readable else None) or {}
+    except DriverError as err:
+        error = str(err)
     wrong = {c: v for c, v in back.items()
              if not math.isclose(v, before.values[c], rel_tol=REL_TOL, abs_tol=ABS_TOL)}
-    error = None
     if wrong:
         error = "read back " + ", ".join(f"{c} = {v:g} (wrote {before.values[c]:g})"
                                          for c, v in wrong.items())
     verified = tuple(c for c in before.values if c in back and c not in wrong)
     unverified = tuple(c for c in before.values if c not in back)
-    return Outcome(not wrong, error, verified, unverified, position)
+    missing = tuple(c for c in before.values
+                    if c not in verified and not (c in sent and c not in readable))
+    return Outcome(error is None, error, verified, unverified, missing, position)
+
+
+def put_back_text(unverified: Sequence[str]) -> str:
+    """How a successful put-back is told: read back, or sent where the medium cannot tell."""
+    if unverified:
+        return (f"yes, sent; not read back: {', '.join(unverified)} (the medium cannot "
+                "tell)")
+    return "yes, read back"

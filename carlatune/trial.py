@@ -15,7 +15,7 @@ import numpy as np
 
 from carlatune.derived import derivation
 from carlatune.drivers.base import Driver
-from carlatune.errors import DriverError, SafetyStop
+from carlatune.errors import DriverError, SafetyStop, is_link_failure
 from carlatune.metrics import METRICS, Sample, gaussian
 from carlatune.profile.model import Profile, Term
 
@@ -33,6 +33,9 @@ class TrialResult:
     #: what the machine holds for the ramped channels after the trial: the trial's values,
     #: or after a set that failed part-way the set put back (None: not known)
     holding: dict[str, float] | None = None
+    #: failed on the link to the machine (connection refused or lost, no answer): an
+    #: outage, which may pass, rather than a fault of the candidate
+    link_failed: bool = False
 
 
 def written_values(profile: Profile, candidate: Mapping[str, float]) -> dict[str, float]:
@@ -149,6 +152,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
     rows: list[list[float]] = []
     times: list[float] = []
     status, error = OK, None
+    link_failed = False
     started = False
     t0 = clock.now()
     held: dict[str, float] | None = dict(previous) if previous is not None else None
@@ -198,7 +202,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
                          "and was never seen clear: the machine missed the start edge, or "
                          "its readings came too late to see this trial")
     except DriverError as err:
-        status, error = FAILED, str(err)
+        status, error, link_failed = FAILED, str(err), is_link_failure(err)
     finally:
         if started and trial.start is not None:
             try:
@@ -208,7 +212,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
                 clock.sleep(1.0 / trial.sample_rate)
             except DriverError as err:
                 if status == OK:
-                    status, error = FAILED, str(err)
+                    status, error, link_failed = FAILED, str(err), is_link_failure(err)
     if status == ABORTED and profile.safety.abort_writes:
         try:
             driver.write(profile.safety.abort_writes)
@@ -220,7 +224,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
     for i, name in enumerate(names):
         signals[name] = data[:, i]
     result = TrialResult(status, None, error=error, duration=duration, signals=signals,
-                         holding=held)
+                         holding=held, link_failed=link_failed)
     if status == OK:
         try:
             result.reward, result.metrics = score(profile, signals)

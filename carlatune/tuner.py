@@ -5,7 +5,9 @@ cannot be computed) does not end the run: it is journaled as failed with its par
 the learner is told the profile's penalty reward, and the loop goes on. Only a safety stop,
 repeated failures, the trial budget or the user end a run. Before the first write every
 channel the run writes is read from the machine (and journaled); on every way out those
-values are written back (:mod:`carlatune.restore`).
+values are written back (:mod:`carlatune.restore`), shielded from further signals
+(:mod:`carlatune.signals`) and tried again while the machine does not answer, for the
+profile's ``safety.restore_window``.
 
 Resume is exact: the learner is rebuilt from its checkpoint, any journaled trial the
 checkpoint had not yet seen is re-told (checking that the learner proposes the very same
@@ -28,8 +30,9 @@ from carlatune.errors import CarlatuneError, DriverError, SafetyStop, UsageError
 from carlatune.journal import append, read_journal
 from carlatune.learners.base import Learner
 from carlatune.profile.model import Profile
-from carlatune.restore import Before, capture, profile_values, put_back
+from carlatune.restore import Before, capture, profile_values, put_back, put_back_text
 from carlatune.rundir import RunDir
+from carlatune.signals import Interrupted, shielded
 from carlatune.trial import ABORTED, FAILED, OK, TrialResult, run_trial, written_values
 
 log = logging.getLogger("carlatune.tuner")
@@ -38,10 +41,12 @@ BASELINE, LEARN, VERIFY, RESTORE = "baseline", "learn", "verify", "restore"
 #: the journal line of what the machine held before the first write
 BEFORE = "before"
 TRIALS = (BASELINE, LEARN, VERIFY)
-#: a restore that fails is tried this often, waiting RESTORE_BACKOFF * n seconds before the
-#: n-th retry: one dropped reply must not leave a machine on untested values
-RESTORE_ATTEMPTS = 3
-RESTORE_BACKOFF = 0.5
+#: the wait after the n-th failure in a row, of a restore attempt or of a trial on the link
+#: to the machine: BACKOFF seconds, doubling up to BACKOFF_MAX (0.5, 1, 2, 4, 5, 5, ... s);
+#: an outage of a few seconds (a restarted server, a re-plugged cable) is waited out with
+#: a few tries, not spent in a burst of them
+BACKOFF = 0.5
+BACKOFF_MAX = 5.0
 #: the checkpoint is a cache of the journal (resume re-tells the trials it had not seen),
 #: so it is rewritten at most this often (wall-clock seconds) and on every way out: on a
 #: machine every trial, on a simulated plant not a few hundred times a second
@@ -63,12 +68,17 @@ class Summary:
     restored: bool
     #: channels put back but not read back (the medium cannot tell what they hold)
     unverified: list[str] = field(default_factory=list)
+    #: channels a failed restore did not confirm put back (to check on the machine)
+    not_put_back: list[str] = field(default_factory=list)
+    #: a failed restore's account: where, within which window, why
+    restore_failure: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {"run_dir": self.run_dir, "trials": self.trials, "best": self.best,
                 "best_reward": self.best_reward, "baseline_reward": self.baseline_reward,
                 "failed": self.failed, "stopped_by": self.stopped_by,
-                "restored": self.restored, "unverified": self.unverified}
+                "restored": self.restored, "unverified": self.unverified,
+                "not_put_back": self.not_put_back}
 
 
 ProgressFn = Callable[[dict[str, Any], "Tuner"], None]
@@ -82,6 +92,15 @@ def policy_due(trial: int, budget: int) -> bool:
     nothing it can show."""
     block, place = divmod(trial - 1, POLICY_DENSE)
     return trial == budget or place % (block + 1) == 0
+
+
+def backoff(n: int) -> float:
+    """The wait after the ``n``-th failure in a row (``n`` >= 1)."""
+    return min(BACKOFF * 2.0 ** min(n - 1, 16), BACKOFF_MAX)
+
+
+def _seconds(x: float) -> str:
+    return f"{x:.1f}".rstrip("0").rstrip(".") if x < 10 else f"{x:.0f}"
 
 
 def _now() -> str:
@@ -106,13 +125,19 @@ class Tuner:
         self.best_seen: float | None = None
         self._restore_error: str | None = None
         self._unverified: list[str] = []
+        #: channels the last restore attempt did not confirm put back
+        self._not_put_back: list[str] = []
+        self._restore_attempts = 0
+        #: the last trial failed on the link to the machine (an outage, which may pass)
+        self._link_failed = False
         #: what the machine held before the first write, put back on every way out (None:
         #: not read yet, so nothing was written either)
         self.before: Before | None = None
         #: the values the machine holds now for the ramped channels (None: unknown)
         self.holding: dict[str, float] | None = None
         self._fresh = learner_factory
-        #: the wall clock the checkpoints are spaced by (injectable, as the driver's clock)
+        #: the wall clock the checkpoints are spaced by and the restore window is counted
+        #: on (injectable, as the driver's clock)
         self.wall: Callable[[], float] = time.monotonic
         self._checkpoint_told: int | None = None
         self._checkpoint_at = -math.inf
@@ -230,6 +255,7 @@ class Tuner:
         started = _now()
         written = written_values(self.profile, candidate)
         result = run_trial(self.driver, self.profile, written, self.holding)
+        self._link_failed = result.link_failed
         self.holding = result.holding if result.holding is not None else self._held()
         told = result.reward if result.status == OK else self.penalty()
         rec = self._record(kind, number, candidate, written, result, told, started)
@@ -301,6 +327,8 @@ class Tuner:
                 if consecutive >= self.profile.safety.max_failures:
                     raise DriverError(f"{consecutive} trials in a row failed; last: "
                                       f"{rec['error']}")
+                if rec["status"] == FAILED and self._link_failed:
+                    self._wait_out(consecutive)
             self._checkpoint_due(force=True)
             if stop.verify and not any(r["kind"] == VERIFY for r in self.records):
                 self._one(VERIFY, self.learned, self.learner.recommend())
@@ -309,15 +337,38 @@ class Tuner:
             self._last_checkpoint()
             if not restored:
                 # a machine left on untested values outranks whatever stopped the run
-                raise SafetyStop(f"{err}; and the values from before the run could not be "
-                                 f"put back: {self._restore_error}") from err
+                raise SafetyStop(f"{err}; and {self.not_put_back()}") from err
             raise
+        except KeyboardInterrupt as err:
+            name = err.signal_name if isinstance(err, Interrupted) else "SIGINT"
+            log.warning("interrupted by %s: putting back the values from before the run",
+                        name)
+            restored = self.restore()
+            self._last_checkpoint()
+            if not restored:  # exit 5, not 130: the machine needs looking at
+                raise SafetyStop(f"interrupted by {name}; and {self.not_put_back()}") from err
+            # the command's last line says what was put back (carlatune.cli)
+            if isinstance(err, Interrupted):
+                err.put_back = put_back_text(self._unverified)
+                raise
+            raise Interrupted(name, put_back_text(self._unverified)) from err
         except BaseException:
             self.restore()
             self._last_checkpoint()
             raise
         restored = self.restore()
         return self.summary(stopped_by, restored)
+
+    def _wait_out(self, failed: int) -> None:
+        """After a trial that failed on the link to the machine (connection refused or
+        lost, no answer), wait before the next: an outage of a few seconds then costs a few
+        failed trials spread over it, not ``max_failures`` of them in a second. On the
+        driver's clock, as every wait of a trial."""
+        wait = backoff(failed)
+        log.warning("the link to the machine failed (%s of %s trials in a row); the next "
+                    "trial in %s s", failed, self.profile.safety.max_failures,
+                    _seconds(wait))
+        self.driver.clock.sleep(wait)
 
     def _last_checkpoint(self) -> None:
         """On the way out of a stopped run, after the restore: bring the checkpoint up to
@@ -329,31 +380,65 @@ class Tuner:
 
     def restore(self) -> bool:
         """Put back every written channel's value from before the run, read them back where
-        the medium can, and journal the outcome; try again on a transient failure. Never
-        raises: it runs on every way out."""
-        for attempt in range(RESTORE_ATTEMPTS):
-            if attempt:
-                self.driver.clock.sleep(RESTORE_BACKOFF * attempt)
-            if self._restore_once(attempt + 1):
+        the medium can, and journal the outcome of each attempt. A failed attempt is tried
+        again, 0.5 s doubling up to 5 s later, until ``safety.restore_window`` has passed;
+        each wait is said on stderr. Shielded: a terminating signal does not cut it short.
+        Never raises: it runs on every way out.
+
+        The window is counted on the wall clock, since an outage passes in real time, and
+        on the driver's clock, whichever has run further: the waits are taken on the
+        driver's clock, as every wait of a run, and a simulated plant's virtual clock runs
+        them in no time (its failed restore, rare, is then over in a few dozen instant
+        tries, not a minute of real time)."""
+        if self.before is None:  # nothing was read, so nothing was written
+            return True
+        with shielded("the restore"):
+            return self._restore_in_window()
+
+    def _restore_in_window(self) -> bool:
+        window = self.profile.safety.restore_window
+        clock = self.driver.clock
+        wall0, clock0 = self.wall(), clock.now()
+        attempt = 0
+        while True:
+            attempt += 1
+            if self._restore_once(attempt):
                 return True
+            left = window - max(self.wall() - wall0, clock.now() - clock0)
+            if left <= 0 or not self.driver.is_open:
+                break
+            wait = min(backoff(attempt), left)
+            log.warning("could not put back the values from before the run (%s); trying "
+                        "again in %s s, for %s s more", self._restore_error,
+                        _seconds(wait), _seconds(left))
+            clock.sleep(wait)
         log.error("could not put back the values from before the run: %s",
                   self._restore_error)
         return False
 
+    def not_put_back(self) -> str:
+        """What a failed restore left: the channels to check on the machine, and why."""
+        names = ", ".join(self._not_put_back) or "none"
+        return (f"the values from before the run could not be put back on {names} within "
+                f"the {_seconds(self.profile.safety.restore_window)} s restore window "
+                f"({self._restore_attempts} attempt{'s' * (self._restore_attempts != 1)}; "
+                f"last: {self._restore_error}): check them on the machine now")
+
     def _restore_once(self, attempt: int) -> bool:
         before = self.before
-        if before is None:  # nothing was read, so nothing was written
-            return True
+        assert before is not None
         values = dict(before.values)
-        ok, error, unverified = False, None, list(values)
+        ok, error, unverified, missing = False, None, list(values), list(values)
         verified: bool | None = False
         try:
             if self.driver.is_open:
-                outcome = put_back(self.driver, self.profile, before, self.holding)
+                outcome = put_back(self.driver, self.profile, before, self.holding,
+                                   reread=attempt > 1)
                 self.holding = outcome.position or self.holding
-                ok, error, unverified = outcome.ok, outcome.error, list(outcome.unverified)
+                ok, error = outcome.ok, outcome.error
+                unverified, missing = list(outcome.unverified), list(outcome.missing)
                 # True: every channel read back right; None: right as far as the medium
-                # tells, the rest sent, not verified; False: a channel read back wrong
+                # tells, the rest sent, not verified; False: not sent, or read back wrong
                 verified = (None if unverified else True) if ok else False
             else:
                 error = "driver was not open"
@@ -362,9 +447,12 @@ class Tuner:
         append(self.run.journal_path, {"kind": RESTORE, "written": values,
                                        "status": OK if ok else "failed", "error": error,
                                        "verified": verified, "unverified": unverified,
-                                       "attempt": attempt, "ended": _now()})
+                                       "not_put_back": missing, "attempt": attempt,
+                                       "ended": _now()})
         self._restore_error = error
         self._unverified = unverified if ok else []
+        self._not_put_back = [] if ok else missing
+        self._restore_attempts = attempt
         return ok
 
     def summary(self, stopped_by: str, restored: bool) -> Summary:
@@ -376,4 +464,6 @@ class Tuner:
             best_reward=verify[-1]["measured_reward"] if verify else self.best_seen,
             baseline_reward=base[0]["measured_reward"] if base else None,
             failed=sum(1 for r in self.learn_records() if r["status"] != OK),
-            stopped_by=stopped_by, restored=restored, unverified=list(self._unverified))
+            stopped_by=stopped_by, restored=restored, unverified=list(self._unverified),
+            not_put_back=[] if restored else list(self._not_put_back),
+            restore_failure=None if restored else self.not_put_back())
