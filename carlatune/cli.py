@@ -16,6 +16,7 @@ import click
 
 from carlatune import __version__
 from carlatune.errors import EXIT_INTERRUPTED, CarlatuneError, UsageError
+from carlatune.signals import interrupted_line
 
 
 class Boundary(click.Group):
@@ -29,8 +30,10 @@ class Boundary(click.Group):
                 traceback.print_exc()
             click.echo(f"carlatune: error: {err}", err=True)
             ctx.exit(err.exit_code)
-        except KeyboardInterrupt:
-            click.echo("carlatune: interrupted", err=True)
+        except KeyboardInterrupt as err:
+            # any terminating signal during a run (carlatune.signals); the line says what
+            # the restore on the way out put back
+            click.echo(f"carlatune: {interrupted_line(err)}", err=True)
             ctx.exit(EXIT_INTERRUPTED)
         except (click.exceptions.Exit, click.Abort, click.ClickException):
             raise
@@ -58,8 +61,8 @@ def main(ctx: click.Context, debug: bool) -> None:
 
     \b
     Exit codes: 0 ok, 1 internal error, 2 bad input, 3 not built yet,
-    4 driver/communication error, 5 safety stop, 6 run directory locked,
-    130 interrupted.
+    4 driver/communication error, 5 safety stop (or values not put back),
+    6 run directory locked, 130 interrupted (values put back).
     """
     ctx.ensure_object(dict)
     ctx.obj["debug"] = debug

@@ -3,12 +3,9 @@
 from __future__ import annotations
 
 import json
-import signal
 import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import click
@@ -17,22 +14,9 @@ from carlatune import session
 from carlatune.errors import SafetyStop
 from carlatune.profile.model import Profile
 from carlatune.progress import Progress
-from carlatune.restore import profile_values, written_channels
+from carlatune.restore import profile_values, put_back_text, written_channels
+from carlatune.signals import interrupting
 from carlatune.tuner import Summary
-
-
-@contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM unwinds like Ctrl-C, so the loop's restore of the baseline runs."""
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def _options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -85,17 +69,16 @@ def _finish(summary: Summary, plan: session.Plan, as_json: bool) -> None:
 
 def _restored(summary: Summary) -> str:
     if not summary.restored:
-        return "NO"
-    if summary.unverified:
-        return f"yes, sent; not read back: {', '.join(summary.unverified)} (the medium " \
-               "cannot tell)"
-    return "yes, read back"
+        return f"NO: not put back: {', '.join(summary.not_put_back)}"
+    return put_back_text(summary.unverified)
 
 
 def _run(plan: session.Plan, quiet: bool, as_json: bool, resume: bool = False) -> None:
     progress = Progress(plan.trials, enabled=False if quiet else None)
     try:
-        with sigterm_as_interrupt():
+        # every terminating signal unwinds the run through its restore; the CLI's boundary
+        # prints the last line of an interrupted run (carlatune.cli)
+        with interrupting():
             if resume:
                 summary = session.execute_resume(plan, progress)
             else:
@@ -104,9 +87,8 @@ def _run(plan: session.Plan, quiet: bool, as_json: bool, resume: bool = False) -
         progress.close()
     _finish(summary, plan, as_json)
     if not summary.restored:
-        raise SafetyStop("the values from before the run could not be put back (or did not "
-                         "read back): check the machine's settings now; see the journal's "
-                         "last line")
+        raise SafetyStop(summary.restore_failure or "the values from before the run could "
+                         "not be put back: check the machine's settings now")
 
 
 @click.command("dry-run")
