@@ -25,7 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from carlatune.drivers.base import Driver
+from carlatune.drivers.base import Clock, Driver, WallClock
 from carlatune.errors import CarlatuneError, DriverError, SafetyStop, UsageError
 from carlatune.journal import append, read_journal
 from carlatune.learners.base import Learner
@@ -136,9 +136,15 @@ class Tuner:
         #: the values the machine holds now for the ramped channels (None: unknown)
         self.holding: dict[str, float] | None = None
         self._fresh = learner_factory
-        #: the wall clock the checkpoints are spaced by and the restore window is counted
-        #: on (injectable, as the driver's clock)
+        #: the wall clock the checkpoints are spaced by (injectable, as the driver's clock)
         self.wall: Callable[[], float] = time.monotonic
+        #: the clock outages are waited out on (the restore window, the waits between its
+        #: attempts and after a trial that failed on the link): the wall clock on a machine,
+        #: whatever the driver's time scale, since an outage passes in real time; a
+        #: simulated plant's virtual clock, whose waits take no real time (a plant has no
+        #: outages: a restore failing there, a plant that does not keep its values, is
+        #: over in a few instant tries). Injectable, as ``wall``.
+        self.outage_clock: Clock = driver.clock if driver.kind == "sim" else WallClock()
         self._checkpoint_told: int | None = None
         self._checkpoint_at = -math.inf
 
@@ -362,13 +368,12 @@ class Tuner:
     def _wait_out(self, failed: int) -> None:
         """After a trial that failed on the link to the machine (connection refused or
         lost, no answer), wait before the next: an outage of a few seconds then costs a few
-        failed trials spread over it, not ``max_failures`` of them in a second. On the
-        driver's clock, as every wait of a trial."""
+        failed trials spread over it, not ``max_failures`` of them in a second."""
         wait = backoff(failed)
         log.warning("the link to the machine failed (%s of %s trials in a row); the next "
                     "trial in %s s", failed, self.profile.safety.max_failures,
                     _seconds(wait))
-        self.driver.clock.sleep(wait)
+        self.outage_clock.sleep(wait)
 
     def _last_checkpoint(self) -> None:
         """On the way out of a stopped run, after the restore: bring the checkpoint up to
@@ -382,14 +387,9 @@ class Tuner:
         """Put back every written channel's value from before the run, read them back where
         the medium can, and journal the outcome of each attempt. A failed attempt is tried
         again, 0.5 s doubling up to 5 s later, until ``safety.restore_window`` has passed;
-        each wait is said on stderr. Shielded: a terminating signal does not cut it short.
-        Never raises: it runs on every way out.
-
-        The window is counted on the wall clock, since an outage passes in real time, and
-        on the driver's clock, whichever has run further: the waits are taken on the
-        driver's clock, as every wait of a run, and a simulated plant's virtual clock runs
-        them in no time (its failed restore, rare, is then over in a few dozen instant
-        tries, not a minute of real time)."""
+        each wait is said on stderr. The window and the waits are on ``outage_clock``.
+        Shielded: a terminating signal does not cut it short. Never raises: it runs on
+        every way out."""
         if self.before is None:  # nothing was read, so nothing was written
             return True
         with shielded("the restore"):
@@ -397,14 +397,14 @@ class Tuner:
 
     def _restore_in_window(self) -> bool:
         window = self.profile.safety.restore_window
-        clock = self.driver.clock
-        wall0, clock0 = self.wall(), clock.now()
+        clock = self.outage_clock
+        started = clock.now()
         attempt = 0
         while True:
             attempt += 1
             if self._restore_once(attempt):
                 return True
-            left = window - max(self.wall() - wall0, clock.now() - clock0)
+            left = window - (clock.now() - started)
             if left <= 0 or not self.driver.is_open:
                 break
             wait = min(backoff(attempt), left)
