@@ -116,12 +116,13 @@ class Outcome:
 
 
 def put_back(driver: Driver, profile: Profile, before: Before,
-             holding: Mapping[str, float] | None, *, reread: bool = False) -> Outcome:
-    """Write ``before`` back (parameters ramped from ``holding``, then the rest) and read
-    back every channel the medium can read. ``reread``: read the ramped channels first and
-    ramp from what the machine holds (after a failed attempt, or a machine restarted on its
-    own values, ``holding`` may be wrong). A driver error ends the attempt and is in the
-    outcome, with what was sent before it; anything else is raised."""
+             holding: Mapping[str, float] | None) -> Outcome:
+    """Write ``before`` back (parameters ramped from where the machine is, then the rest)
+    and read back every channel the medium can read. Where the machine is: read from it
+    where the medium can (after a failed attempt, or a machine restarted on its own
+    values, what the run last wrote is not what it holds), else ``holding``. A driver
+    error ends the attempt and is in the outcome, with what was sent before it; anything
+    else is raised."""
     ramped = set(written_values(profile, profile.baseline))
     first = {c: v for c, v in before.values.items() if c in ramped}
     rest = {c: v for c, v in before.values.items() if c not in ramped}
@@ -132,7 +133,7 @@ def put_back(driver: Driver, profile: Profile, before: Before,
     error = None
     try:
         if first:
-            if reread and all(driver.reads_back(c) for c in first):
+            if all(driver.reads_back(c) for c in first):
                 holding = driver.read_back(list(first))
             try:
                 position = ramp(driver, profile, first, holding)

@@ -84,10 +84,12 @@ def score(profile: Profile, signals: Mapping[str, np.ndarray]) -> tuple[float, d
 
 
 def ramp(driver: Driver, profile: Profile, values: Mapping[str, float],
-         previous: Mapping[str, float] | None) -> dict[str, float]:
+         previous: Mapping[str, float] | None, *,
+         track: dict[str, float] | None = None) -> dict[str, float]:
     """Write ``values``; a channel with a ``max_step`` moves there from ``previous`` (what
     the machine holds) in steps no larger than it, one sample period apart (bumpless).
-    Returns ``values``, every one of them written.
+    Returns ``values``, every one of them written. ``track``, if given, is updated with
+    every set as it is written, so that a ramp cut short (a signal) leaves where it got to.
 
     A write the medium splits into several requests can fail part-way and leave a mixed set
     (a new kp with the old ki): then the last set that was written whole is written again
@@ -104,6 +106,8 @@ def ramp(driver: Driver, profile: Profile, values: Mapping[str, float],
         except DriverError as err:
             raise SetWriteError(err, driver, position) from err
         position.update(target)
+        if track is not None:
+            track.update(target)
         if k < len(writes):
             driver.clock.sleep(1.0 / profile.trial.sample_rate)
     return dict(values)
@@ -140,10 +144,12 @@ def _timed_read(driver: Driver, channels: list[str], watchdog: float | None
 
 
 def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
-              previous: Mapping[str, float] | None = None) -> TrialResult:
+              previous: Mapping[str, float] | None = None, *,
+              track: dict[str, float] | None = None) -> TrialResult:
     """Run one trial with the given channel values (``previous``: the values the machine
-    holds now, for ramps). Driver errors make a failed trial, envelope violations an
-    aborted one; :class:`SafetyStop` and interrupts propagate."""
+    holds now, for ramps; ``track``: updated as the ramp writes, see :func:`ramp`). Driver
+    errors make a failed trial, envelope violations an aborted one; :class:`SafetyStop`
+    and interrupts propagate."""
     trial = profile.trial
     clock = driver.clock
     watchdog = profile.safety.watchdog
@@ -158,7 +164,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
     held: dict[str, float] | None = dict(previous) if previous is not None else None
     try:
         try:
-            held = ramp(driver, profile, values, previous)
+            held = ramp(driver, profile, values, previous, track=track)
         except SetWriteError as err:
             held = err.position
             raise

@@ -260,7 +260,10 @@ class Tuner:
     def _one(self, kind: str, number: int, candidate: dict[str, float]) -> dict[str, Any]:
         started = _now()
         written = written_values(self.profile, candidate)
-        result = run_trial(self.driver, self.profile, written, self.holding)
+        # self.holding follows the ramp as it goes: a trial cut short by a signal leaves
+        # the restore knowing where the machine is, on a medium that cannot be read too
+        result = run_trial(self.driver, self.profile, written, self.holding,
+                           track=self.holding)
         self._link_failed = result.link_failed
         self.holding = result.holding if result.holding is not None else self._held()
         told = result.reward if result.status == OK else self.penalty()
@@ -432,8 +435,7 @@ class Tuner:
         verified: bool | None = False
         try:
             if self.driver.is_open:
-                outcome = put_back(self.driver, self.profile, before, self.holding,
-                                   reread=attempt > 1)
+                outcome = put_back(self.driver, self.profile, before, self.holding)
                 self.holding = outcome.position or self.holding
                 ok, error = outcome.ok, outcome.error
                 unverified, missing = list(outcome.unverified), list(outcome.missing)

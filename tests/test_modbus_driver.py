@@ -16,7 +16,7 @@ from carlatune.drivers.modbus.driver import ModbusDriver
 from carlatune.drivers.registry import driver_class
 from pymodbus.pdu import ModbusPDU
 
-from carlatune.errors import DriverError, DriverTimeout, ProfileError, UsageError
+from carlatune.errors import DriverError, DriverTimeout, LinkError, ProfileError, UsageError
 from tests.toy_plant import ServedModbus, free_port
 
 HERE = Path(__file__).resolve().parent
@@ -175,6 +175,26 @@ def test_reconnects_after_the_server_returns(tmp_path: Path) -> None:
         d.open()
         assert d.read(["y"]) == {"y": 0.0}
     with ServedModbus(url):  # a new server on the same port: the old socket is dead
+        assert d.read(["y"]) == {"y": 0.0}
+    d.close()
+
+
+@pytest.mark.timeout(20)
+def test_a_request_while_the_server_is_down_fails_and_the_next_reconnects(
+        tmp_path: Path) -> None:
+    """The restore's retries rely on it: no reopening, the next request finds the machine."""
+    url = f"tcp://127.0.0.1:{free_port()}"
+    d = ModbusDriver.from_config(
+        {"url": url, "timeout": 0.3, "retries": 1, "backoff": 0.05,
+         "map": {"y": {"table": "input", "address": 0, "type": "float32"}}},
+        base_dir=tmp_path)
+    with ServedModbus(url):
+        d.open()
+        assert d.read(["y"]) == {"y": 0.0}
+    for _ in range(2):  # the connection is closed after each failure, and tried again
+        with pytest.raises(LinkError, match=r"Connection refused \(2 attempts\)"):
+            d.read(["y"])
+    with ServedModbus(url):
         assert d.read(["y"]) == {"y": 0.0}
     d.close()
 

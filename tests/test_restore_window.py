@@ -259,3 +259,41 @@ def test_outside_the_command_a_signal_during_the_restore_is_delivered_after_it(
     assert last["kind"] == "restore" and last["status"] == "ok" and last["verified"] is True
     assert {c: d._latched[c] for c in OPERATOR} == OPERATOR
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+class CutShort(Outage):
+    """Ctrl-C on the ``at``-th reading: mid-trial, its ramp done. ``readable``: False for a
+    medium that cannot tell what kp holds (a CAN command), so the restore ramps from where
+    the run knows it left kp, and kp goes back to the baseline."""
+
+    def __init__(self, at: int, readable: bool) -> None:
+        super().__init__()
+        self.at, self.reads, self.readable = at, 0, readable
+        if not readable:
+            self._latched["kp"] = 1.0
+
+    def reads_back(self, name: str) -> bool:
+        return self.readable or name != "kp"
+
+    def _read(self, names: Sequence[str]) -> Mapping[str, float]:
+        self.reads += 1
+        if self.reads == self.at:
+            raise KeyboardInterrupt
+        return super()._read(names)
+
+
+@pytest.mark.parametrize("readable", [True, False])
+@pytest.mark.parametrize("at", [5, 180, 333])
+def test_a_trial_cut_short_is_ramped_back_from_where_it_got_to(
+        tmp_path: Path, at: int, readable: bool) -> None:
+    prof = parse_profile(RAMPED, source=Path("lag.yaml"))
+    d = CutShort(at, readable)
+    run_dir = RunDir.create(tmp_path / "run", prof.text, {})
+    with run_dir, d, pytest.raises(KeyboardInterrupt):
+        Tuner(prof, d, RandomSearch(prof.bounds, seed=2), run_dir, trials=20).tune()
+    # from the machine's own kp to the baseline, the trials, and back: never a jump
+    own = d.writes[0]["kp"] if not readable else OPERATOR["kp"]
+    kp = [own] + [w["kp"] for w in d.writes if "kp" in w]
+    assert max(abs(b - a) for a, b in itertools.pairwise(kp)) <= 0.01 + 1e-9
+    assert kp[-1] == (2.5 if readable else 1.0)
+    assert restores(tmp_path)[-1]["verified"] is (True if readable else None)
