@@ -118,9 +118,9 @@ class Outcome:
 def put_back(driver: Driver, profile: Profile, before: Before,
              holding: Mapping[str, float] | None) -> Outcome:
     """Write ``before`` back (parameters ramped from where the machine is, then the rest)
-    and read back every channel the medium can read. Where the machine is: read from it
-    where the medium can (after a failed attempt, or a machine restarted on its own
-    values, what the run last wrote is not what it holds), else ``holding``. A driver
+    and read back every channel the medium can read. Where a ramp starts: read from the
+    machine where the medium can (after a failed attempt, or a machine restarted on its
+    own values, what the run last wrote is not what it holds), else ``holding``. A driver
     error ends the attempt and is in the outcome, with what was sent before it; anything
     else is raised."""
     ramped = set(written_values(profile, profile.baseline))
@@ -133,10 +133,11 @@ def put_back(driver: Driver, profile: Profile, before: Before,
     error = None
     try:
         if first:
-            if all(driver.reads_back(c) for c in first):
+            steps = profile.max_steps
+            if any(c in steps for c in first) and all(driver.reads_back(c) for c in first):
                 holding = driver.read_back(list(first))
             try:
-                position = ramp(driver, profile, first, holding)
+                position = ramp(driver, profile, first, holding, undo=False)
             except SetWriteError as err:
                 position = dict(err.position or {})
                 raise

@@ -85,7 +85,7 @@ def score(profile: Profile, signals: Mapping[str, np.ndarray]) -> tuple[float, d
 
 def ramp(driver: Driver, profile: Profile, values: Mapping[str, float],
          previous: Mapping[str, float] | None, *,
-         track: dict[str, float] | None = None) -> dict[str, float]:
+         track: dict[str, float] | None = None, undo: bool = True) -> dict[str, float]:
     """Write ``values``; a channel with a ``max_step`` moves there from ``previous`` (what
     the machine holds) in steps no larger than it, one sample period apart (bumpless).
     Returns ``values``, every one of them written. ``track``, if given, is updated with
@@ -93,7 +93,8 @@ def ramp(driver: Driver, profile: Profile, values: Mapping[str, float],
 
     A write the medium splits into several requests can fail part-way and leave a mixed set
     (a new kp with the old ki): then the last set that was written whole is written again
-    before the error goes on, and :class:`SetWriteError` says where the machine is."""
+    before the error goes on (``undo``; the restore does not undo, its next attempt writes
+    the whole set it is after), and :class:`SetWriteError` says where the machine is."""
     steps = profile.max_steps
     position = dict(previous or {})
     moves = {c: (position[c], v) for c, v in values.items() if c in steps and c in position}
@@ -104,7 +105,7 @@ def ramp(driver: Driver, profile: Profile, values: Mapping[str, float],
         try:
             driver.write(target)
         except DriverError as err:
-            raise SetWriteError(err, driver, position) from err
+            raise SetWriteError(err, driver, position, undo=undo) from err
         position.update(target)
         if track is not None:
             track.update(target)
@@ -115,12 +116,12 @@ def ramp(driver: Driver, profile: Profile, values: Mapping[str, float],
 
 class SetWriteError(DriverError):
     """A set of values failed part-way; the machine was put back on the last whole set
-    (``position``, as far as it is known)."""
+    (``position``, as far as it is known), or without ``undo`` last held it whole."""
 
-    def __init__(self, err: DriverError, driver: Driver, position: Mapping[str, float]
-                 ) -> None:
+    def __init__(self, err: DriverError, driver: Driver, position: Mapping[str, float], *,
+                 undo: bool = True) -> None:
         self.position: dict[str, float] | None = dict(position)
-        if not position:
+        if not position or not undo:
             super().__init__(str(err))
             return
         try:

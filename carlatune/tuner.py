@@ -334,8 +334,8 @@ class Tuner:
                 # an aborted trial is a bad candidate; a failed one a machine in trouble
                 consecutive = consecutive + 1 if rec["status"] == FAILED else 0
                 if consecutive >= self.profile.safety.max_failures:
-                    raise DriverError(f"{consecutive} trials in a row failed; last: "
-                                      f"{rec['error']}")
+                    raise DriverError(f"{consecutive} trial{'s' * (consecutive > 1)} in a "
+                                      f"row failed; last: {rec['error']}")
                 if rec["status"] == FAILED and self._link_failed:
                     self._wait_out(consecutive)
             self._checkpoint_due(force=True)
