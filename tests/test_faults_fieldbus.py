@@ -19,10 +19,14 @@ import yaml
 from carlatune.drivers.serve.maps import DEFAULT_CAN_GROUP
 
 from tests.served import PROFILES, cli, env, journal, profile_copy, run, serving
+from tests.served_machine import edit
 from tests.toy_plant import free_port
 
 pytestmark = pytest.mark.slow
 FAST = {"timeout": 0.2, "retries": 1, "backoff": 0.05}  # a bounded, quick give-up
+WINDOW = {"restore_window": 1}  # the restore's tries, over in a second
+NOT_PUT_BACK = ("the values from before the run could not be put back on stroke, start "
+                "within the 1 s restore window")
 
 
 def wait_for_lines(run_dir: Path, n: int, proc: subprocess.Popen[str], limit: float) -> None:
@@ -51,6 +55,7 @@ def finish(proc: subprocess.Popen[str], limit: float) -> tuple[int, str, float]:
 def test_machine_killed_mid_trial(tmp_path: Path) -> None:
     url = f"tcp://127.0.0.1:{free_port()}"
     profile = profile_copy("linear-motor-modbus", tmp_path, url=url, time_scale=5.0, **FAST)
+    edit(profile, safety=WINDOW)
     with serving("linear-motor", "--modbus", url, "--time-scale", "5",
                  log=tmp_path / "serve.log") as server:
         proc = start_run(profile, tmp_path / "run")
@@ -61,11 +66,12 @@ def test_machine_killed_mid_trial(tmp_path: Path) -> None:
     # the failed restore outranks the driver error that ended the run: exit 5, not 4
     assert code == 5, err
     assert "3 trials in a row failed" in err and f"connection to {url} failed" in err
-    assert "the baseline values could not be written back" in err and "Traceback" not in err
+    assert NOT_PUT_BACK in err and "Traceback" not in err
     lines = journal(tmp_path / "run")
-    assert [r["status"] for r in lines[-6:-3]] == ["failed"] * 3
-    restores = lines[-3:]  # tried three times
-    assert [r["attempt"] for r in restores] == [1, 2, 3]
+    assert [r["status"] for r in lines if r["kind"] == "learn"][-3:] == ["failed"] * 3
+    restores = [r for r in lines if r["kind"] == "restore"]  # tried through the window
+    assert [r["attempt"] for r in restores] == list(range(1, len(restores) + 1))
+    assert len(restores) >= 2
     assert all(r["kind"] == "restore" and r["status"] == "failed" for r in restores)
     assert all("Connection refused" in r["error"] for r in restores)
     assert took < 10
@@ -105,16 +111,13 @@ def test_a_peer_that_never_answers(tmp_path: Path) -> None:
         t0 = time.monotonic()
         out = run("run", str(profile), "--yes", "--out", str(tmp_path / "run"))
         took = time.monotonic() - t0
-    # the baseline trial fails: no tuning on a machine whose known-good values do not run
-    assert out.returncode == 5, out.stderr
-    assert ("the baseline trial failed: writing 0.5 to 'stroke' (holding 0, float32): "
-            "no answer within 0.2 s (2 attempts)") in out.stderr
-    lines = journal(tmp_path / "run")
-    assert [(r["kind"], r["status"]) for r in lines] == [("baseline", "failed")] + [
-        ("restore", "failed")] * 3  # the restore is tried three times
-    assert "no answer within 0.2 s" in lines[-1]["error"]
-    assert "the baseline values could not be written back" in out.stderr
-    # four requests (trial, 3 restores) x 2 attempts x 0.2 s, backoffs and start-up
+    # what the machine holds is read before the first write: nothing is written, nothing
+    # is put back
+    assert out.returncode == 4, out.stderr
+    assert ("reading 'stroke', 'start' (holding 0..3): no answer within 0.2 s "
+            "(2 attempts)") in out.stderr
+    assert not (tmp_path / "run" / "journal.jsonl").exists()
+    # one request x 2 attempts x 0.2 s, a backoff and start-up
     assert took < 15
 
 
@@ -122,6 +125,7 @@ def test_a_peer_that_never_answers(tmp_path: Path) -> None:
 def test_a_stalled_machine_mid_run(tmp_path: Path) -> None:
     url = f"tcp://127.0.0.1:{free_port()}"
     profile = profile_copy("linear-motor-modbus", tmp_path, url=url, time_scale=5.0, **FAST)
+    edit(profile, safety=WINDOW)
     with serving("linear-motor", "--modbus", url, "--time-scale", "5",
                  log=tmp_path / "serve.log") as server:
         proc = start_run(profile, tmp_path / "run")
@@ -133,10 +137,10 @@ def test_a_stalled_machine_mid_run(tmp_path: Path) -> None:
             server.send_signal(signal.SIGCONT)
     assert code == 5, err  # the failed restore outranks the driver error
     assert "3 trials in a row failed" in err and "no answer within 0.2 s (2 attempts)" in err
-    assert "the baseline values could not be written back" in err
+    assert NOT_PUT_BACK in err
     lines = journal(tmp_path / "run")
-    assert [r["status"] for r in lines[-6:-3]] == ["failed"] * 3
-    assert [(r["kind"], r["status"]) for r in lines[-3:]] == [("restore", "failed")] * 3
+    assert [r["status"] for r in lines if r["kind"] == "learn"][-3:] == ["failed"] * 3
+    assert lines[-1]["kind"] == "restore" and lines[-1]["status"] == "failed"
     assert took < 20
 
 
@@ -201,8 +205,8 @@ def test_frames_that_do_not_decode(tmp_path: Path) -> None:
     assert ("the baseline trial failed: signal 'done' in frame 'Status4' (0x203): the last "
             "frame does not decode: expected multiplexer id 1, but got 0") in out.stderr
     lines = journal(tmp_path / "run")
-    assert [(r["kind"], r["status"]) for r in lines] == [("baseline", "failed"),
-                                                         ("restore", "ok")]
+    assert [(r["kind"], r.get("status")) for r in lines] == [
+        ("before", None), ("baseline", "failed"), ("restore", "ok")]
     assert lines[-1]["verified"] is None  # a command frame has no read-back
     assert took < 15
 
