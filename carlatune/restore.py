@@ -124,8 +124,9 @@ def put_back(driver: Driver, profile: Profile, before: Before,
     error ends the attempt and is in the outcome, with what was sent before it; anything
     else is raised."""
     ramped = set(written_values(profile, profile.baseline))
+    start = profile.trial.start
     first = {c: v for c, v in before.values.items() if c in ramped}
-    rest = {c: v for c, v in before.values.items() if c not in ramped}
+    rest = {c: v for c, v in before.values.items() if c not in ramped and c != start}
     readable = [c for c in before.values if driver.reads_back(c)]
     sent: list[str] = []
     position: dict[str, float] = {}
@@ -145,6 +146,9 @@ def put_back(driver: Driver, profile: Profile, before: Before,
         if rest:
             driver.write(rest)
             sent += rest
+        if start is not None and start in before.values and start not in ramped:
+            driver.write({start: before.values[start]})  # last: see the module's docstring
+            sent.append(start)
         back = (driver.read_back(readable) if readable else None) or {}
     except DriverError as err:
         error = str(err)

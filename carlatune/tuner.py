@@ -265,7 +265,10 @@ class Tuner:
         result = run_trial(self.driver, self.profile, written, self.holding,
                            track=self.holding)
         self._link_failed = result.link_failed
-        self.holding = result.holding if result.holding is not None else self._held()
+        # where the machine is: the trial's set, the set put back after one that failed
+        # part-way, or what it reads back (else the last known, the best guess for a ramp)
+        self.holding = result.holding if result.holding is not None else (
+            self._held() or self.holding)
         told = result.reward if result.status == OK else self.penalty()
         rec = self._record(kind, number, candidate, written, result, told, started)
         if kind == LEARN:
@@ -303,7 +306,11 @@ class Tuner:
         """Read and journal every channel's value before the first write. Outside the loop's
         error handling on purpose: if it fails nothing has been written, and nothing must
         be put back."""
-        self.before = capture(self.driver, self.profile)
+        try:
+            self.before = capture(self.driver, self.profile)
+        except DriverError as err:
+            raise type(err)(f"before the first write, reading what the machine holds "
+                            f"failed: {err}; nothing was written") from err
         append(self.run.journal_path, {"kind": BEFORE, **self.before.record(),
                                        "ended": _now()})
         self.holding = dict(self.before.values)
@@ -350,9 +357,10 @@ class Tuner:
             raise
         except KeyboardInterrupt as err:
             name = err.signal_name if isinstance(err, Interrupted) else "SIGINT"
-            log.warning("interrupted by %s: putting back the values from before the run",
-                        name)
-            restored = self.restore()
+            with shielded("the restore"):  # from the line that announces it on
+                log.warning("interrupted by %s: putting back the values from before the "
+                            "run", name)
+                restored = self.restore()
             self._last_checkpoint()
             if not restored:  # exit 5, not 130: the machine needs looking at
                 raise SafetyStop(f"interrupted by {name}; and {self.not_put_back()}") from err

@@ -55,9 +55,9 @@ def test_an_optioned_profile_served_by_name_runs_its_twin(tmp_path: Path, served
     assert result["failed"] == 0 and result["restored"] is True
     lines = [json.loads(x) for x in (tmp_path / "run" / "journal.jsonl").read_text()
              .splitlines()]
-    assert [r["kind"] for r in lines] == ["baseline", *["learn"] * TRIALS, "verify",
-                                          "restore"]
-    assert all(r["status"] == "ok" for r in lines)
+    assert [r["kind"] for r in lines] == ["before", "baseline", *["learn"] * TRIALS,
+                                          "verify", "restore"]
+    assert all(r["status"] == "ok" for r in lines[1:])
     # a dozen layers in: round flanges have moved out (the right one 0.7 as far), flat not
     if bends:
         assert 50.0 < right < left < 50.5

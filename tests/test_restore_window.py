@@ -233,11 +233,11 @@ def test_signals_during_the_restore_are_acknowledged_and_do_not_cut_it_short(
     for name in ("SIGINT", "SIGTERM", "SIGHUP"):
         assert f"carlatune: {name} during the restore: finishing the restore first" in stderr
     # the ramp went on to the end: kp to the operator's 2.5 in steps of 0.01 at most, then
-    # the set-point and the start edge
+    # the set-point, and the start edge last
     kp = [w["kp"] for w in d.restore_writes if "kp" in w]
     assert len(kp) > 20 and kp[-1] == 2.5
     assert max(abs(b - a) for a, b in itertools.pairwise(kp)) <= 0.01 + 1e-9
-    assert d.restore_writes[-1] == {"setpoint": 0.25, "start": 0.0}
+    assert d.restore_writes[-2:] == [{"setpoint": 0.25}, {"start": 0.0}]
     last = restores(tmp_path)[-1]
     assert last["status"] == "ok" and last["verified"] is True and last["attempt"] == 1
     assert {c: d._latched[c] for c in OPERATOR} == OPERATOR
