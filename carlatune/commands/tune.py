@@ -6,17 +6,18 @@ import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from carlatune import session
-from carlatune.errors import SafetyStop
+from carlatune.errors import SafetyStop, UsageError
 from carlatune.profile.model import Profile
 from carlatune.progress import Progress
-from carlatune.restore import profile_values, put_back_text, written_channels
 from carlatune.signals import interrupting
-from carlatune.tuner import Summary
+
+if TYPE_CHECKING:
+    from carlatune.tuner import Summary
 
 
 def _options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -68,6 +69,8 @@ def _finish(summary: Summary, plan: session.Plan, as_json: bool) -> None:
 
 
 def _restored(summary: Summary) -> str:
+    from carlatune.restore import put_back_text
+
     if not summary.restored:
         return f"NO: not put back: {', '.join(summary.not_put_back)}"
     return put_back_text(summary.unverified)
@@ -117,9 +120,13 @@ def run(profile: str, trials: int | None, seed: int | None, out: Path | None,
 
 
 def _confirm(plan: session.Plan, yes: bool) -> None:
+    from carlatune.restore import profile_values, written_channels
+
     p = plan.profile
     err = sys.stderr
-    click.echo(f"profile {p.name}: {plan.trials} trials through the {p.driver_kind} driver "
+    trials = (f"{plan.trials} trials" if plan.done is None else f"{plan.done} of {plan.trials} "
+              f"trials done, {max(plan.trials - plan.done, 0)} to go,")
+    click.echo(f"profile {p.name}: {trials} through the {p.driver_kind} driver "
                f"({plan.driver.address() or _where(p.driver_config)})", file=err)
     click.echo("writes, within these limits (the baseline first):", file=err)
     for param in p.parameters.values():
@@ -147,10 +154,16 @@ def _confirm(plan: session.Plan, yes: bool) -> None:
     if yes:
         return
     if not sys.stdin.isatty():
-        raise click.UsageError("refusing to write to a machine without confirmation: "
-                               "run in a terminal or pass --yes")
-    if not click.confirm("write to the machine and start tuning?", default=False, err=True):
-        raise click.Abort
+        raise UsageError("refusing to write to a machine without confirmation: "
+                         "run in a terminal or pass --yes")
+    try:
+        go = click.confirm("write to the machine and start tuning?", default=False, err=True)
+    except click.Abort:  # Ctrl-C or end of input at the prompt: end its line first
+        click.echo(err=True)
+        raise KeyboardInterrupt from None
+    if not go:
+        click.echo("carlatune: declined: nothing written", err=True)
+        raise click.exceptions.Exit(0)
 
 
 def _said_by(profile: Profile, channel: str, where: str) -> str:
