@@ -19,6 +19,7 @@ from carlatune import __version__
 from carlatune.commands import COMMANDS
 from carlatune.commands.lazy import LazyGroup
 from carlatune.errors import EXIT_INTERRUPTED, CarlatuneError, UsageError
+from carlatune.signals import interrupted_line
 
 
 class Boundary(LazyGroup):
@@ -32,8 +33,10 @@ class Boundary(LazyGroup):
                 traceback.print_exc()
             click.echo(f"carlatune: error: {err}", err=True)
             ctx.exit(err.exit_code)
-        except KeyboardInterrupt:
-            click.echo("carlatune: interrupted", err=True)
+        except KeyboardInterrupt as err:
+            # any terminating signal during a run (carlatune.signals); the line says what
+            # the restore on the way out put back
+            click.echo(f"carlatune: {interrupted_line(err)}", err=True)
             ctx.exit(EXIT_INTERRUPTED)
         except (click.exceptions.Exit, click.Abort, click.ClickException):
             raise
@@ -61,8 +64,8 @@ def main(ctx: click.Context, debug: bool) -> None:
 
     \b
     Exit codes: 0 ok, 1 internal error, 2 bad input, 3 not built yet,
-    4 driver/communication error, 5 safety stop, 6 run directory locked,
-    130 interrupted.
+    4 driver/communication error, 5 safety stop (or values not put back),
+    6 run directory locked, 130 interrupted (values put back).
     """
     ctx.ensure_object(dict)
     ctx.obj["debug"] = debug

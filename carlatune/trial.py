@@ -16,7 +16,7 @@ import numpy as np
 from carlatune.derived import derivation
 from carlatune.drivers.base import Driver
 from carlatune.drivers.serve.clock import machine_seconds
-from carlatune.errors import DriverError, SafetyStop
+from carlatune.errors import DriverError, SafetyStop, is_link_failure
 from carlatune.metrics import METRICS, Sample, gaussian
 from carlatune.profile.model import Profile, Term
 
@@ -34,6 +34,9 @@ class TrialResult:
     #: what the machine holds for the ramped channels after the trial: the trial's values,
     #: or after a set that failed part-way the set put back (None: not known)
     holding: dict[str, float] | None = None
+    #: failed on the link to the machine (connection refused or lost, no answer): an
+    #: outage, which may pass, rather than a fault of the candidate
+    link_failed: bool = False
 
 
 def written_values(profile: Profile, candidate: Mapping[str, float]) -> dict[str, float]:
@@ -82,14 +85,17 @@ def score(profile: Profile, signals: Mapping[str, np.ndarray]) -> tuple[float, d
 
 
 def ramp(driver: Driver, profile: Profile, values: Mapping[str, float],
-         previous: Mapping[str, float] | None) -> dict[str, float]:
+         previous: Mapping[str, float] | None, *,
+         track: dict[str, float] | None = None, undo: bool = True) -> dict[str, float]:
     """Write ``values``; a channel with a ``max_step`` moves there from ``previous`` (what
     the machine holds) in steps no larger than it, one sample period apart (bumpless).
-    Returns ``values``, every one of them written.
+    Returns ``values``, every one of them written. ``track``, if given, is updated with
+    every set as it is written, so that a ramp cut short (a signal) leaves where it got to.
 
     A write the medium splits into several requests can fail part-way and leave a mixed set
     (a new kp with the old ki): then the last set that was written whole is written again
-    before the error goes on, and :class:`SetWriteError` says where the machine is."""
+    before the error goes on (``undo``; the restore does not undo, its next attempt writes
+    the whole set it is after), and :class:`SetWriteError` says where the machine is."""
     steps = profile.max_steps
     position = dict(previous or {})
     moves = {c: (position[c], v) for c, v in values.items() if c in steps and c in position}
@@ -100,8 +106,10 @@ def ramp(driver: Driver, profile: Profile, values: Mapping[str, float],
         try:
             driver.write(target)
         except DriverError as err:
-            raise SetWriteError(err, driver, position) from err
+            raise SetWriteError(err, driver, position, undo=undo) from err
         position.update(target)
+        if track is not None:
+            track.update(target)
         if k < len(writes):
             driver.clock.sleep(1.0 / profile.trial.sample_rate)
     return dict(values)
@@ -109,12 +117,12 @@ def ramp(driver: Driver, profile: Profile, values: Mapping[str, float],
 
 class SetWriteError(DriverError):
     """A set of values failed part-way; the machine was put back on the last whole set
-    (``position``, as far as it is known)."""
+    (``position``, as far as it is known), or without ``undo`` last held it whole."""
 
-    def __init__(self, err: DriverError, driver: Driver, position: Mapping[str, float]
-                 ) -> None:
+    def __init__(self, err: DriverError, driver: Driver, position: Mapping[str, float], *,
+                 undo: bool = True) -> None:
         self.position: dict[str, float] | None = dict(position)
-        if not position:
+        if not position or not undo:
             super().__init__(str(err))
             return
         try:
@@ -140,10 +148,12 @@ def _timed_read(driver: Driver, channels: list[str], watchdog: float | None
 
 
 def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
-              previous: Mapping[str, float] | None = None) -> TrialResult:
+              previous: Mapping[str, float] | None = None, *,
+              track: dict[str, float] | None = None) -> TrialResult:
     """Run one trial with the given channel values (``previous``: the values the machine
-    holds now, for ramps). Driver errors make a failed trial, envelope violations an
-    aborted one; :class:`SafetyStop` and interrupts propagate."""
+    holds now, for ramps; ``track``: updated as the ramp writes, see :func:`ramp`). Driver
+    errors make a failed trial, envelope violations an aborted one; :class:`SafetyStop`
+    and interrupts propagate."""
     trial = profile.trial
     clock = driver.clock
     watchdog = profile.safety.watchdog
@@ -152,12 +162,13 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
     rows: list[list[float]] = []
     times: list[float] = []
     status, error = OK, None
+    link_failed = False
     started = False
     t0 = clock.now()
     held: dict[str, float] | None = dict(previous) if previous is not None else None
     try:
         try:
-            held = ramp(driver, profile, values, previous)
+            held = ramp(driver, profile, values, previous, track=track)
         except SetWriteError as err:
             held = err.position
             raise
@@ -201,7 +212,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
                          "and was never seen clear: the machine missed the start edge, or "
                          "its readings came too late to see this trial")
     except DriverError as err:
-        status, error = FAILED, str(err)
+        status, error, link_failed = FAILED, str(err), is_link_failure(err)
     finally:
         if started and trial.start is not None:
             try:
@@ -211,7 +222,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
                 clock.sleep(1.0 / trial.sample_rate)
             except DriverError as err:
                 if status == OK:
-                    status, error = FAILED, str(err)
+                    status, error, link_failed = FAILED, str(err), is_link_failure(err)
     if status == ABORTED and profile.safety.abort_writes:
         try:
             driver.write(profile.safety.abort_writes)
@@ -223,7 +234,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
     for i, name in enumerate(names):
         signals[name] = data[:, i]
     result = TrialResult(status, None, error=error, duration=duration, signals=signals,
-                         holding=held)
+                         holding=held, link_failed=link_failed)
     if status == OK:
         try:
             result.reward, result.metrics = score(profile, signals)

@@ -17,10 +17,14 @@ from carlatune.drivers.serve.maps import DEFAULT_CAN_GROUP
 
 from tests.peers import SilentPeer
 from tests.served import PROFILES, cli, env, journal, profile_copy, run, serving
+from tests.served_machine import edit
 from tests.toy_plant import free_port
 
 pytestmark = pytest.mark.slow
 FAST = {"timeout": 0.2, "retries": 1, "backoff": 0.05}  # a bounded, quick give-up
+WINDOW = {"restore_window": 1}  # the restore's tries, over in a second
+NOT_PUT_BACK = ("the values from before the run could not be put back on stroke, start "
+                "within the 1 s restore window")
 
 
 def wait_for_lines(run_dir: Path, n: int, proc: subprocess.Popen[str], limit: float) -> None:
@@ -56,6 +60,7 @@ def finish(proc: subprocess.Popen[str], limit: float) -> tuple[int, str]:
 def test_machine_killed_mid_trial(tmp_path: Path) -> None:
     url = f"tcp://127.0.0.1:{free_port()}"
     profile = profile_copy("linear-motor-modbus", tmp_path, url=url, time_scale=5.0, **FAST)
+    edit(profile, safety=WINDOW)
     with serving("linear-motor", "--modbus", url, "--time-scale", "5",
                  log=tmp_path / "serve.log") as server:
         proc = start_run(profile, tmp_path / "run")
@@ -68,11 +73,12 @@ def test_machine_killed_mid_trial(tmp_path: Path) -> None:
     assert code == 5, err
     assert "3 trials in a row failed" in err and f"connection to {url} failed" in err
     assert "(2 attempts)" in err  # retries: 1, as configured
-    assert "the values from before the run could not be put back" in err and "Traceback" not in err
+    assert NOT_PUT_BACK in err and "Traceback" not in err
     lines = journal(tmp_path / "run")
-    assert [r["status"] for r in lines[-6:-3]] == ["failed"] * 3
-    restores = lines[-3:]  # tried three times
-    assert [r["attempt"] for r in restores] == [1, 2, 3]
+    assert [r["status"] for r in lines if r["kind"] == "learn"][-3:] == ["failed"] * 3
+    restores = [r for r in lines if r["kind"] == "restore"]  # tried through the window
+    assert [r["attempt"] for r in restores] == list(range(1, len(restores) + 1))
+    assert len(restores) >= 2
     assert all(r["kind"] == "restore" and r["status"] == "failed" for r in restores)
     assert all("Connection refused" in r["error"] and "(2 attempts)" in r["error"]
                for r in restores)
@@ -101,6 +107,7 @@ def test_a_peer_that_never_answers(tmp_path: Path) -> None:
 def test_a_stalled_machine_mid_run(tmp_path: Path) -> None:
     url = f"tcp://127.0.0.1:{free_port()}"
     profile = profile_copy("linear-motor-modbus", tmp_path, url=url, time_scale=5.0, **FAST)
+    edit(profile, safety=WINDOW)
     with serving("linear-motor", "--modbus", url, "--time-scale", "5",
                  log=tmp_path / "serve.log") as server:
         proc = start_run(profile, tmp_path / "run")
@@ -112,11 +119,12 @@ def test_a_stalled_machine_mid_run(tmp_path: Path) -> None:
             server.send_signal(signal.SIGCONT)
     assert code == 5, err  # the failed restore outranks the driver error
     assert "3 trials in a row failed" in err and "no answer within 0.2 s (2 attempts)" in err
-    assert "the values from before the run could not be put back" in err
+    assert NOT_PUT_BACK in err
     lines = journal(tmp_path / "run")
-    assert [r["status"] for r in lines[-6:-3]] == ["failed"] * 3
-    assert [(r["kind"], r["status"]) for r in lines[-3:]] == [("restore", "failed")] * 3
-    assert all("no answer within 0.2 s (2 attempts)" in r["error"] for r in lines[-3:])
+    assert [r["status"] for r in lines if r["kind"] == "learn"][-3:] == ["failed"] * 3
+    restores = [r for r in lines if r["kind"] == "restore"]  # tried through the window
+    assert len(restores) >= 2 and all(r["status"] == "failed" for r in restores)
+    assert all("no answer within 0.2 s (2 attempts)" in r["error"] for r in restores)
 
 
 @pytest.mark.timeout(60)

@@ -487,7 +487,7 @@ def test_a_drive_killed_mid_trial_and_started_again(tmp_path: Path,
             done = run.finish()
             held = state_file(state)
     assert done.code in (4, 5), done.err
-    assert "1 trials in a row failed" in done.err and "Traceback" not in done.err
+    assert "1 trial in a row failed" in done.err and "Traceback" not in done.err
     failed = done.trials()[-1]
     assert failed["kind"] == "learn" and failed["status"] == "failed"
     if done.says_restored:
