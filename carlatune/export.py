@@ -5,6 +5,13 @@ run can be exported at any time, also after a crash. The recommended values are 
 the verification trial when the run got that far, else the learner's last recommendation.
 The yaml form can be fed back as ``--baseline`` of a later run.
 
+A verification trial that does not score better than the baseline trial makes the file
+recommend the baseline values (``run.recommends: baseline``, ``run.recommendation`` says
+why); the tuned values stay in ``parameters.<n>.tuned`` and ``measured.recommended`` (the
+verification trial). ``writes`` holds every channel value the recommended values write to
+the machine (the parameters' own channels and the derived values), which is what
+``carlatune apply`` writes.
+
 Every form states the run's state (:data:`STATES`): ``run.state`` in yaml and json (with a
 comment line in yaml when not verified), a ``run_state`` column in csv, and the header
 comment in Structured Text, so that values from an unfinished or unverified run are never
@@ -44,6 +51,22 @@ STATES: dict[str, str] = {
 }
 
 
+TUNED, BASELINE = "tuned", "baseline"
+
+
+def beats_baseline(verified: float | None, baseline: float | None) -> bool:
+    """Whether a verification trial's reward is better than the baseline trial's. A failed
+    verification trial (no reward) loses; with no baseline reward there is nothing to lose
+    to."""
+    if baseline is None:
+        return True
+    return verified is not None and verified > baseline
+
+
+def _score(x: float | None) -> str:
+    return "no reward (the trial did not complete)" if x is None else f"{x:.6g}"
+
+
 def run_profile(run: RunDir) -> Profile:
     return parse_profile(run.profile_text(), source=run.path / "profile.yaml")
 
@@ -76,6 +99,19 @@ def gains(run: RunDir) -> dict[str, Any]:
                 "values": r["candidate"], "metrics": r["metrics"]}
 
     base_rec = by_kind.get("baseline", [None])[0]
+    base_reward = base_rec["measured_reward"] if base_rec else None
+    tuned = {name: float(recommended[name]) for name in profile.parameters}
+    recommends, why = TUNED, "the learner's recommendation, not verified"
+    if verify:
+        v_reward = verify[-1]["measured_reward"]
+        scores = f"the verification trial scored {_score(v_reward)}, the baseline " \
+                 f"{_score(base_reward)}"
+        if beats_baseline(v_reward, base_reward):
+            why = scores if base_rec else "the verification trial; no baseline trial"
+        else:
+            recommends, why = BASELINE, scores
+    values = ({name: float(baseline[name]) for name in profile.parameters}
+              if recommends == BASELINE else tuned)
     restore = by_kind.get("restore", [])
     state = run_state(profile, int(meta.get("trials", 0)), len(learn), bool(verify),
                       bool(restore), ckpt.get("convergence"))
@@ -90,10 +126,12 @@ def gains(run: RunDir) -> dict[str, Any]:
                 "learner": profile.learner.type,
                 "convergence": ckpt.get("convergence"),
                 "state": state, "finished": state != UNFINISHED,
-                "restored": bool(restore) and restore[-1]["status"] == "ok"},
+                "restored": bool(restore) and restore[-1]["status"] == "ok",
+                "recommends": recommends, "recommendation": f"{recommends} ({why})"},
         "parameters": {
-            name: {"value": float(recommended[name]), "unit": p.unit,
-                   "baseline": float(baseline[name]), "low": p.low, "high": p.high}
+            name: {"value": values[name], "unit": p.unit,
+                   "baseline": float(baseline[name]), "tuned": tuned[name],
+                   "low": p.low, "high": p.high}
             for name, p in profile.parameters.items()},
         "measured": {"recommended": trial_summary(verify[-1] if verify else None),
                      "best_trial": trial_summary(best),
@@ -120,6 +158,8 @@ def render(data: Mapping[str, Any], fmt: str) -> str:
     state = data["run"]["state"]
     if fmt == "yaml":
         note = "" if state == VERIFIED else f"# run {state}: {STATES[state]}\n"
+        if data["run"].get("recommends") == BASELINE:
+            note += f"# recommends {data['run']['recommendation']}\n"
         return ("# carlatune tuned gains; feed back with --baseline\n" + note
                 + yaml.safe_dump(dict(data), sort_keys=False, default_flow_style=False))
     if fmt == "json":
@@ -161,6 +201,8 @@ def _structured_text(data: Mapping[str, Any]) -> str:
              f"{_st_comment(str(data['date']))} *)"]
     if run["state"] != VERIFIED:
         lines.append(f"(* {_st_comment(STATES[run['state']])} *)")
+    if run.get("recommends") == BASELINE:
+        lines.append(f"(* recommends {_st_comment(run['recommendation'])} *)")
     lines.append("VAR_GLOBAL CONSTANT")
     for name, p in data["parameters"].items():
         ident = st_identifier(prof["name"], name)

@@ -71,12 +71,24 @@ class Summary:
     restored: bool
     #: channels put back but not read back (the medium cannot tell what they hold)
     unverified: list[str] = field(default_factory=list)
+    #: best_reward is the verification trial's (else the best learning trial's)
+    verified: bool = False
+
+    @property
+    def lost_to_baseline(self) -> bool:
+        """The verification trial did not score better than the baseline trial: the gains
+        file recommends the baseline values (:func:`carlatune.export.beats_baseline`)."""
+        from carlatune.export import beats_baseline
+
+        return self.verified and not beats_baseline(self.best_reward, self.baseline_reward)
 
     def as_dict(self) -> dict[str, Any]:
         return {"run_dir": self.run_dir, "trials": self.trials, "best": self.best,
                 "best_reward": self.best_reward, "baseline_reward": self.baseline_reward,
                 "failed": self.failed, "stopped_by": self.stopped_by,
-                "restored": self.restored, "unverified": self.unverified}
+                "restored": self.restored, "unverified": self.unverified,
+                "verified": self.verified,
+                "recommends": "baseline" if self.lost_to_baseline else "tuned"}
 
 
 ProgressFn = Callable[[dict[str, Any], "Tuner"], None]
@@ -393,4 +405,5 @@ class Tuner:
             best_reward=verify[-1]["measured_reward"] if verify else self.best_seen,
             baseline_reward=base[0]["measured_reward"] if base else None,
             failed=sum(1 for r in self.learn_records() if r["status"] != OK),
-            stopped_by=stopped_by, restored=restored, unverified=list(self._unverified))
+            stopped_by=stopped_by, restored=restored, unverified=list(self._unverified),
+            verified=bool(verify))

@@ -80,6 +80,10 @@ def _finish(summary: Summary, plan: session.Plan, as_json: bool) -> None:
         return "n/a" if x is None else f"{x:.6g}"
 
     click.echo(f"reward: tuned {fmt(summary.best_reward)}, baseline {fmt(summary.baseline_reward)}")
+    if summary.lost_to_baseline:
+        click.echo(f"the tuned values did not beat the baseline ({fmt(summary.best_reward)} "
+                   f"vs {fmt(summary.baseline_reward)}): the gains file recommends the "
+                   "baseline")
     click.echo(f"values from before the run put back: {_restored(summary)}")
     click.echo(f"gains file: {Path(summary.run_dir) / 'gains.yaml'}")
 
