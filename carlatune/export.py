@@ -113,6 +113,7 @@ def gains(run: RunDir) -> dict[str, Any]:
     values = ({name: float(baseline[name]) for name in profile.parameters}
               if recommends == BASELINE else tuned)
     restore = by_kind.get("restore", [])
+    writes = written(profile, values, baseline)
     state = run_state(profile, int(meta.get("trials", 0)), len(learn), bool(verify),
                       bool(restore), ckpt.get("convergence"))
     return {
@@ -133,10 +134,30 @@ def gains(run: RunDir) -> dict[str, Any]:
                    "baseline": float(baseline[name]), "tuned": tuned[name],
                    "low": p.low, "high": p.high}
             for name, p in profile.parameters.items()},
+        "writes": writes,
         "measured": {"recommended": trial_summary(verify[-1] if verify else None),
                      "best_trial": trial_summary(best),
                      "baseline": trial_summary(base_rec)},
     }
+
+
+def written(profile: Profile, values: Mapping[str, float],
+            baseline: Mapping[str, float]) -> dict[str, dict[str, Any]]:
+    """channel -> what the recommended ``values`` write to it (a parameter's own channel or
+    a derived value), the baseline's value, the profile key it comes from, and for a
+    parameter's channel its unit and bounds (a derived value's are the driver's to know)."""
+    from carlatune.trial import written_values
+
+    now, then = written_values(profile, values), written_values(profile, baseline)
+    source: dict[str, dict[str, Any]] = {}
+    for p in profile.parameters.values():
+        if p.write is not None:
+            source[p.write] = {"from": f"parameters.{p.name}", "unit": p.unit,
+                               "low": p.low, "high": p.high}
+    for d in profile.derived.values():
+        for output, channel in d.writes.items():
+            source[channel] = {"from": f"derived.{d.name}.{output} ({d.using})"}
+    return {c: {"value": v, "baseline": then[c], **source[c]} for c, v in now.items()}
 
 
 def run_state(profile: Profile, budget: int, learned: int, verified: bool, ended: bool,
@@ -167,10 +188,16 @@ def render(data: Mapping[str, Any], fmt: str) -> str:
     if fmt == "csv":
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["parameter", "value", "unit", "baseline", "low", "high", "run_state"])
+        # a parameter's row, then a row per written channel (``row``: parameter or write;
+        # the first column names the channel then)
+        w.writerow(["parameter", "value", "unit", "baseline", "low", "high", "run_state",
+                    "row"])
         for name, p in data["parameters"].items():
             w.writerow([name, repr(p["value"]), p["unit"], repr(p["baseline"]), p["low"],
-                        p["high"], state])
+                        p["high"], state, "parameter"])
+        for channel, x in data.get("writes", {}).items():
+            w.writerow([channel, repr(x["value"]), x.get("unit", ""), repr(x["baseline"]),
+                        x.get("low", ""), x.get("high", ""), state, "write"])
         return buf.getvalue()
     if fmt == "st":
         return _structured_text(data)
@@ -210,6 +237,12 @@ def _structured_text(data: Mapping[str, Any]) -> str:
         lines.append(f"    {ident} : LREAL := {_st_real(p['value'])}; "
                      f"(* {_st_comment(note)}baseline {_st_real(p['baseline'])}, "
                      f"range {_st_real(p['low'])}..{_st_real(p['high'])} *)")
+    for channel, x in data.get("writes", {}).items():
+        # what goes into the controller: the parameters' channels and the derived values
+        ident = st_identifier(prof["name"], "write", channel)
+        lines.append(f"    {ident} : LREAL := {_st_real(x['value'])}; "
+                     f"(* channel {_st_comment(channel)} <- {_st_comment(x['from'])}; "
+                     f"baseline {_st_real(x['baseline'])} *)")
     lines.append("END_VAR")
     return "\n".join(lines) + "\n"
 

@@ -3,6 +3,7 @@ the baseline values (the tuned ones stay visible)."""
 
 from __future__ import annotations
 
+import csv
 import io
 import json
 from contextlib import redirect_stdout
@@ -95,3 +96,26 @@ def test_a_tuned_result_that_wins_is_recommended(lag_profile: Path, tmp_path: Pa
     assert data["run"]["recommends"] == "tuned"
     assert data["run"]["recommendation"].startswith("tuned (the verification trial scored ")
     assert data["parameters"]["kp"]["value"] == verify["candidate"]["kp"] != 1.0
+
+
+def test_every_written_value_is_in_every_format(tmp_path: Path) -> None:
+    """The tractor learns its slip; the kp, kd, ki its controller needs are derived from it
+    and belong in the gains file as much as the slip does."""
+    run = tmp_path / "run"
+    assert invoke("dry-run", "tractor", "--trials", "2", "--out", str(run), "-q")[0] == 0
+    records = read_journal(run / "journal.jsonl")
+    written = next(r for r in records if r["kind"] == "verify")["written"]
+    at_baseline = next(r for r in records if r["kind"] == "baseline")["written"]
+    assert set(written) == {"slip", "kp", "kd", "ki"}
+    forms = {fmt: invoke("export", str(run), "--format", fmt)[1]
+             for fmt in ("yaml", "json", "csv", "st")}
+    for data in (yaml.safe_load(forms["yaml"]), json.loads(forms["json"])):
+        writes = data["writes"]
+        assert {c: w["value"] for c, w in writes.items()} == written
+        assert {c: w["baseline"] for c, w in writes.items()} == at_baseline
+        assert writes["kp"]["from"] == "derived.gains.kp (tractor-slip-gains)"
+        assert writes["slip"]["from"] == "parameters.slip" and writes["slip"]["high"] == 1.0
+    rows = [r for r in csv.DictReader(io.StringIO(forms["csv"])) if r["row"] == "write"]
+    assert {r["parameter"]: float(r["value"]) for r in rows} == written
+    for channel, value in written.items():
+        assert f"TRACTOR_WRITE_{channel.upper()} : LREAL := {value!r};" in forms["st"]
