@@ -20,6 +20,10 @@ COMMANDS: Registry = {
     "export": ("carlatune.commands.export:export_command",
                "Write the tuned-gains file of a run: values with units, baseline, measured "
                "metrics of the recommended, best and baseline trials, provenance."),
+    "apply": ("carlatune.commands.apply:apply_command",
+              "Write a run's recommended values into the machine (every channel they "
+              "write, derived values too), ramped, read back and journaled; --undo puts "
+              "back what the machine held before."),
     "report": ("carlatune.commands.report:report_command",
                "Plot a run (reward, parameters and policy, densities, ESCARLA phases, "
                "signals) and write report.html with the plots embedded."),

@@ -1,0 +1,88 @@
+"""``carlatune apply RUN_DIR``: click glue over :mod:`carlatune.apply`."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import click
+
+from carlatune.errors import UsageError
+
+if TYPE_CHECKING:
+    from carlatune.apply import Plan, Row
+
+
+@click.command("apply")
+@click.argument("run_dir", type=click.Path(path_type=Path, file_okay=False))
+@click.option("--undo", is_flag=True,
+              help="Put back what the machine held before the last apply.")
+@click.option("--yes", "-y", is_flag=True, help="Do not ask before writing.")
+@click.option("--force", is_flag=True,
+              help="Apply also a run with no verification trial, or one whose tuned values "
+                   "did not beat the baseline (then the baseline values, as its gains file "
+                   "recommends).")
+def apply_command(run_dir: Path, undo: bool, yes: bool, force: bool) -> None:
+    """Write a run's recommended values into the machine (every channel they write,
+    derived values too), ramped, read back and journaled; --undo puts back what the
+    machine held before."""
+    from carlatune import apply
+
+    plan = apply.plan_undo(run_dir) if undo else apply.plan_apply(run_dir, force=force)
+    driver = plan.resumed.driver
+    with plan.run, driver:
+        before = apply.held(plan)
+        _show(plan, apply.rows(plan, before), undo)
+        _confirm(plan, yes, undo)
+        result = apply.undo(plan, before) if undo else apply.apply(plan, before)
+    what = "put back the values from before the last apply" if undo else \
+        "applied the recommended values"
+    click.echo(f"{what}: {len(plan.targets)} channels written through the "
+               f"{plan.resumed.profile.driver_kind} driver")
+    if result.verified:
+        click.echo(f"  read back: {', '.join(result.verified)}")
+    if result.unverified:
+        click.echo(f"  sent, not read back: {', '.join(result.unverified)} (the medium "
+                   "cannot tell)")
+    if not undo:
+        click.echo(f"carlatune apply --undo {run_dir} puts back what they replaced")
+
+
+def _show(plan: Plan, rows: list[Row], undo: bool) -> None:
+    err = sys.stderr
+    p = plan.resumed.profile
+    where = plan.resumed.driver.address() or p.driver_kind
+    if plan.dry_run:
+        click.echo(f"dry run {plan.run.path}: writing to the run's simulated plant (a fresh "
+                   "one, gone when this command ends); nothing reaches a real machine",
+                   file=err)
+    click.echo(f"profile {p.name}: putting back the values from before the last apply"
+               if undo else f"profile {p.name}: the gains file recommends "
+               f"{plan.recommendation}", file=err)
+    click.echo(f"writes through the {p.driver_kind} driver ({where}):", file=err)
+    for r in rows:
+        now = "(not readable)" if r.current is None else f"{r.current:g}"
+        click.echo(f"  {r.channel}: {now} -> {r.new:g} {r.unit}".rstrip()
+                   + f" (limits {r.low:g}..{r.high:g})", file=err)
+    if not undo:
+        click.echo(f"what they hold now is journaled first ({plan.journal_path.name}) for "
+                   "apply --undo", file=err)
+
+
+def _confirm(plan: Plan, yes: bool, undo: bool) -> None:
+    if yes or plan.dry_run:
+        return
+    if not sys.stdin.isatty():
+        raise UsageError("refusing to write to a machine without confirmation: "
+                         "run in a terminal or pass --yes")
+    question = ("put these values back into the machine?" if undo
+                else "write these values into the machine?")
+    try:
+        go = click.confirm(question, default=False, err=True)
+    except click.Abort:  # Ctrl-C or end of input at the prompt: end its line first
+        click.echo(err=True)
+        raise KeyboardInterrupt from None
+    if not go:
+        click.echo("carlatune: declined: nothing written", err=True)
+        raise click.exceptions.Exit(0)
