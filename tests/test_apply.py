@@ -167,7 +167,7 @@ def test_apply_then_undo_on_a_third_party_drive(tmp_path: Path) -> None:
         undone = carlatune("apply", "--undo", str(run), "--yes")
         assert undone.returncode == 0, undone.stderr
         assert close(drive.holding(), operator)
-    # the drive is gone: a driver error, and the attempt journaled
+    # the drive is gone: a driver error, one line
     gone = carlatune("apply", str(run), "--yes")
     assert gone.returncode == 4, gone.stderr
     assert gone.stderr.startswith("carlatune: error: ") and len(gone.stderr.splitlines()) == 1
@@ -220,3 +220,31 @@ def test_undo_without_an_apply_is_refused(lag_profile: Path, tmp_path: Path) -> 
                   "-q").code == 0
     undone = invoke("apply", "--undo", str(run), "--yes")
     assert undone.code == 2 and "no apply to undo" in undone.err
+
+
+def test_a_value_that_does_not_read_back_is_a_safety_stop(
+        lag_profile: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A machine that holds something other than what was written (a drive clamping a
+    gain): exit 5, naming the channel, and the journal says so."""
+    from carlatune.drivers.sim.driver import SimDriver
+
+    run = tmp_path / "run"
+    assert invoke("dry-run", str(lag_profile), "--trials", "3", "--out", str(run),
+                  "-q").code == 0
+    real = SimDriver._read_back
+    calls: list[int] = []
+
+    def clamping(self: SimDriver, names: Sequence[str]) -> Mapping[str, float]:
+        held = dict(real(self, names))
+        calls.append(1)
+        if len(calls) > 1 and "kp" in held:  # the first read is what it held before
+            held["kp"] = 0.5
+        return held
+
+    monkeypatch.setattr(SimDriver, "_read_back", clamping)
+    applied = invoke("apply", str(run), "--yes")
+    assert applied.code == 5, applied.err
+    assert "do not read back: read back kp = 0.5 (wrote " in applied.err
+    outcome = apply_lines(run)[-1]
+    assert outcome["kind"] == "apply" and outcome["status"] == "failed"
+    assert outcome["error"].startswith("read back kp = 0.5")
