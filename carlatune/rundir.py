@@ -19,6 +19,7 @@
                         reports; after a resume the last line of an index counts)
       signals/NNNN.npz  the recorded signals of each trial
       gains.yaml        the export, written at the end
+      apply.jsonl       carlatune apply's record: what the machine held, what was written
       lock              held (flock) by the process working on the run
 
 A run needs nothing outside its folder: resume builds the driver from the copies in files/,
