@@ -39,7 +39,7 @@ def apply_command(run_dir: Path, undo: bool, yes: bool, force: bool) -> None:
     what = "put back the values from before the last apply" if undo else \
         "applied the recommended values"
     click.echo(f"{what}: {len(plan.targets)} channels written through the "
-               f"{plan.resumed.profile.driver_kind} driver")
+               f"{driver.kind or plan.resumed.profile.driver_kind} driver")
     if result.verified:
         click.echo(f"  read back: {', '.join(result.verified)}")
     if result.unverified:
@@ -52,7 +52,9 @@ def apply_command(run_dir: Path, undo: bool, yes: bool, force: bool) -> None:
 def _show(plan: Plan, rows: list[Row], undo: bool) -> None:
     err = sys.stderr
     p = plan.resumed.profile
-    where = plan.resumed.driver.address() or p.driver_kind
+    driver = plan.resumed.driver
+    kind = driver.kind or p.driver_kind  # a field-bus profile's dry run: its sim plant
+    where = driver.address() or kind
     if plan.dry_run:
         click.echo(f"dry run {plan.run.path}: writing to the run's simulated plant (a fresh "
                    "one, gone when this command ends); nothing reaches a real machine",
@@ -60,7 +62,7 @@ def _show(plan: Plan, rows: list[Row], undo: bool) -> None:
     click.echo(f"profile {p.name}: putting back the values from before the last apply"
                if undo else f"profile {p.name}: the gains file recommends "
                f"{plan.recommendation}", file=err)
-    click.echo(f"writes through the {p.driver_kind} driver ({where}):", file=err)
+    click.echo(f"writes through the {kind} driver ({where}):", file=err)
     for r in rows:
         now = "(not readable)" if r.current is None else f"{r.current:g}"
         click.echo(f"  {r.channel}: {now} -> {r.new:g} {r.unit}".rstrip()
