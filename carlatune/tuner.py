@@ -72,13 +72,24 @@ class Summary:
     not_put_back: list[str] = field(default_factory=list)
     #: a failed restore's account: where, within which window, why
     restore_failure: str | None = None
+    #: best_reward is the verification trial's (else the best learning trial's)
+    verified: bool = False
+
+    @property
+    def lost_to_baseline(self) -> bool:
+        """The verification trial did not score better than the baseline trial: the gains
+        file recommends the baseline values (:func:`carlatune.export.beats_baseline`)."""
+        from carlatune.export import beats_baseline
+
+        return self.verified and not beats_baseline(self.best_reward, self.baseline_reward)
 
     def as_dict(self) -> dict[str, Any]:
         return {"run_dir": self.run_dir, "trials": self.trials, "best": self.best,
                 "best_reward": self.best_reward, "baseline_reward": self.baseline_reward,
                 "failed": self.failed, "stopped_by": self.stopped_by,
                 "restored": self.restored, "unverified": self.unverified,
-                "not_put_back": self.not_put_back}
+                "not_put_back": self.not_put_back, "verified": self.verified,
+                "recommends": "baseline" if self.lost_to_baseline else "tuned"}
 
 
 ProgressFn = Callable[[dict[str, Any], "Tuner"], None]
@@ -476,4 +487,5 @@ class Tuner:
             failed=sum(1 for r in self.learn_records() if r["status"] != OK),
             stopped_by=stopped_by, restored=restored, unverified=list(self._unverified),
             not_put_back=[] if restored else list(self._not_put_back),
-            restore_failure=None if restored else self.not_put_back())
+            restore_failure=None if restored else self.not_put_back(),
+            verified=bool(verify))
