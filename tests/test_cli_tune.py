@@ -161,11 +161,10 @@ def test_kill_9_then_resume_equals_an_unbroken_run(lag_profile: Path, tmp_path: 
     assert _strip(cut) == _strip(tmp_path / "whole")
 
 
-def test_the_fopdt_pid_kill_9_of_the_report_resumes_to_the_unbroken_run(tmp_path: Path
-                                                                       ) -> None:
-    """kp, ki, kd: parameters whose order is not alphabetical, killed after about 20
-    journal lines, as it was reported; then ``resume`` of the finished run changes
-    nothing."""
+def test_fopdt_pid_killed_after_20_journal_lines_resumes_to_the_unbroken_run(
+        tmp_path: Path) -> None:
+    """kp, ki, kd: parameters whose order is not alphabetical, killed after 20 journal
+    lines; then ``resume`` of the finished run changes nothing."""
     args = ("--trials", "120", "--seed", "5", "--quiet")
     assert carlatune("dry-run", "fopdt-pid", *args, "--out", str(tmp_path / "whole")
                      ).returncode == 0
