@@ -314,9 +314,9 @@ class Tuner:
         return None
 
     def _capture_before(self) -> None:
-        """Read and journal every channel's value before the first write. Outside the loop's
-        error handling on purpose: if it fails nothing has been written, and nothing must
-        be put back."""
+        """Read and journal every channel's value before the first write. If it fails,
+        nothing has been written and ``before`` is unset, so the way out puts nothing back;
+        from the moment it is set, every way out puts it back."""
         try:
             self.before = capture(self.driver, self.profile)
         except DriverError as err:
@@ -330,9 +330,11 @@ class Tuner:
         """Run (or continue) the tuning; the driver must be open."""
         stopped_by = "budget"
         restored = False
-        if self.before is None:
-            self._capture_before()
         try:
+            # inside the loop's way out: a signal landing just after the values were read
+            # and journaled still has them put back
+            if self.before is None:
+                self._capture_before()
             if not any(r["kind"] == BASELINE for r in self.records):
                 rec = self._one(BASELINE, 0, self.profile.baseline)
                 if rec["status"] != OK:
@@ -360,6 +362,8 @@ class Tuner:
             if stop.verify and not any(r["kind"] == VERIFY for r in self.records):
                 self._one(VERIFY, self.learned, self.learner.recommend())
         except CarlatuneError as err:
+            if self.before is None:  # refused or failed before anything was written
+                raise
             restored = self.restore()
             self._last_checkpoint()
             if not restored:
@@ -367,6 +371,8 @@ class Tuner:
                 raise SafetyStop(f"{err}; and {self.not_put_back()}") from err
             raise
         except KeyboardInterrupt as err:
+            if self.before is None:  # nothing was read, so nothing was written
+                raise
             name = err.signal_name if isinstance(err, Interrupted) else "SIGINT"
             with shielded("the restore"):  # from the line that announces it on
                 log.warning("interrupted by %s: putting back the values from before the "
@@ -381,8 +387,9 @@ class Tuner:
                 raise
             raise Interrupted(name, put_back_text(self._unverified)) from err
         except BaseException:
-            self.restore()
-            self._last_checkpoint()
+            if self.before is not None:
+                self.restore()
+                self._last_checkpoint()
             raise
         restored = self.restore()
         return self.summary(stopped_by, restored)

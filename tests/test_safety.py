@@ -275,3 +275,25 @@ def test_a_channel_that_cannot_be_read_needs_its_value_in_the_profile(tmp_path: 
     assert last["status"] == "ok" and last["verified"] is None
     assert last["unverified"] == ["setpoint"]
     assert tuner.summary_result.unverified == ["setpoint"]  # type: ignore[attr-defined]
+
+
+def test_a_signal_just_after_the_values_are_journaled_still_puts_them_back(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """From the moment what the machine holds is journaled, every way out puts it back:
+    here Ctrl-C lands as the 'before' line is written, before any trial."""
+    import carlatune.tuner as tuner_module
+
+    real = tuner_module.append
+
+    def append_then_interrupt(path: Path, record: dict[str, object], **kw: bool) -> None:
+        real(path, record, **kw)
+        if record.get("kind") == "before":
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(tuner_module, "append", append_then_interrupt)
+    d = Recording(holds=OPERATOR)
+    with pytest.raises(KeyboardInterrupt):
+        run(tmp_path, LAG_PROFILE, d)
+    kinds = [r["kind"] for r in read_journal(tmp_path / "run" / "journal.jsonl")]
+    assert kinds == ["before", "restore"]
+    assert {c: d._latched[c] for c in OPERATOR} == OPERATOR
