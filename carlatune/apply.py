@@ -79,7 +79,9 @@ def refusal(data: Mapping[str, Any], run_path: Path) -> str | None:
     return None
 
 
-def plan_apply(run_path: Path, *, force: bool = False) -> Plan:
+def plan_apply(run_path: Path, *, force: bool = False,
+               address: Mapping[str, Any] | None = None) -> Plan:
+    """``address``: overrides the address the run recorded (session.plan_resume)."""
     from carlatune.export import gains
 
     run = RunDir.existing(run_path)
@@ -87,7 +89,7 @@ def plan_apply(run_path: Path, *, force: bool = False) -> Plan:
     why = refusal(data, run_path)
     if why is not None and not force:
         raise UsageError(why)
-    resumed = session.plan_resume(run_path)
+    resumed = session.plan_resume(run_path, address)
     profile = resumed.profile
     values = {name: float(p["value"]) for name, p in data["parameters"].items()}
     targets = written_values(profile, values)
@@ -102,10 +104,10 @@ def last_before(path: Path) -> Before:
     return Before.from_record(records[-1]["before"])
 
 
-def plan_undo(run_path: Path) -> Plan:
+def plan_undo(run_path: Path, *, address: Mapping[str, Any] | None = None) -> Plan:
     run = RunDir.existing(run_path)
     before = last_before(run.path / APPLY_JOURNAL)
-    resumed = session.plan_resume(run_path)
+    resumed = session.plan_resume(run_path, address)
     return Plan(run, resumed, dict(before.values), "the values from before the last apply",
                 undoing=before)
 

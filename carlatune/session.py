@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from carlatune import __version__
+from carlatune.address import flag_of, override
 from carlatune.drivers import referenced
 from carlatune.drivers.registry import driver_class
 from carlatune.errors import UsageError
@@ -141,10 +142,18 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
          seed: int | None = None, out: Path | None = None,
          baseline: Mapping[str, float] | None = None,
          baseline_from: Callable[[Profile], Mapping[str, float]] | None = None,
-         model: str | None = None) -> Plan:
+         model: str | None = None, address: Mapping[str, Any] | None = None) -> Plan:
     """``model``: a process model (SPEC or file, :mod:`carlatune.process_model`) a dry run
-    simulates under the profile's channel names, recorded in meta.json for ``resume``."""
+    simulates under the profile's channel names, recorded in meta.json for ``resume``.
+    ``address``: the command line's override of the driver section
+    (:mod:`carlatune.address`), recorded in meta.json for ``resume`` and ``apply``."""
     profile = load_profile(profile_ref)
+    if address:
+        if mode == DRY_RUN:
+            raise UsageError(f"{', '.join(map(flag_of, address))}: a dry run opens no bus: "
+                             "its plant is simulated")
+        profile = override(profile, address)
+        address = {k: profile.driver_config[k] for k in address}
     if baseline_from is not None:
         baseline = baseline_from(profile)
     profile = with_baseline(profile, baseline)
@@ -169,6 +178,7 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
             "profile_name": profile.name, "profile_source": str(profile.source),
             "profile_hash": profile_hash(profile), "version": __version__,
             "baseline": profile.baseline if baseline else None,
+            "address": dict(address) if address else None,
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
     if simulated is not None:
         meta["model"] = process_model.meta_record(parsed, simulated)
@@ -187,7 +197,10 @@ def execute(p: Plan, progress: ProgressFn | None = None) -> Summary:
     return summary
 
 
-def plan_resume(run_path: Path) -> Plan:
+def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None) -> Plan:
+    """The plan of a run directory's run, its driver built as the run's was (with the
+    address it recorded); ``address`` overrides that record for this command only
+    (``apply --url ...``: the machine has moved since)."""
     from carlatune.journal import read_journal
     from carlatune.preflight import preflight
     from carlatune.rundir import RunDir
@@ -196,6 +209,10 @@ def plan_resume(run_path: Path) -> Plan:
     meta = run.meta()
     profile = with_baseline(_run_profile(run, meta), meta.get("baseline"))
     seed, mode = int(meta["seed"]), str(meta["mode"])
+    if address and mode == DRY_RUN:
+        raise UsageError(f"{', '.join(map(flag_of, address))}: {run_path} is a dry run: "
+                         "its driver is its simulated plant, with no address")
+    profile = override(profile, {**(meta.get("address") or {}), **(address or {})})
     model = meta.get("model")
     with referenced.recording(run.copies()):
         driver = build_driver(profile, mode, seed, model["sim"] if model else None)

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
+from carlatune.commands import addressing
 from carlatune.errors import UsageError
 
 if TYPE_CHECKING:
@@ -23,13 +24,17 @@ if TYPE_CHECKING:
               help="Apply also a run with no verification trial, or one whose tuned values "
                    "did not beat the baseline (then the baseline values, as its gains file "
                    "recommends).")
-def apply_command(run_dir: Path, undo: bool, yes: bool, force: bool) -> None:
+@addressing.options
+def apply_command(run_dir: Path, undo: bool, yes: bool, force: bool, **flags: Any) -> None:
     """Write a run's recommended values into the machine (every channel they write,
     derived values too), ramped, read back and journaled; --undo puts back what the
-    machine held before."""
+    machine held before. The driver is the run's, at the address it ran at; the address
+    flags override that."""
     from carlatune import apply
 
-    plan = apply.plan_undo(run_dir) if undo else apply.plan_apply(run_dir, force=force)
+    where = addressing.given(**flags)
+    plan = (apply.plan_undo(run_dir, address=where) if undo
+            else apply.plan_apply(run_dir, force=force, address=where))
     driver = plan.resumed.driver
     with plan.run, driver:
         before = apply.held(plan)

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from carlatune import session
+from carlatune.commands import addressing
 from carlatune.errors import SafetyStop, UsageError
 from carlatune.profile.model import Profile
 from carlatune.progress import Progress
@@ -119,11 +120,15 @@ def dry_run(profile: str, trials: int | None, seed: int | None, out: Path | None
 @click.argument("profile")
 @_options
 @click.option("--yes", "-y", is_flag=True, help="Do not ask before the first write.")
+@addressing.options
 def run(profile: str, trials: int | None, seed: int | None, out: Path | None,
-        baseline_file: Path | None, as_json: bool, quiet: bool, yes: bool) -> None:
-    """Tune PROFILE on the real machine. Shows what will be written where and asks first."""
+        baseline_file: Path | None, as_json: bool, quiet: bool, yes: bool,
+        **flags: Any) -> None:
+    """Tune PROFILE on the real machine. Shows what will be written where and asks first.
+    The address flags override the profile's driver section."""
     plan = session.plan(profile, mode=session.RUN, trials=trials, seed=seed, out=out,
-                        baseline_from=_baseline_from(baseline_file))
+                        baseline_from=_baseline_from(baseline_file),
+                        address=addressing.given(**flags))
     _confirm(plan, yes)
     _run(plan, quiet, as_json)
 

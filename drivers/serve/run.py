@@ -74,13 +74,14 @@ def _announce(text: str, on_ready: Callable[[str], None] | None) -> Callable[[],
 
 
 def serve_modbus_machine(machine: str, url_text: str | None, *, time_scale: float = 1.0,
-                         seed: int | None = None,
+                         seed: int | None = None, device_id: int | None = None,
                          on_ready: Callable[[str], None] | None = None) -> None:
     served = resolve_machine(machine)
     plant = served.build()
     mmap = machine_modbus_map(served.plant, plant)
     url = modbus_address(mmap, url_text)
-    device_id = mmap.device_id if mmap.device_id is not None else maps.DEFAULT_DEVICE_ID
+    if device_id is None:
+        device_id = mmap.device_id if mmap.device_id is not None else maps.DEFAULT_DEVICE_ID
     device = ModbusPlantDevice(plant, mmap, time_scale=time_scale, seed=seed,
                                device_id=device_id)
     ready = _announce(f"serving {served.label(machine)} over Modbus at {url} (device "
@@ -148,14 +149,18 @@ def serve_can_machine(machine: str, spec: str | None, *, time_scale: float = 1.0
 
 def serve_machine(machine: str, *, modbus: str | None, can: str | None,
                   time_scale: float = 1.0, seed: int | None = None,
+                  device_id: int | None = None,
                   on_ready: Callable[[str], None] | None = None) -> None:
-    """``modbus``/``can``: None = not this medium, "" = the machine's default address."""
+    """``modbus``/``can``: None = not this medium, "" = the machine's default address;
+    ``device_id``: the Modbus unit served (None: the register map's)."""
     if (modbus is None) == (can is None):
         raise UsageError("serve: give exactly one of --modbus or --can")
+    if device_id is not None and modbus is None:
+        raise UsageError("--device-id: a Modbus unit id; a CAN bus has none")
     if not time_scale > 0:
         raise UsageError(f"--time-scale: must be > 0, got {time_scale:g}")
     if modbus is not None:
         serve_modbus_machine(machine, modbus, time_scale=time_scale, seed=seed,
-                             on_ready=on_ready)
+                             device_id=device_id, on_ready=on_ready)
     else:
         serve_can_machine(machine, can, time_scale=time_scale, seed=seed, on_ready=on_ready)
