@@ -5,7 +5,10 @@ One asyncio task steps the plant on the wall clock: it reads the latched inputs 
 holding registers, advances the plant by the steps that are due, and stores the outputs
 in the input registers. A client's write that covers a whole input is checked against the
 input's limits first and refused with exception 3 (illegal data value), as a real drive
-refuses an out-of-range parameter.
+refuses an out-of-range parameter; a write that covers only part of a value of more than
+one register (function 6 into half a float32, a function-16 run that ends inside one) is
+refused with exception 2 (illegal data address) and changes nothing, so that no client
+ever leaves a torn value for the plant to latch.
 """
 
 from __future__ import annotations
@@ -95,6 +98,12 @@ class ModbusPlantDevice:
         table = WRITE_CODES.get(function_code)
         if table is None or not set_values or table in BIT_TABLES:
             return None
+        torn = self._torn(table, address, count)
+        if torn is not None:
+            # half a float (one word of two) is no value: a drive refuses it whole
+            log.info("refused write of %d register(s) at %s %d: covers part of %s", count,
+                     table, address, torn.where())
+            return ExcCodes.ILLEGAL_ADDRESS
         proposed = list(current)
         first = address - start_address
         proposed[first:first + len(set_values)] = [int(v) for v in set_values]
@@ -118,6 +127,19 @@ class ModbusPlantDevice:
             # first, as a machine scanning its inputs would have seen it
             self._step_on(table, start_address, current)
         self._unseen.update(written)
+        return None
+
+    def _torn(self, table: str, address: int, count: int) -> Register | None:
+        """The first value of more than one register a write to ``count`` registers from
+        ``address`` would cover only in part (None: it covers each whole or not at all)."""
+        end = address + count
+        for reg in self.registers.values():
+            if reg.table != table or reg.size < 2:
+                continue
+            overlaps = reg.address < end and address < reg.address + reg.size
+            covered = address <= reg.address and reg.address + reg.size <= end
+            if overlaps and not covered:
+                return reg
         return None
 
     def _step_on(self, table: str, start_address: int, words: Sequence[int]) -> None:
@@ -150,7 +172,8 @@ class ModbusPlantDevice:
         for name in self.plant.inputs:
             reg = self.registers[name]
             value = reg.decode(await self._get(reg))
-            # a half-written value (one word of two) or a bad one keeps the last good value
+            # a bad value (the server refuses torn and out-of-range writes; this is the
+            # second guard) keeps the last good value
             if reg.admits(value):
                 self.latched[name] = min(max(value, reg.low), reg.high)
 
