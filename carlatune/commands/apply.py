@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from carlatune.commands import addressing
-from carlatune.errors import UsageError
+from carlatune.commands.confirm import confirm_write
 
 if TYPE_CHECKING:
     from carlatune.apply import Plan, Row
@@ -80,16 +80,5 @@ def _show(plan: Plan, rows: list[Row], undo: bool) -> None:
 def _confirm(plan: Plan, yes: bool, undo: bool) -> None:
     if yes or plan.dry_run:
         return
-    if not sys.stdin.isatty():
-        raise UsageError("refusing to write to a machine without confirmation: "
-                         "run in a terminal or pass --yes")
-    question = ("put these values back into the machine?" if undo
-                else "write these values into the machine?")
-    try:
-        go = click.confirm(question, default=False, err=True)
-    except click.Abort:  # Ctrl-C or end of input at the prompt: end its line first
-        click.echo(err=True)
-        raise KeyboardInterrupt from None
-    if not go:
-        click.echo("carlatune: declined: nothing written", err=True)
-        raise click.exceptions.Exit(0)
+    confirm_write("put these values back into the machine?" if undo
+                  else "write these values into the machine?")

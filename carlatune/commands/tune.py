@@ -12,7 +12,8 @@ import click
 
 from carlatune import session
 from carlatune.commands import addressing
-from carlatune.errors import SafetyStop, UsageError
+from carlatune.commands.confirm import confirm_write
+from carlatune.errors import SafetyStop
 from carlatune.profile.model import Profile
 from carlatune.progress import Progress
 from carlatune.signals import interrupting
@@ -167,17 +168,7 @@ def _confirm(plan: session.Plan, yes: bool) -> None:
         click.echo(f"  {channel}: {how}", file=err)
     if yes:
         return
-    if not sys.stdin.isatty():
-        raise UsageError("refusing to write to a machine without confirmation: "
-                         "run in a terminal or pass --yes")
-    try:
-        go = click.confirm("write to the machine and start tuning?", default=False, err=True)
-    except click.Abort:  # Ctrl-C or end of input at the prompt: end its line first
-        click.echo(err=True)
-        raise KeyboardInterrupt from None
-    if not go:
-        click.echo("carlatune: declined: nothing written", err=True)
-        raise click.exceptions.Exit(0)
+    confirm_write("write to the machine and start tuning?")
 
 
 def _said_by(profile: Profile, channel: str, where: str) -> str:
