@@ -9,6 +9,7 @@ plain values; errors become one line on stderr and an exit code here, at one bou
 from __future__ import annotations
 
 import logging
+import os
 import sys
 import traceback
 from typing import Any
@@ -18,7 +19,7 @@ import click
 from carlatune import __version__
 from carlatune.commands import COMMANDS
 from carlatune.commands.lazy import LazyGroup
-from carlatune.errors import EXIT_INTERRUPTED, CarlatuneError, UsageError
+from carlatune.errors import EXIT_INTERRUPTED, EXIT_PIPE_CLOSED, CarlatuneError, UsageError
 from carlatune.signals import interrupted_line
 
 
@@ -40,6 +41,11 @@ class Boundary(LazyGroup):
             ctx.exit(EXIT_INTERRUPTED)
         except (click.exceptions.Exit, click.Abort, click.ClickException):
             raise
+        except BrokenPipeError:
+            # the reader went away (`carlatune profiles list | head`): nobody to tell, and
+            # the interpreter's own flush at exit must not fail on the closed pipe either
+            _discard_stdout()
+            ctx.exit(EXIT_PIPE_CLOSED)
         except OSError as err:
             # a full disk, a permission, a vanished file: the user's to fix, so say which
             if ctx.obj and ctx.obj.get("debug"):
@@ -53,6 +59,16 @@ class Boundary(LazyGroup):
                        "(carlatune --debug ... shows the traceback; please report it)",
                        err=True)
             ctx.exit(CarlatuneError.exit_code)
+
+
+def _discard_stdout() -> None:
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # no real file descriptor (click's test runner)
+        pass
+    finally:
+        os.close(devnull)
 
 
 @click.group(cls=Boundary, lazy=COMMANDS, context_settings={"help_option_names": ["-h", "--help"]})

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 EXIT_OK = 0
 EXIT_INTERRUPTED = 130
+#: the reader of the output went away (``carlatune profiles list | head``): 128 + SIGPIPE
+EXIT_PIPE_CLOSED = 141
 
 
 class CarlatuneError(Exception):
@@ -108,4 +110,5 @@ EXIT_CODES: dict[str, int] = {
     "safety stop": SafetyStop.exit_code,
     "run locked": RunLocked.exit_code,
     "interrupted": EXIT_INTERRUPTED,
+    "output closed": EXIT_PIPE_CLOSED,
 }

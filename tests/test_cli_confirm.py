@@ -25,7 +25,7 @@ def test_declined_writes_nothing_and_exits_0(lag_profile: Path, tmp_path: Path) 
     r = in_terminal("run", str(lag_profile), "--out", str(tmp_path / "run"), typed="n\n")
     assert r.returncode == 0, r.stderr
     # (the answer's echo and its newline go to the terminal, not to the captured stderr)
-    assert r.stderr.endswith("write to the machine and start tuning? [y/N]: "
+    assert r.stderr.endswith("write to the simulated plant and start tuning? [y/N]: "
                              "carlatune: declined: nothing written\n")
     assert r.stdout == ""
     assert not (tmp_path / "run").exists()

@@ -25,6 +25,8 @@ from typing import Any
 import click
 import numpy as np
 
+from carlatune.commands.params import POSITIVE
+
 SERVER = """
 import asyncio, logging, sys
 from pymodbus.server import ModbusTcpServer
@@ -88,11 +90,11 @@ def per_read(read: Callable[[], Any], n: int) -> float:
 @click.command("io", help=__doc__.split("\n\n")[0])
 @click.option("--rates", default="100,200,500", show_default=True,
               help="Sampling rates to pace, Hz, comma-separated.")
-@click.option("--duration", type=float, default=3.0, show_default=True,
+@click.option("--duration", type=POSITIVE, default=3.0, show_default=True,
               help="Seconds of paced sampling per rate.")
-@click.option("--rounds", type=int, default=7, show_default=True,
+@click.option("--rounds", type=click.IntRange(1), default=7, show_default=True,
               help="Alternating rounds of the overhead measurement.")
-@click.option("--reads", type=int, default=300, show_default=True,
+@click.option("--reads", type=click.IntRange(1), default=300, show_default=True,
               help="Back-to-back reads per round and method.")
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
 def command(rates: str, duration: float, rounds: int, reads: int, as_json: bool) -> None:

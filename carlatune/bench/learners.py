@@ -33,6 +33,7 @@ import numpy as np
 from scipy import stats
 
 from carlatune.bench.tables import table
+from carlatune.commands.params import SEED
 from carlatune.learners import CARLA, ESCARLA, make_learner
 from carlatune.learners.automaton import CARLA_OPTIONS, Automaton
 from carlatune.learners.grid_reference import GridCARLA
@@ -326,7 +327,7 @@ SECTIONS = ("bandits", "games", "table62", "speed", "memory")
 @click.command("learners")
 @click.option("--quick", is_flag=True, help="Small sizes (about a minute).")
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option("--runs", type=click.IntRange(1), default=None,
               help="Seeds per curve (bandits, games).")
 @click.option("--trials", type=click.IntRange(50), default=None, help="Trials per run.")

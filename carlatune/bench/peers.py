@@ -57,6 +57,7 @@ import numpy as np
 
 from carlatune.bench.learners import run_jobs, table
 from carlatune.bench.peers_machines import MachineEvaluator, reference_score
+from carlatune.commands.params import SEED
 from carlatune.errors import UsageError
 from carlatune.learners import make_learner
 from carlatune.learners.budget import RULES, BudgetCARLA
@@ -584,7 +585,7 @@ def _known_problems() -> list[str]:
               show_default=True, help="Seeds per machine (its dry runs are the slow part).")
 @click.option("--functions", type=click.IntRange(1), default=10, show_default=True,
               help="Random functions per kind (rho9-rho12).")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option("--budgets", default=",".join(map(str, BUDGETS)), show_default=True,
               help="Trial budgets, comma-separated.")
 @click.option("--jobs", type=click.IntRange(1), default=2, show_default=True,

@@ -22,6 +22,7 @@ from typing import Any
 import click
 import numpy as np
 
+from carlatune.commands.params import FINITE, POSITIVE, SEED
 from carlatune.errors import UsageError
 from carlatune.profile import Profile
 
@@ -89,10 +90,10 @@ def measure(turns: int, seed: int, low: float, high: float, width: float,
 
 @click.command()
 @click.option("--turns", type=click.IntRange(2), default=600, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--low", type=float, default=0.45, show_default=True)
-@click.option("--high", type=float, default=0.85, show_default=True)
-@click.option("--width", type=click.FloatRange(0.0, min_open=True), default=0.025,
+@click.option("--seed", type=SEED, default=0, show_default=True)
+@click.option("--low", type=FINITE, default=0.45, show_default=True)
+@click.option("--high", type=FINITE, default=0.85, show_default=True)
+@click.option("--width", type=POSITIVE, default=0.025,
               show_default=True, help="Half-width of each slip group.")
 @click.option("--plant-options", metavar="JSON", default=None,
               help="Merged into the tractor profile's plant options, a JSON object.")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from carlatune.commands.params import POSITIVE, SEED
+
 
 @click.command("serve")
 @click.argument("machine")
@@ -15,9 +17,9 @@ import click
 @click.option("--can", "can", is_flag=False, flag_value="", default=None,
               metavar="[SPEC]", help="Serve over CAN: interface:channel[,key=value], e.g. "
               "udp_multicast:239.74.163.2,port=43113; alone, where the profile points.")
-@click.option("--time-scale", type=float, default=1.0, show_default=True,
+@click.option("--time-scale", type=POSITIVE, default=1.0, show_default=True,
               help="Machine seconds per wall-clock second.")
-@click.option("--seed", type=int, default=None, help="Seed of the plant's noise.")
+@click.option("--seed", type=SEED, default=None, help="Seed of the plant's noise.")
 def serve(machine: str, modbus: str | None, device_id: int | None, can: str | None,
           time_scale: float, seed: int | None) -> None:
     """Serve a simulated MACHINE over Modbus or CAN, in wall-clock time.

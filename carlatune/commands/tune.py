@@ -54,7 +54,8 @@ def _finish(summary: Summary, plan: session.Plan, as_json: bool) -> None:
         click.echo(json.dumps(summary.as_dict()))
         return
     p = plan.profile
-    where = "dry run on a simulated plant" if plan.mode == session.DRY_RUN else "on the machine"
+    where = ("dry run on a simulated plant" if plan.mode == session.DRY_RUN
+             else f"on {_target(plan)}")
     click.echo(f"tuned {p.name} in {summary.trials} trials ({summary.failed} failed), "
                f"{where}; stopped by {summary.stopped_by}")
     for name, value in summary.best.items():
@@ -168,7 +169,13 @@ def _confirm(plan: session.Plan, yes: bool) -> None:
         click.echo(f"  {channel}: {how}", file=err)
     if yes:
         return
-    confirm_write("write to the machine and start tuning?")
+    confirm_write(f"write to {_target(plan)} and start tuning?")
+
+
+def _target(plan: session.Plan) -> str:
+    """What a run writes to: ``run`` of a profile whose driver is a simulator (``driver:
+    {sim: ...}``) drives a simulated plant, not a machine, and says so."""
+    return "the simulated plant" if plan.profile.driver_kind == "sim" else "the machine"
 
 
 def _said_by(profile: Profile, channel: str, where: str) -> str:

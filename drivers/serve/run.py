@@ -13,6 +13,7 @@ Either way the listener is closed and the bus shut down first.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import signal
 from collections.abc import Callable
 from importlib.resources import files
@@ -119,6 +120,18 @@ def can_bus(section: Section, spec: str | None) -> BusConfig:
                      dict(section.mapping("bus_options")))
 
 
+def host_only(bus: BusConfig) -> BusConfig:
+    """A served ``udp_multicast`` bus keeps its frames on this host unless told otherwise.
+
+    python-can binds the group on every interface and sends with a time to live of 1, so a
+    served machine would be on the local network for anyone to drive; a time to live of 0
+    delivers to the processes of this host only (``,hop_limit=1`` in ``--can`` to reach the
+    network, as ``--modbus tcp://0.0.0.0:1502`` does for Modbus)."""
+    if bus.interface != "udp_multicast" or "hop_limit" in bus.options:
+        return bus
+    return dataclasses.replace(bus, options={**bus.options, "hop_limit": 0})
+
+
 def serve_can_machine(machine: str, spec: str | None, *, time_scale: float = 1.0,
                       seed: int | None = None,
                       on_ready: Callable[[str], None] | None = None) -> None:
@@ -127,7 +140,7 @@ def serve_can_machine(machine: str, spec: str | None, *, time_scale: float = 1.0
     section, db = machine_can_files(served.plant, plant)
     layout = CanLayout.build(db, [str(k) for k in section.mapping("commands")],
                              section.key("commands"))
-    bus = can_bus(section, spec)
+    bus = host_only(can_bus(section, spec))
     server = CanPlantServer(plant, layout, bus, time_scale=time_scale, seed=seed)
     caught: list[int] = []
 
