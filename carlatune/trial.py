@@ -14,8 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from carlatune.derived import derivation
-from carlatune.drivers.base import Driver
-from carlatune.drivers.serve.clock import machine_seconds
+from carlatune.drivers.base import Driver, machine_seconds
 from carlatune.errors import DriverError, SafetyStop, is_link_failure
 from carlatune.metrics import METRICS, Sample, gaussian
 from carlatune.profile.model import Profile, Term

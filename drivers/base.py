@@ -15,7 +15,7 @@ import logging
 import math
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -62,6 +62,41 @@ class WallClock:
     def sleep(self, seconds: float) -> None:
         if seconds > 0:
             time.sleep(seconds)
+
+
+class ScaledClock:
+    """Machine time = ``scale`` x monotonic wall time: a plant served with ``--time-scale 5``
+    runs five machine seconds per wall second, and a driver configured with the same
+    ``time_scale`` sees the same machine time, so a profile's settle times and trial
+    durations keep their meaning."""
+
+    def __init__(self, scale: float = 1.0, *,
+                 monotonic: Callable[[], float] = time.monotonic,
+                 sleeper: Callable[[float], None] = time.sleep) -> None:
+        if not scale > 0:
+            raise ValueError(f"time scale must be > 0, got {scale}")
+        self.scale = scale
+        self._monotonic = monotonic
+        self._sleep = sleeper
+
+    def now(self) -> float:
+        return self._monotonic() * self.scale
+
+    def sleep(self, seconds: float) -> None:
+        if seconds > 0:
+            self._sleep(seconds / self.scale)
+
+
+def machine_seconds(clock: object, seconds: float) -> str:
+    """``seconds`` measured on a driver's ``clock``, for a message: plain on a wall clock (a
+    real machine) or a simulated plant's virtual clock, and with the wall time beside it on
+    a scaled clock, whose seconds are not the ones the user waited."""
+    scale = clock.scale if isinstance(clock, ScaledClock) else 1.0
+    if scale == 1.0:
+        return f"{seconds:.3g} s"
+    return (f"{seconds:.3g} s of machine time (time scale {scale:g}: {seconds / scale:.3g} s "
+            f"of wall time)")
+
 
 
 class Driver(ABC):

@@ -26,11 +26,12 @@ from carlatune.drivers.sim.references import (
     wire_winder_optimum,
 )
 from carlatune.drivers.sim.reservoirs import Reservoirs, transfer_price
-from carlatune.drivers.sim.tractor import Tractor, tractor_gains_from_slip
+from carlatune.drivers.sim.tractor import Tractor
 from carlatune.drivers.sim.wire_winder import WireWinder
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from carlatune.derived import tractor_gains_from_slip
 from carlatune.errors import UsageError
 
 

@@ -7,11 +7,10 @@ from pathlib import Path
 
 import pytest
 from carlatune.drivers.sim.plant import builtin_plants
-from carlatune.drivers.sim.tractor import tractor_gains_from_slip
 from click.testing import CliRunner
 
 from carlatune.cli import main
-from carlatune.derived import derivation
+from carlatune.derived import derivation, tractor_gains_from_slip
 from carlatune.errors import UsageError
 from carlatune.journal import read_journal
 from carlatune.profile import load_profile

@@ -7,8 +7,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import pytest
-from carlatune.drivers.base import Channel, Driver, WallClock
-from carlatune.drivers.serve.clock import ScaledClock, machine_seconds
+from carlatune.drivers.base import Channel, Driver, ScaledClock, WallClock, machine_seconds
 from carlatune.drivers.sim.driver import SimDriver
 
 from carlatune.errors import DriverError, SafetyStop, UsageError

@@ -13,9 +13,9 @@ from carlatune.drivers.modbus.mapfile import parse_modbus_map
 from carlatune.drivers.section import Section
 from carlatune.drivers.serve import maps
 from carlatune.drivers.serve.can import check_coverage as can_coverage
-from carlatune.drivers.serve.clock import Stepper
 from carlatune.drivers.serve.modbus import check_coverage as modbus_coverage
 from carlatune.drivers.serve.run import can_bus, modbus_address, shipped_maps_dir
+from carlatune.drivers.serve.stepper import Stepper
 from carlatune.drivers.sim.plant import builtin_plants
 
 from carlatune.errors import UsageError

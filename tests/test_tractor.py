@@ -9,9 +9,10 @@ import statistics
 from collections.abc import Mapping
 
 import pytest
-from carlatune.drivers.sim.tractor import EightPath, Tractor, tractor_gains_from_slip
+from carlatune.drivers.sim.tractor import EightPath, Tractor
 
 from carlatune.bench import machines
+from carlatune.derived import tractor_gains_from_slip
 from carlatune.errors import UsageError
 from carlatune.profile import load_profile
 

@@ -19,13 +19,12 @@ from typing import Any
 import can
 import cantools
 from cantools.database.can import Message
-from carlatune.drivers.base import Clock, Driver
+from carlatune.drivers.base import Clock, Driver, ScaledClock
 from carlatune.drivers.can.bus import BusConfig, interfaces
 from carlatune.drivers.can.dbc import CanLayout, frame_label, initial_value, load_database
 from carlatune.drivers.can.receiver import Receiver
 from carlatune.drivers.modbus.mapfile import read_yaml
 from carlatune.drivers.section import Section
-from carlatune.drivers.serve.clock import ScaledClock
 
 from carlatune.errors import DriverError, DriverTimeout, LinkError, ProfileError
 

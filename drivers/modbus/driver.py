@@ -32,12 +32,11 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from carlatune.drivers.base import Clock, Driver
+from carlatune.drivers.base import Clock, Driver, ScaledClock
 from carlatune.drivers.modbus.mapfile import ModbusMap, load_modbus_map
 from carlatune.drivers.modbus.registers import Block, Register, parse_map, plan_reads, plan_writes
 from carlatune.drivers.modbus.url import ModbusUrl, parse_url
 from carlatune.drivers.section import Section
-from carlatune.drivers.serve.clock import ScaledClock
 from pymodbus.client import ModbusSerialClient, ModbusTcpClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
 from pymodbus.framer import FramerType

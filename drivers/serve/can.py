@@ -18,7 +18,7 @@ import can
 import cantools
 from carlatune.drivers.can.bus import BusConfig
 from carlatune.drivers.can.dbc import CanLayout, frame_label
-from carlatune.drivers.serve.clock import Stepper
+from carlatune.drivers.serve.stepper import Stepper
 from carlatune.drivers.sim.plant import Plant
 
 from carlatune.errors import DriverError, UsageError

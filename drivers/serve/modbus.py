@@ -22,7 +22,7 @@ from collections.abc import Callable, Mapping, Sequence
 from carlatune.drivers.modbus.mapfile import ModbusMap
 from carlatune.drivers.modbus.registers import BIT_TABLES, TABLES, Register
 from carlatune.drivers.modbus.url import ModbusUrl
-from carlatune.drivers.serve.clock import Stepper
+from carlatune.drivers.serve.stepper import Stepper
 from carlatune.drivers.sim.plant import Plant
 from pymodbus.constants import ExcCodes
 from pymodbus.pdu import ModbusPDU
