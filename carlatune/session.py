@@ -60,8 +60,8 @@ def build_driver(profile: Profile, mode: str, seed: int,
 
     ``model``: the ``driver.sim`` section of a process model (``dry-run --model``,
     :func:`carlatune.process_model.plant_config`), simulated instead of either."""
-    from carlatune.drivers.serve.machine import resolve_machine
     from carlatune.drivers.sim.driver import SimDriver
+    from carlatune.machines import resolve_machine
 
     kind, config = profile.driver_kind, profile.driver_config
     if model is not None:

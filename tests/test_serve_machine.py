@@ -8,7 +8,6 @@ from pathlib import Path
 import pytest
 import yaml
 from carlatune.drivers.serve import maps
-from carlatune.drivers.serve.machine import Machine, profile_machines, resolve_machine
 from carlatune.drivers.sim.driver import SimDriver
 from carlatune.drivers.sim.linear_motor import LinearMotor
 from click.testing import CliRunner
@@ -16,6 +15,7 @@ from click.testing import CliRunner
 from carlatune import session
 from carlatune.cli import main
 from carlatune.errors import UsageError
+from carlatune.machines import Machine, profile_machines, resolve_machine
 from carlatune.profile import load_profile
 
 HEAVY = """\

@@ -86,8 +86,9 @@ def test_serve_listens_where_the_map_points_unless_told() -> None:
 
 def test_the_process_plant_is_served_with_the_templates_hand_written_maps(root: Path
                                                                          ) -> None:
-    from carlatune.drivers.serve.machine import resolve_machine
     from carlatune.drivers.serve.run import machine_can_files, machine_modbus_map
+
+    from carlatune.machines import resolve_machine
 
     assert maps.served_stem("process") == "pid-loop"
     for name in ("pid-loop-sim", "process"):  # the templates' machine, and the bare plant

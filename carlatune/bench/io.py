@@ -25,7 +25,7 @@ from typing import Any
 import click
 import numpy as np
 
-from carlatune.commands.params import POSITIVE
+from carlatune.clitypes import POSITIVE
 
 SERVER = """
 import asyncio, logging, sys

@@ -33,7 +33,7 @@ import numpy as np
 from scipy import stats
 
 from carlatune.bench.tables import table
-from carlatune.commands.params import SEED
+from carlatune.clitypes import SEED
 from carlatune.learners import CARLA, ESCARLA, make_learner
 from carlatune.learners.automaton import CARLA_OPTIONS, Automaton
 from carlatune.learners.grid_reference import GridCARLA

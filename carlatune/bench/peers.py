@@ -57,7 +57,7 @@ import numpy as np
 
 from carlatune.bench.learners import run_jobs, table
 from carlatune.bench.peers_machines import MachineEvaluator, reference_score
-from carlatune.commands.params import SEED
+from carlatune.clitypes import SEED
 from carlatune.errors import UsageError
 from carlatune.learners import make_learner
 from carlatune.learners.budget import RULES, BudgetCARLA

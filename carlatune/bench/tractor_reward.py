@@ -22,7 +22,7 @@ from typing import Any
 import click
 import numpy as np
 
-from carlatune.commands.params import FINITE, POSITIVE, SEED
+from carlatune.clitypes import FINITE, POSITIVE, SEED
 from carlatune.errors import UsageError
 from carlatune.profile import Profile
 

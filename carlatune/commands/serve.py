@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from carlatune.commands.params import POSITIVE, SEED
+from carlatune.clitypes import POSITIVE, SEED
 
 
 @click.command("serve")

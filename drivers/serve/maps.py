@@ -169,7 +169,7 @@ def can_map_text(machine: str, plant: Plant) -> str:
 
 def option_variants(machine: str) -> list[Plant]:
     """The plant as each built-in simulated profile builds it (options included)."""
-    from carlatune.drivers.serve.machine import profile_machines
+    from carlatune.machines import profile_machines
 
     return [m.build() for m in profile_machines(machine) if m.options]
 

@@ -7,7 +7,7 @@ profiles are the same text with the driver section replaced by the served machin
 medium appended, and ``machine: <name>``, the simulated profile itself: ``carlatune dry-run
 <name>-modbus`` still runs against its plant with its ``options``, and ``carlatune run
 <name>-modbus`` against ``carlatune serve <name>``, which serves that same plant with those
-same options (:mod:`carlatune.drivers.serve.machine`). The text is edited line by line
+same options (:mod:`carlatune.machines`). The text is edited line by line
 rather than re-dumped, so the source's comments survive. Regenerate after editing a simulated
 profile::
 

@@ -1,7 +1,7 @@
 """Serve a simulated machine over Modbus or CAN until Ctrl-C or SIGTERM.
 
 The machine is a simulated profile's plant with its options, or a bare plant
-(:mod:`carlatune.drivers.serve.machine` says which a name means). The register map, DBC
+(:mod:`carlatune.machines` says which a name means). The register map, DBC
 and bus come from the plant's files in ``profiles/maps/`` (the same files its profiles read,
 so with no address given the server listens where the profile points; the process plant's
 are the hand-written ``pid-loop`` files, :data:`maps.HAND_WRITTEN`); a registered plant
@@ -32,11 +32,11 @@ from carlatune.drivers.modbus.url import ModbusUrl, parse_url
 from carlatune.drivers.section import Section
 from carlatune.drivers.serve import maps
 from carlatune.drivers.serve.can import CanPlantServer
-from carlatune.drivers.serve.machine import resolve_machine
 from carlatune.drivers.serve.modbus import ModbusPlantDevice, serve_modbus
 from carlatune.drivers.sim.plant import Plant
 
 from carlatune.errors import UsageError
+from carlatune.machines import resolve_machine
 
 
 def shipped_maps_dir() -> Path:

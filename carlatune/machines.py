@@ -17,10 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from carlatune.drivers.base import suggest
 from carlatune.drivers.sim.plant import PLANTS, Plant, make_plant
-
 from carlatune.errors import UsageError
+from carlatune.names import suggest
 
 
 @dataclass(frozen=True)
