@@ -58,6 +58,5 @@ def test_derivations_are_listed_in_plain_text() -> None:
     assert lines["test-marked-up"] == ("Writes ff from the Parameter kp (see "
                                        "carlatune.derived.derivation).")
     assert lines["tractor-slip-gains"].startswith(
-        "The derivation tractor-slip-gains (registered in carlatune.derived): the eq 6.14 "
-        "gains from the profile's slip parameter")
+        "The derivation tractor-slip-gains: the eq 6.14 gains from the profile's slip parameter")
     assert not any(mark in r.stdout for mark in ("``", ":mod:", ":func:", "`"))

@@ -12,13 +12,14 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import can
 import cantools
 from carlatune.drivers.can.bus import BusConfig
 from carlatune.drivers.can.dbc import CanLayout, frame_label
 from carlatune.drivers.serve.stepper import Stepper
+from carlatune.drivers.sim.latch import InputLatch
 from carlatune.drivers.sim.plant import Plant
 
 from carlatune.errors import DriverError, UsageError
@@ -53,7 +54,7 @@ class CommandListener(can.Listener):
         except (cantools.database.DecodeError, ValueError) as err:
             log.info("%s does not decode: %s", frame_label(frame), err)
             return
-        self.server.latch({k: float(v) for k, v in decoded.items()
+        self.server.receive({k: float(v) for k, v in decoded.items()
                            if isinstance(v, int | float)})
 
     def on_error(self, exc: Exception) -> None:
@@ -69,37 +70,42 @@ class CanPlantServer:
         self.layout = layout
         self.bus_config = bus
         self.time_scale = time_scale
-        self.latched = plant.defaults()
+        self.latch = InputLatch(plant.inputs, plant.defaults())
         self.outputs = plant.reset(seed=seed)
         self.steps = 0
         self.stop = threading.Event()
         self._lock = threading.Lock()
         self._status = list(layout.received.values())
-        #: inputs received since the plant last stepped, and the input states it must
-        #: still step on (values replaced before it saw them)
-        self._unseen: set[str] = set()
+        #: the input states the plant must still step on once each (values replaced
+        #: before it saw them: drivers/sim/latch.py), for the stepping thread
         self._pending: list[dict[str, float]] = []
 
-    def latch(self, values: dict[str, float]) -> None:
+    @property
+    def latched(self) -> dict[str, float]:
+        """The inputs the plant steps on next."""
         with self._lock:
-            new = dict(self.latched)
-            for name, value in values.items():
-                ch = self.plant.inputs.get(name)
-                if ch is not None and math.isfinite(value):
-                    new[name] = min(max(value, ch.low), ch.high)
-            if any(n in self._unseen and new[n] != self.latched[n] for n in values
-                   if n in new):
-                # a start pulse shorter than the stepping's latency must not vanish
-                self._pending.append(dict(self.latched))
-            self._unseen.update(n for n in values if n in self.plant.inputs)
-            self.latched = new
+            return dict(self.latch.values)
 
-    def take_inputs(self) -> tuple[list[dict[str, float]], dict[str, float]]:
-        """The input states still to step on once each, and the latest inputs."""
+    def receive(self, values: Mapping[str, float]) -> None:
+        """A command frame's values, from the bus's thread."""
+        with self._lock:
+            before = self.latch.write(values)
+            if before is not None:
+                self._pending.append(before)
+
+    def step(self, n: int) -> None:
+        """Step the plant once on each input state still owed a step, then ``n`` times on
+        the latest inputs."""
         with self._lock:
             pending, self._pending = self._pending, []
-            self._unseen.clear()
-            return pending, dict(self.latched)
+            inputs = dict(self.latch.values)
+            if n:
+                self.latch.stepped()
+        for state in pending:
+            self.outputs = self.plant.step(state)
+        for _ in range(n):
+            self.outputs = self.plant.step(inputs)
+        self.steps += n + len(pending)
 
     def _send_status(self, bus: can.BusABC) -> None:
         for frame in self._status:
@@ -127,12 +133,7 @@ class CanPlantServer:
             while not self.stop.is_set():
                 n = stepper.due(monotonic())
                 if n:
-                    pending, inputs = self.take_inputs()
-                    for state in pending:
-                        self.outputs = self.plant.step(state)
-                    for _ in range(n):
-                        self.outputs = self.plant.step(inputs)
-                    self.steps += n + len(pending)
+                    self.step(n)
                     try:
                         self._send_status(bus)
                     except can.CanError as err:

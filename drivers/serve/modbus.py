@@ -1,14 +1,14 @@
 """A simulated plant served as a Modbus TCP or RTU device (pymodbus' async server).
 
 The device's registers follow a register map (the same file the machine's profile uses).
-One asyncio task steps the plant on the wall clock: it reads the latched inputs from the
-holding registers, advances the plant by the steps that are due, and stores the outputs
-in the input registers. A client's write that covers a whole input is checked against the
-input's limits first and refused with exception 3 (illegal data value), as a real drive
-refuses an out-of-range parameter; a write that covers only part of a value of more than
-one register (function 6 into half a float32, a function-16 run that ends inside one) is
-refused with exception 2 (illegal data address) and changes nothing, so that no client
-ever leaves a torn value for the plant to latch.
+One asyncio task steps the plant on the wall clock: it advances the plant by the steps that
+are due, on the inputs as written (latched as each write arrives: drivers/sim/latch.py),
+and stores the outputs in the input registers. A client's write that covers a whole input
+is checked against the input's limits first and refused with exception 3 (illegal data
+value), as a real drive refuses an out-of-range parameter; a write that covers only part of
+a value of more than one register (function 6 into half a float32, a function-16 run that
+ends inside one) is refused with exception 2 (illegal data address) and changes nothing, so
+that no client ever leaves a torn value for the plant to latch.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from carlatune.drivers.modbus.mapfile import ModbusMap
 from carlatune.drivers.modbus.registers import BIT_TABLES, TABLES, Register
 from carlatune.drivers.modbus.url import ModbusUrl
 from carlatune.drivers.serve.stepper import Stepper
+from carlatune.drivers.sim.latch import InputLatch
 from carlatune.drivers.sim.plant import Plant
 from pymodbus.constants import ExcCodes
 from pymodbus.pdu import ModbusPDU
@@ -60,12 +61,15 @@ class ModbusPlantDevice:
         self.registers = modbus_map.registers
         self.time_scale = time_scale
         self.device_id = device_id
-        self.latched = plant.defaults()
+        self.latch = InputLatch(plant.inputs, plant.defaults())
         self.outputs = plant.reset(seed=seed)
         self.steps = 0
         self.server: ModbusBaseServer | None = None
-        #: inputs written since the plant last latched its inputs
-        self._unseen: set[str] = set()
+
+    @property
+    def latched(self) -> dict[str, float]:
+        """The inputs the plant steps on next."""
+        return self.latch.values
 
     # -- the simulated device -------------------------------------------------------------
     def sim_device(self) -> SimDevice:
@@ -96,7 +100,7 @@ class ModbusPlantDevice:
                       current: list[int], set_values: list[int] | list[bool] | None
                       ) -> ExcCodes | None:
         table = WRITE_CODES.get(function_code)
-        if table is None or not set_values or table in BIT_TABLES:
+        if table is None or not set_values:
             return None
         torn = self._torn(table, address, count)
         if torn is not None:
@@ -107,8 +111,7 @@ class ModbusPlantDevice:
         proposed = list(current)
         first = address - start_address
         proposed[first:first + len(set_values)] = [int(v) for v in set_values]
-        changed: list[str] = []
-        written: list[str] = []
+        written: dict[str, float] = {}
         for reg in self.registers.values():
             covered = address <= reg.address and reg.address + reg.size <= address + count
             if reg.table != table or not covered or reg.name not in self.plant.inputs:
@@ -118,15 +121,14 @@ class ModbusPlantDevice:
             if not reg.admits(value):
                 log.info("refused write of %g to %s", value, reg.where())
                 return ExcCodes.ILLEGAL_VALUE
-            written.append(reg.name)
-            if value != reg.decode(list(current[i:i + reg.size])):
-                changed.append(reg.name)
-        if any(name in self._unseen for name in changed):
-            # the plant has not stepped on the value this write replaces (a start pulse
-            # shorter than the stepping's latency, on a busy computer): step once on it
-            # first, as a machine scanning its inputs would have seen it
-            self._step_on(table, start_address, current)
-        self._unseen.update(written)
+            written[reg.name] = value
+        # the plant steps on what the latch holds, set here before the store is: a value
+        # replaced before the plant stepped on it (a start pulse shorter than the stepping's
+        # latency, on a busy computer) gets one step first (drivers/sim/latch.py)
+        before = self.latch.write(written)
+        if before is not None:
+            self.outputs = self.plant.step(before)
+            self.steps += 1
         return None
 
     def _torn(self, table: str, address: int, count: int) -> Register | None:
@@ -142,40 +144,21 @@ class ModbusPlantDevice:
                 return reg
         return None
 
-    def _step_on(self, table: str, start_address: int, words: Sequence[int]) -> None:
-        for name in self.plant.inputs:
-            reg = self.registers[name]
-            i = reg.address - start_address
-            if reg.table == table and i >= 0 and i + reg.size <= len(words):
-                value = reg.decode([int(w) for w in words[i:i + reg.size]])
-                if reg.admits(value):
-                    self.latched[name] = min(max(value, reg.low), reg.high)
-        self.outputs = self.plant.step(self.latched)
-        self.steps += 1
-        self._unseen.clear()
+    def step(self, n: int) -> None:
+        """Step the plant ``n`` times on the latched inputs."""
+        for _ in range(n):
+            self.outputs = self.plant.step(self.latch.values)
+        if n:
+            self.latch.stepped()
+        self.steps += n
 
     # -- stepping -----------------------------------------------------------------------------
-    async def _get(self, reg: Register) -> list[int]:
-        assert self.server is not None
-        values = await self.server.async_getValues(self.device_id, READ_CODE[reg.table],
-                                                   reg.address, reg.size)
-        return [int(v) for v in values]
-
     async def _set(self, reg: Register, words: Sequence[int]) -> None:
         assert self.server is not None
         values: list[int] | list[bool] = ([bool(w) for w in words] if reg.table in BIT_TABLES
                                           else list(words))
         await self.server.async_setValues(self.device_id, READ_CODE[reg.table], reg.address,
                                           values)
-
-    async def _latch_inputs(self) -> None:
-        for name in self.plant.inputs:
-            reg = self.registers[name]
-            value = reg.decode(await self._get(reg))
-            # a bad value (the server refuses torn and out-of-range writes; this is the
-            # second guard) keeps the last good value
-            if reg.admits(value):
-                self.latched[name] = min(max(value, reg.low), reg.high)
 
     async def _store_outputs(self) -> None:
         for name, value in self.outputs.items():
@@ -193,12 +176,7 @@ class ModbusPlantDevice:
         while not stop.is_set():
             n = stepper.due(now())
             if n:
-                # before reading: a write landing while the inputs are read counts as unseen
-                self._unseen.clear()
-                await self._latch_inputs()
-                for _ in range(n):
-                    self.outputs = self.plant.step(self.latched)
-                self.steps += n
+                self.step(n)
                 await self._store_outputs()
             delay = max(stepper.next_time() - now(), 0.0)
             with contextlib.suppress(TimeoutError):

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from carlatune.drivers.base import Driver
+from carlatune.drivers.sim.latch import InputLatch
 from carlatune.drivers.sim.plant import Plant, make_plant
 
 from carlatune.errors import UsageError
@@ -41,9 +42,10 @@ class VirtualClock:
         self._debt -= n * dt
         self._t += n * dt
 
-    def step_once(self) -> None:
-        """One plant step now (time moves by ``dt``); see :meth:`SimDriver._write`."""
-        self._driver._advance()
+    def step_once(self, inputs: Mapping[str, float]) -> None:
+        """One plant step now on ``inputs`` (time moves by ``dt``); see
+        :meth:`SimDriver._write`."""
+        self._driver._last = self._driver.plant.step(inputs)
         self._t += self._driver.plant.dt
         self._debt = max(0.0, self._debt - self._driver.plant.dt)
 
@@ -56,10 +58,8 @@ class SimDriver(Driver):
         self.seed = seed
         super().__init__(plant.inputs, plant.outputs, clock=None)
         self.clock = VirtualClock(self)
-        self._latched: dict[str, float] = plant.defaults()
+        self.latch = InputLatch(plant.inputs, plant.defaults())
         self._last: dict[str, float] = {}
-        #: inputs written since the plant last stepped
-        self._unseen: set[str] = set()
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any], *, base_dir: Path,
@@ -82,16 +82,18 @@ class SimDriver(Driver):
     def _close(self) -> None:
         pass
 
+    @property
+    def _latched(self) -> dict[str, float]:
+        """The inputs the plant steps on next (what the machine holds)."""
+        return self.latch.values
+
     def _write(self, values: Mapping[str, float]) -> None:
-        # A plant only sees inputs when it steps, as a PLC only sees them when it scans. A
-        # value overwritten before any step (a start pulse shorter than dt) would vanish
-        # unseen; a real machine would be driven with a longer pulse, so the simulation
-        # steps once first and lets the plant see it.
-        if any(n in self._unseen and v != self._latched[n] for n, v in values.items()):
+        # a value replaced before the plant stepped on it (a start pulse shorter than dt):
+        # one step on the inputs as they were, so the plant sees it (drivers/sim/latch.py)
+        before = self.latch.write(values)
+        if before is not None:
             assert isinstance(self.clock, VirtualClock)
-            self.clock.step_once()
-        self._latched.update(values)
-        self._unseen.update(values)
+            self.clock.step_once(before)
 
     def _read(self, names: Sequence[str]) -> Mapping[str, float]:
         return {name: self._last[name] for name in names}
@@ -103,5 +105,5 @@ class SimDriver(Driver):
         return {name: self._latched[name] for name in names}
 
     def _advance(self) -> None:
-        self._last = self.plant.step(self._latched)
-        self._unseen.clear()
+        self._last = self.plant.step(self.latch.values)
+        self.latch.stepped()
