@@ -89,7 +89,7 @@ def plan_apply(run_path: Path, *, force: bool = False,
     why = refusal(data, run_path)
     if why is not None and not force:
         raise UsageError(why)
-    resumed = session.plan_resume(run_path, address)
+    resumed = session.plan_resume(run_path, address, command="apply")
     profile = resumed.profile
     values = {name: float(p["value"]) for name, p in data["parameters"].items()}
     targets = written_values(profile, values)
@@ -107,7 +107,7 @@ def last_before(path: Path) -> Before:
 def plan_undo(run_path: Path, *, address: Mapping[str, Any] | None = None) -> Plan:
     run = RunDir.existing(run_path)
     before = last_before(run.path / APPLY_JOURNAL)
-    resumed = session.plan_resume(run_path, address)
+    resumed = session.plan_resume(run_path, address, command="apply")
     return Plan(run, resumed, dict(before.values), "the values from before the last apply",
                 undoing=before)
 

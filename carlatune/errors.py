@@ -13,6 +13,7 @@
      +-- SafetyStop                exit 5  an envelope, watchdog or limit ended the run, or
      |                                     the values from before the run were not put back
      +-- RunLocked                 exit 6  another process holds the run directory
+     +-- MachineLocked             exit 6  another process works on the same machine
 
     SIGINT (Ctrl-C), SIGTERM,      exit 130 once the values from before the run are put
     SIGHUP, SIGQUIT                         back (5 if they could not be)
@@ -99,6 +100,13 @@ class RunLocked(CarlatuneError):
     exit_code = 6
 
 
+class MachineLocked(CarlatuneError):
+    """Another process holds the lock on the machine (carlatune.machinelock): it is being
+    tuned, resumed or applied to from this host."""
+
+    exit_code = 6
+
+
 EXIT_CODES: dict[str, int] = {
     "ok": EXIT_OK,
     "error": CarlatuneError.exit_code,
@@ -107,5 +115,6 @@ EXIT_CODES: dict[str, int] = {
     "driver": DriverError.exit_code,
     "safety stop": SafetyStop.exit_code,
     "run locked": RunLocked.exit_code,
+    "machine locked": MachineLocked.exit_code,
     "interrupted": EXIT_INTERRUPTED,
 }

@@ -93,6 +93,13 @@ class Driver(ABC):
         the backend does not say."""
         return ""
 
+    def lock_key(self) -> str | None:
+        """What identifies the machine on this host, for the lock that keeps a second run
+        off it (carlatune/machinelock.py): its bus address, the same text for every way of
+        writing one address. None: no lock (a simulated plant, which is the run's own, or a
+        backend that does not say)."""
+        return None
+
     # -- lifecycle -----------------------------------------------------------------------
     @property
     def is_open(self) -> bool:

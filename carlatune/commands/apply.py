@@ -36,7 +36,8 @@ def apply_command(run_dir: Path, undo: bool, yes: bool, force: bool, **flags: An
     plan = (apply.plan_undo(run_dir, address=where) if undo
             else apply.plan_apply(run_dir, force=force, address=where))
     driver = plan.resumed.driver
-    with plan.run, driver:
+    # the machine's lock before its first read, held until the values are in (or back)
+    with plan.resumed.machine_lock(), plan.run, driver:
         before = apply.held(plan)
         _show(plan, apply.rows(plan, before), undo)
         _confirm(plan, yes, undo)

@@ -118,6 +118,14 @@ class CanDriver(Driver):
         return f"{self.bus_config}{bitrate}" + (f", time scale {scale:g}" if scale != 1.0
                                                   else "")
 
+    def lock_key(self) -> str:
+        # the bus, not the bitrate: every node on one bus runs at its rate; the options
+        # are part of it (a udp_multicast bus is its group and its port)
+        b = self.bus_config
+        opts = "".join(f",{k}={b.options[k]}" for k in sorted(b.options))
+        conf = " (can.conf)" if b.use_can_conf else ""
+        return f"can {b.interface or ''}:{b.channel or ''}{opts}{conf}"
+
     # -- lifecycle --------------------------------------------------------------------------
     def _open(self) -> None:
         self._bus = self.bus_config.open()

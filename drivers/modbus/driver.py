@@ -35,7 +35,7 @@ from typing import Any
 from carlatune.drivers.base import Clock, Driver
 from carlatune.drivers.modbus.mapfile import ModbusMap, load_modbus_map
 from carlatune.drivers.modbus.registers import Block, Register, parse_map, plan_reads, plan_writes
-from carlatune.drivers.modbus.url import ModbusUrl, parse_url
+from carlatune.drivers.modbus.url import ModbusUrl, bus_key, parse_url
 from carlatune.drivers.section import Section
 from carlatune.drivers.serve.clock import ScaledClock
 from pymodbus.client import ModbusSerialClient, ModbusTcpClient
@@ -147,6 +147,9 @@ class ModbusDriver(Driver):
 
     def address(self) -> str:
         return f"{self.url}, device {self.device_id}{_scale_note(self.clock)}"
+
+    def lock_key(self) -> str:
+        return f"modbus {bus_key(self.url)} device {self.device_id}"
 
     # -- lifecycle --------------------------------------------------------------------------
     def _make_client(self) -> ModbusTcpClient | ModbusSerialClient:

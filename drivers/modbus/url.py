@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import ipaddress
+import os
+import socket
 from dataclasses import dataclass
 from urllib.parse import parse_qsl, urlsplit
 
@@ -29,6 +32,31 @@ class ModbusUrl:
             return f"tcp://{host}:{self.port}"
         return (f"rtu:{self.device}?baudrate={self.baudrate}&bytesize={self.bytesize}"
                 f"&parity={self.parity}&stopbits={self.stopbits}")
+
+
+def bus_key(url: ModbusUrl) -> str:
+    """The url as the lock on its machine names it (carlatune/machinelock.py): one text
+    for every way of writing one address. A host name is looked up (``localhost`` and
+    ``127.0.0.1`` are one machine; a name that does not resolve stays as written, in lower
+    case), a serial device is followed to the file it links to
+    (``/dev/serial/by-id/...`` is the ``/dev/ttyUSB0`` it names); the serial settings are
+    left out: they are how the port is spoken to, not which port it is."""
+    if url.scheme == "tcp":
+        return f"tcp://{_host_address(url.host, url.port)}:{url.port}"
+    return f"rtu:{os.path.realpath(url.device)}"
+
+
+def _host_address(host: str, port: int) -> str:
+    try:
+        address = str(ipaddress.ip_address(host))
+    except ValueError:
+        try:
+            infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+        except (OSError, UnicodeError):
+            infos = []
+        # the first address is the one a client connects to first
+        address = str(infos[0][4][0]) if infos else host.lower()
+    return f"[{address}]" if ":" in address else address
 
 
 def parse_url(text: str, what: str = "url") -> ModbusUrl:
