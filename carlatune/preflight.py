@@ -214,6 +214,30 @@ def abort_writes_inside_limits(profile: Profile, driver: Driver) -> None:
         _require_inside(profile, driver, ("safety", "abort_writes", name), name, value)
 
 
+def owner_channel(profile: Profile, driver: Driver) -> None:
+    """The ownership token's channel (``safety.owner``, :mod:`carlatune.owner`) is an input
+    the medium can read back (``inputs_exist`` has seen that it is an input), and its limits
+    leave at least two whole numbers to draw a token from, so that one differs from what
+    the channel held."""
+    from carlatune.owner import TOKEN_HIGH, TOKEN_LOW, token_range
+
+    name = profile.safety.owner
+    if name is None:
+        return
+    path = ("safety", "owner")
+    if not driver.reads_back(name):
+        raise profile.error(path, f"channel {name!r} cannot be read back from the machine "
+                                  f"({limits_source(profile, driver)}), so the run could not "
+                                  "check its token there: name a spare channel that can be "
+                                  "written and read (a holding register with access rw)")
+    low, high = token_range(driver.inputs[name])
+    if high - low < 1:
+        raise profile.error(path, f"channel {name!r} holds no token: its limits "
+                                  f"{_limits(driver.inputs[name])} leave fewer than two whole "
+                                  f"numbers between {TOKEN_LOW} and {TOKEN_HIGH} "
+                                  f"({limits_source(profile, driver)})")
+
+
 def restorable(profile: Profile, driver: Driver) -> None:
     """Every written channel can be put back at the end (carlatune/restore.py): read from
     the machine before the first write, or given by the profile where the medium cannot
@@ -242,6 +266,7 @@ CHECKS: list[Check] = [
     start_edge_inside_limits,
     excitation_inside_limits,
     abort_writes_inside_limits,
+    owner_channel,
     restorable,
 ]
 

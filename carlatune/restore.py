@@ -14,7 +14,9 @@ Whether every channel can be put back is checked before anything is opened
 :meth:`Profile.written_channels`: the parameters and
 derived values first (ramped where ``max_step`` asks), so that the known-good controller is
 in place before the set-point it is to hold comes back, then the excitation's and the abort
-writes' channels, then the start edge.
+writes' channels, then the start edge, and last the ownership token's channel
+(``safety.owner``, :mod:`carlatune.owner`): the run's claim on the machine holds until
+everything else is back.
 """
 
 from __future__ import annotations
@@ -124,9 +126,10 @@ def put_back(driver: Driver, profile: Profile, before: Before,
     error ends the attempt and is in the outcome, with what was sent before it; anything
     else is raised."""
     ramped = set(written_values(profile, profile.baseline))
-    start = profile.trial.start
+    start, owner = profile.trial.start, profile.safety.owner
     first = {c: v for c, v in before.values.items() if c in ramped}
-    rest = {c: v for c, v in before.values.items() if c not in ramped and c != start}
+    rest = {c: v for c, v in before.values.items()
+            if c not in ramped and c not in (start, owner)}
     readable = [c for c in before.values if driver.reads_back(c)]
     sent: list[str] = []
     position: dict[str, float] = {}
@@ -147,8 +150,11 @@ def put_back(driver: Driver, profile: Profile, before: Before,
             driver.write(rest)
             sent += rest
         if start is not None and start in before.values and start not in ramped:
-            driver.write({start: before.values[start]})  # last: see the module's docstring
+            driver.write({start: before.values[start]})  # see the module's docstring
             sent.append(start)
+        if owner is not None and owner in before.values:
+            driver.write({owner: before.values[owner]})  # last of all
+            sent.append(owner)
         back = (driver.read_back(readable) if readable else None) or {}
     except DriverError as err:
         error = str(err)

@@ -11,6 +11,7 @@ them loads, and a profile that does not validate before the learners and the loo
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as _dt
 from collections.abc import Callable, Mapping
@@ -28,6 +29,7 @@ from carlatune.profile.load import text_hash
 if TYPE_CHECKING:
     from carlatune.drivers.base import Driver
     from carlatune.learners.base import Learner
+    from carlatune.machinelock import MachineLock
     from carlatune.rundir import RunDir
     from carlatune.tuner import ProgressFn, Summary
 
@@ -48,6 +50,15 @@ def with_baseline(profile: Profile, baseline: Mapping[str, float] | None) -> Pro
     params = {n: dataclasses.replace(p, baseline=float(baseline[n]))
               for n, p in profile.parameters.items()}
     return dataclasses.replace(profile, parameters=params)
+
+
+def without_owner(profile: Profile) -> Profile:
+    """A dry run's profile: no ownership token (``safety.owner``), since a simulated plant
+    is the run's own and a field-bus profile's spare register is not simulated."""
+    if profile.safety.owner is None:
+        return profile
+    return dataclasses.replace(profile, safety=dataclasses.replace(profile.safety,
+                                                                   owner=None))
 
 
 def build_driver(profile: Profile, mode: str, seed: int,
@@ -131,6 +142,26 @@ class Plan:
     files: Mapping[str, referenced.Referenced] = dataclasses.field(default_factory=dict)
     #: a resumed run's learning trials done so far (None: a new run)
     done: int | None = None
+    #: the command the plan is for (run, resume, apply), as the machine's lock names it
+    command: str = RUN
+    _lock: MachineLock | None = dataclasses.field(default=None, repr=False)
+
+    def machine_lock(self) -> contextlib.AbstractContextManager[object]:
+        """The lock on the machine (:mod:`carlatune.machinelock`): taken before the first
+        read of the machine, held until the values from before the run are put back;
+        re-entrant, so a command may take it before its confirmation prompt and the run
+        again. A dry run's simulated plant is its own: no lock."""
+        if self.mode == DRY_RUN:
+            return contextlib.nullcontext()
+        if self._lock is None:
+            key = self.driver.lock_key()
+            if key is None:
+                return contextlib.nullcontext()
+            from carlatune.machinelock import MachineLock
+
+            self._lock = MachineLock(key, self.driver.address() or key,
+                                     run_dir=self.run_path, command=self.command)
+        return self._lock
 
     def writes(self) -> dict[str, float]:
         from carlatune.trial import written_values
@@ -167,6 +198,8 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
 
         parsed = process_model.parse_model(model)
         simulated = process_model.plant_config(parsed, profile)
+    if mode == DRY_RUN:
+        profile = without_owner(profile)
     with referenced.recording() as files:
         driver = build_driver(profile, mode, seed, simulated)
     from carlatune.preflight import preflight
@@ -189,18 +222,23 @@ def execute(p: Plan, progress: ProgressFn | None = None) -> Summary:
     from carlatune.rundir import RunDir
     from carlatune.tuner import Tuner
 
-    run = RunDir.create(p.run_path, p.profile.text, p.meta, p.files)
-    with run, p.driver:
-        tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials, progress=progress)
-        summary = tuner.tune()
+    # the machine first: a second run on it is refused before it makes its run directory
+    with p.machine_lock():
+        run = RunDir.create(p.run_path, p.profile.text, p.meta, p.files)
+        with run, p.driver:
+            tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials,
+                          progress=progress)
+            summary = tuner.tune()
     _write_gains(run)
     return summary
 
 
-def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None) -> Plan:
+def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None, *,
+                command: str = "resume") -> Plan:
     """The plan of a run directory's run, its driver built as the run's was (with the
     address it recorded); ``address`` overrides that record for this command only
-    (``apply --url ...``: the machine has moved since)."""
+    (``apply --url ...``: the machine has moved since). ``command``: what the machine's
+    lock says it is held for."""
     from carlatune.journal import read_journal
     from carlatune.preflight import preflight
     from carlatune.rundir import RunDir
@@ -213,6 +251,8 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None) -> Pla
         raise UsageError(f"{', '.join(map(flag_of, address))}: {run_path} is a dry run: "
                          "its driver is its simulated plant, with no address")
     profile = override(profile, {**(meta.get("address") or {}), **(address or {})})
+    if mode == DRY_RUN:
+        profile = without_owner(profile)
     model = meta.get("model")
     with referenced.recording(run.copies()):
         driver = build_driver(profile, mode, seed, model["sim"] if model else None)
@@ -220,7 +260,7 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None) -> Pla
     done = sum(r.get("kind") == "learn" for r in read_journal(run.journal_path, warn=False))
     return Plan(profile, mode, seed, int(meta["trials"]), driver,
                 build_learner(profile, seed, int(meta["trials"])),
-                run_path, meta, done=done)
+                run_path, meta, done=done, command=command)
 
 
 def _run_profile(run: RunDir, meta: Mapping[str, Any]) -> Profile:
@@ -239,7 +279,7 @@ def execute_resume(p: Plan, progress: ProgressFn | None = None) -> Summary:
     from carlatune.tuner import Tuner
 
     run = RunDir.existing(p.run_path)
-    with run, p.driver:
+    with p.machine_lock(), run, p.driver:
         tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials, progress=progress)
         tuner.load_previous()
         summary = tuner.tune()

@@ -7,7 +7,9 @@ repeated failures, the trial budget or the user end a run. Before the first writ
 channel the run writes is read from the machine (and journaled); on every way out those
 values are written back (:mod:`carlatune.restore`), shielded from further signals
 (:mod:`carlatune.signals`) and tried again while the machine does not answer, for the
-profile's ``safety.restore_window``.
+profile's ``safety.restore_window``. Where the profile names a spare channel
+(``safety.owner``), the run writes its token there once those values are read and checks
+it before each trial (:mod:`carlatune.owner`).
 
 Resume is exact: the learner is rebuilt from its checkpoint, any journaled trial the
 checkpoint had not yet seen is re-told (checking that the learner proposes the very same
@@ -29,6 +31,7 @@ from carlatune.drivers.base import Clock, Driver, WallClock
 from carlatune.errors import CarlatuneError, DriverError, SafetyStop, UsageError
 from carlatune.journal import append, read_journal
 from carlatune.learners.base import Learner
+from carlatune.owner import Owner
 from carlatune.profile.model import Profile
 from carlatune.restore import Before, capture, profile_values, put_back, put_back_text
 from carlatune.rundir import RunDir
@@ -158,6 +161,9 @@ class Tuner:
         self.outage_clock: Clock = driver.clock if driver.kind == "sim" else WallClock()
         self._checkpoint_told: int | None = None
         self._checkpoint_at = -math.inf
+        #: the ownership token (safety.owner), claimed once the machine's values are known
+        self.owner: Owner | None = (Owner(driver, profile.safety.owner)
+                                    if profile.safety.owner is not None else None)
 
     # -- bookkeeping -------------------------------------------------------------------------
     def learn_records(self) -> list[dict[str, Any]]:
@@ -274,7 +280,8 @@ class Tuner:
         # self.holding follows the ramp as it goes: a trial cut short by a signal leaves
         # the restore knowing where the machine is, on a medium that cannot be read too
         result = run_trial(self.driver, self.profile, written, self.holding,
-                           track=self.holding)
+                           track=self.holding,
+                           check=self.owner.check if self.owner is not None else None)
         self._link_failed = result.link_failed
         # where the machine is: the trial's set, the set put back after one that failed
         # part-way, or what it reads back (else the last known, the best guess for a ramp)
@@ -326,6 +333,15 @@ class Tuner:
                                        "ended": _now()})
         self.holding = dict(self.before.values)
 
+    def _claim(self) -> None:
+        """Write this run's ownership token (a new one on every start and resume: what a
+        run before it left there is no claim of this one's)."""
+        if self.owner is None:
+            return
+        assert self.before is not None
+        token = self.owner.claim(self.before.values[self.owner.channel])
+        log.info("ownership token %s written to %s", token, self.owner.channel)
+
     def tune(self) -> Summary:
         """Run (or continue) the tuning; the driver must be open."""
         stopped_by = "budget"
@@ -335,6 +351,7 @@ class Tuner:
             # and journaled still has them put back
             if self.before is None:
                 self._capture_before()
+            self._claim()
             if not any(r["kind"] == BASELINE for r in self.records):
                 rec = self._one(BASELINE, 0, self.profile.baseline)
                 if rec["status"] != OK:

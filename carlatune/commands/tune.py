@@ -130,8 +130,10 @@ def run(profile: str, trials: int | None, seed: int | None, out: Path | None,
     plan = session.plan(profile, mode=session.RUN, trials=trials, seed=seed, out=out,
                         baseline_from=_baseline_from(baseline_file),
                         address=addressing.given(**flags))
-    _confirm(plan, yes)
-    _run(plan, quiet, as_json)
+    # a machine another run holds is refused before the question, not after the answer
+    with plan.machine_lock():
+        _confirm(plan, yes)
+        _run(plan, quiet, as_json)
 
 
 def _confirm(plan: session.Plan, yes: bool) -> None:
@@ -158,6 +160,9 @@ def _confirm(plan: session.Plan, yes: bool) -> None:
             f"{c} = {v:g}" for c, v in p.safety.abort_writes.items()), file=err)
     if p.trial.start is not None:
         click.echo(f"  trial start edge -> {p.trial.start}", file=err)
+    if p.safety.owner is not None:
+        click.echo(f"  a random ownership token -> {p.safety.owner}, read back before each "
+                   "trial (safety.owner)", file=err)
     click.echo("put back on every way out, at the values they hold when the run starts:",
                file=err)
     fallback = profile_values(p)
@@ -195,6 +200,7 @@ def _where(config: Any) -> str:
 def resume(run_dir: Path, as_json: bool, quiet: bool, yes: bool) -> None:
     """Continue an interrupted run exactly where it stopped."""
     plan = session.plan_resume(run_dir)
-    if plan.mode == session.RUN:
-        _confirm(plan, yes)
-    _run(plan, quiet, as_json, resume=True)
+    with plan.machine_lock():
+        if plan.mode == session.RUN:
+            _confirm(plan, yes)
+        _run(plan, quiet, as_json, resume=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from importlib.resources import files
 from pathlib import Path
@@ -26,7 +27,7 @@ from carlatune.profile.model import (
     Trial,
 )
 from carlatune.profile.schema import PROFILE, Validator
-from carlatune.profile.yamlpos import load_with_lines
+from carlatune.profile.yamlpos import key_text, load_with_lines
 
 
 def builtin_dir() -> Path:
@@ -157,10 +158,27 @@ def _build(doc: dict[str, Any], v: Validator, source: Path, text: str) -> Profil
     sd = doc["safety"]
     safety = Safety(sd["watchdog"], sd["max_failures"], sd["on_abort"],
                     dict(sd["abort_writes"]), dict(sd["restore"]),
-                    float(sd["restore_window"]))
-    return Profile(doc["name"], doc["description"], doc["machine"], doc["seed"], kind,
-                   config, params, derived, signals, trial, reward, learner, stop, safety,
-                   source, text, dict(v.lines))
+                    float(sd["restore_window"]), sd["sample_lag"], sd["owner"])
+    profile = Profile(doc["name"], doc["description"], doc["machine"], doc["seed"], kind,
+                      config, params, derived, signals, trial, reward, learner, stop,
+                      safety, source, text, dict(v.lines))
+    _spare_owner(profile, v)
+    return profile
+
+
+def _spare_owner(profile: Profile, v: Validator) -> None:
+    """The ownership token's channel is a spare one: written by nothing else of the run,
+    whose writes would overwrite the token or be taken for another program's."""
+    owner = profile.safety.owner
+    if owner is None:
+        return
+    others = dataclasses.replace(profile, safety=dataclasses.replace(profile.safety,
+                                                                     owner=None))
+    path = others.written_channels().get(owner)
+    if path is not None:
+        raise v.fail(("safety", "owner"), f"channel {owner!r} is written by the run "
+                                          f"({key_text(path)}): the token needs a spare "
+                                          "channel that nothing else writes")
 
 
 def _known_signal(v: Validator, path: tuple[str | int, ...], name: str,

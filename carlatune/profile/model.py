@@ -108,6 +108,10 @@ class Safety:
     restore: Mapping[str, float]
     #: wall-clock seconds the restore keeps trying while the machine does not answer
     restore_window: float = 60.0
+    #: sample periods a trial's sampling may fall behind its schedule (None: no limit)
+    sample_lag: float | None = 10.0
+    #: the spare channel of the ownership token (carlatune/owner.py; None: no token)
+    owner: str | None = None
 
 
 @dataclass(frozen=True)
@@ -149,7 +153,8 @@ class Profile:
         """Every input channel a run writes, with the key path that first names it, in the
         order the values from before the run are put back (carlatune/restore.py): tuned
         parameters and derived outputs, the excitation's and the abort writes' channels,
-        the start edge."""
+        the start edge, the ownership token's channel (the run's claim on the machine,
+        given up last)."""
         out: dict[str, Path_] = {}
         for p in self.parameters.values():
             if p.write is not None:
@@ -164,6 +169,8 @@ class Profile:
             out.setdefault(channel, ("safety", "abort_writes", channel))
         if self.trial.start is not None:
             out.setdefault(self.trial.start, ("trial", "start"))
+        if self.safety.owner is not None:
+            out.setdefault(self.safety.owner, ("safety", "owner"))
         return out
 
     def error(self, path: Path_, message: str) -> ProfileError:

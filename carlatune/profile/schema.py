@@ -186,6 +186,20 @@ PROFILE = Field("object", "A tuning job on one machine.", fields={
                                "does not answer, reconnecting 0.5 s, doubling up to 5 s, "
                                "apart; past it the run ends with a safety stop (0: one "
                                "try).", default=60.0, minimum=0.0, maximum=86400.0),
+        "sample_lag": _num("How far a trial's sampling may fall behind its schedule, in "
+                           "sample periods, before the trial is stopped and journaled "
+                           "failed (`sampling fell behind: 0.31 s per sample at 10 Hz`): a "
+                           "link too slow for `trial.sample_rate`. Samples are stamped with "
+                           "the time they were read either way (`null`: never stopped).",
+                           nullable=True, default=10.0, exclusive_minimum=0.0,
+                           maximum=1e6),
+        "owner": _str("A spare input channel the run writes a random token into after it "
+                      "reads what the machine holds, and reads back before each trial: "
+                      "another value there (another program, a second tuner on another "
+                      "computer) stops the run with a safety stop; put back at the end as "
+                      "every written channel. It must be readable and hold whole numbers "
+                      "(a spare 16-bit register; docs/safety.md). `null`: no token.",
+                      nullable=True, default=None),
         "restore": Field("map", "Channel -> value put back at the end where the machine "
                          "cannot be read before the run (a CAN command, a write-only "
                          "register); a channel that can be read is put back at the value "
