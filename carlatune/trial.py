@@ -1,14 +1,19 @@
 """One trial: write the candidate, excite, record, score. Pure logic over a driver.
 
 The trial never sleeps on the wall clock itself: it asks the driver's clock, which is
-virtual for a simulated plant and real for a machine. Sample times are kept on a fixed
-grid from the trial's start (``k / sample_rate``), so a slow read does not drift the grid.
+virtual for a simulated plant and real for a machine. Samples are scheduled on a fixed
+grid from the trial's start (``k / sample_rate``), so a slow read does not drift the grid,
+but each is stamped with the time it was taken on the driver's clock (halfway between
+asking and the answer), and the metrics integrate over those times: a slow link's late
+samples are scored where they were measured. A sampling that falls further behind its
+grid than ``safety.sample_lag`` sample periods (a link too slow for the sample rate) stops
+the trial, failed, with the rate it managed.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +26,11 @@ from carlatune.metrics import METRICS, Sample, gaussian
 from carlatune.profile.model import Profile, Term
 
 OK, FAILED, ABORTED = "ok", "failed", "aborted"
+#: a sample taken within this many seconds of its place on the grid is stamped with the
+#: grid's time: a simulated plant's virtual clock sums its steps in floating point, and its
+#: samples, taken exactly on the grid, keep exact times (and an excitation at 2 s its
+#: sample at 2 s); a machine's samples are never that punctual
+ON_GRID = 1e-6
 
 
 @dataclass
@@ -135,28 +145,48 @@ class SetWriteError(DriverError):
 
 
 def _timed_read(driver: Driver, channels: list[str], watchdog: float | None
-                ) -> dict[str, float]:
+                ) -> tuple[dict[str, float], float, float]:
+    """The reading, and the driver clock's time when it was asked for and answered."""
     before = driver.clock.now()
     reading = driver.read(channels)
-    took = driver.clock.now() - before
+    after = driver.clock.now()
+    took = after - before
     if watchdog is not None and took > watchdog:
         # the limit is in machine time, as every duration of a profile (docs/safety.md)
         raise SafetyStop(f"watchdog: a reading took {machine_seconds(driver.clock, took)}, "
                          f"longer than the {watchdog:g} s the profile allows "
                          f"(safety.watchdog)")
-    return reading
+    return reading, before, after
+
+
+def _on_grid(t: float, slot: float) -> float:
+    """A time since the trial's start, snapped to ``slot`` when it is that (ON_GRID)."""
+    return slot if abs(t - slot) <= ON_GRID else t
+
+
+def fell_behind(driver: Driver, rate: float, samples: int, elapsed: float,
+                limit: float) -> str:
+    """The reason a trial is stopped for slow sampling: "sampling fell behind: 0.31 s per
+    sample at 10 Hz (4 samples in 1.24 s; ...)"."""
+    return (f"sampling fell behind: {machine_seconds(driver.clock, elapsed / samples)} per "
+            f"sample at {rate:g} Hz ({samples} sample{'s' * (samples != 1)} in "
+            f"{elapsed:.3g} s; safety.sample_lag allows {limit:g} sample "
+            f"period{'s' * (limit != 1)} behind the schedule)")
 
 
 def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
               previous: Mapping[str, float] | None = None, *,
-              track: dict[str, float] | None = None) -> TrialResult:
+              track: dict[str, float] | None = None,
+              check: Callable[[], None] | None = None) -> TrialResult:
     """Run one trial with the given channel values (``previous``: the values the machine
-    holds now, for ramps; ``track``: updated as the ramp writes, see :func:`ramp`). Driver
-    errors make a failed trial, envelope violations an aborted one; :class:`SafetyStop`
-    and interrupts propagate."""
+    holds now, for ramps; ``track``: updated as the ramp writes, see :func:`ramp`;
+    ``check``: called before the first write, the run's ownership check). Driver errors
+    and a sampling that falls behind make a failed trial, envelope violations an aborted
+    one; :class:`SafetyStop` and interrupts propagate."""
     trial = profile.trial
     clock = driver.clock
     watchdog = profile.safety.watchdog
+    lag = profile.safety.sample_lag
     names = list(profile.signals)
     channels = [profile.signals[n].read for n in names]
     rows: list[list[float]] = []
@@ -167,6 +197,8 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
     t0 = clock.now()
     held: dict[str, float] | None = dict(previous) if previous is not None else None
     try:
+        if check is not None:
+            check()
         try:
             held = ramp(driver, profile, values, previous, track=track)
         except SetWriteError as err:
@@ -182,16 +214,24 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
         armed = [False] * len(trial.end_when)
         n_max = math.floor(trial.duration * trial.sample_rate + 1e-9) + 1
         for k in range(n_max):
-            t = k * period
-            while pending and pending[0].at <= t + 1e-12:
+            slot = k * period
+            # a timed write goes out once its time has come on the clock, late samples or not
+            now = _on_grid(clock.now() - t0, slot)
+            while pending and pending[0].at <= now + 1e-12:
                 driver.write(pending.pop(0).write)
-            reading = _timed_read(driver, channels, watchdog)
+            reading, asked, answered = _timed_read(driver, channels, watchdog)
             row = [reading[c] for c in channels]
+            t = _on_grid((asked + answered) / 2 - t0, slot)
             times.append(t)
             rows.append(row)
             out = _outside_envelope(profile, names, row)
             if out is not None:
                 status, error = ABORTED, out
+                break
+            late = answered - t0 - slot
+            if lag is not None and late > lag * period + ON_GRID:
+                status = FAILED
+                error = fell_behind(driver, trial.sample_rate, k + 1, answered - t0, lag)
                 break
             # an end condition marks an event of this trial: one that already holds when the
             # trial starts (a `done` flag left set by the previous trial, still reported by a
@@ -255,5 +295,5 @@ def _outside_envelope(profile: Profile, names: list[str], row: list[float]) -> s
     return None
 
 
-__all__ = ["ABORTED", "FAILED", "OK", "SetWriteError", "TrialResult", "ramp", "run_trial",
-           "score", "written_values"]
+__all__ = ["ABORTED", "FAILED", "OK", "SetWriteError", "TrialResult", "fell_behind", "ramp",
+           "run_trial", "score", "written_values"]

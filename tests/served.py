@@ -60,11 +60,17 @@ def serving(machine: str, *args: str, log: Path, program: list[str] | None = Non
 
 def profile_copy(shipped: str, directory: Path, **driver: Any) -> Path:
     """A copy of ``profiles/<shipped>.yaml`` in ``directory`` whose driver section gets the
-    given keys (an address, a time scale), its map named by absolute path."""
+    given keys (an address, a time scale), its map named by absolute path. Under a time
+    scale the copy does not stop trials whose sampling falls behind (``safety.sample_lag:
+    null``): a 25 Hz profile at time scale 20 asks 500 readings a wall second, which a
+    loaded computer's link does not keep up with; tests/test_sample_lag.py tests the
+    limit at a real rate."""
     data = yaml.safe_load((PROFILES / f"{shipped}.yaml").read_text())
     ((_kind, section),) = data["driver"].items()
     section["map"] = str(PROFILES / section["map"])
     section.update(driver)
+    if driver.get("time_scale", 1.0) != 1.0:
+        data.setdefault("safety", {}).setdefault("sample_lag", None)
     path = directory / f"{shipped}.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path

@@ -234,6 +234,7 @@ reward:
     - {{metric: final, signal: cost, weight: -1.0}}
 safety:
   restore: {{u: 0.0}}   # a CAN command has no read-back: what to put back
+  sample_lag: null      # time scale 20: 400 readings a wall second, which a link falls behind
 stop:
   trials: 2
 seed: 5

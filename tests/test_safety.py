@@ -124,9 +124,11 @@ class SlowLink(Driver):
 
 
 def test_the_watchdog_says_which_clock_it_measured_on() -> None:
-    """Under a time scale the watchdog's limit is machine time; the message gives both."""
-    prof = parse_profile(LAG_PROFILE.replace("stop:", "safety:\n  watchdog: 2\nstop:"),
-                         source=Path("lag.yaml"))
+    """Under a time scale the watchdog's limit is machine time; the message gives both.
+    (Readings of 1.9 s at 50 Hz fall behind the sampling's schedule: that limit is off
+    here, tests/test_sample_lag.py tests it.)"""
+    prof = parse_profile(LAG_PROFILE.replace(
+        "stop:", "safety:\n  watchdog: 2\n  sample_lag: null\nstop:"), source=Path("lag.yaml"))
     with SlowLink(read_takes=0.391) as d, pytest.raises(SafetyStop) as stop:
         run_trial(d, prof, {"kp": 1.0})
     assert str(stop.value) == (

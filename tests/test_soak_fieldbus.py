@@ -63,6 +63,7 @@ reward:
   failed: -10.0
 safety:
   max_failures: 20
+  sample_lag: null   # time scale 20: 400 readings a wall second, which a link falls behind
 stop:
   trials: {trials}
 seed: 5
