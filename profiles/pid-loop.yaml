@@ -54,6 +54,9 @@ learner:
 safety:
   watchdog: 2.0          # s: a reading slower than this (a silent drive) ends the run
   max_failures: 3        # failed trials in a row that end the run
+  # owner: owner         # a spare register of the map for the run's ownership token,
+  #                      # read back before each trial: another program writing the drive
+  #                      # stops the run (docs/safety.md)
 stop:
   trials: 30
 seed: 0

@@ -1,12 +1,14 @@
 """A Modbus TCP proxy for fault tests that must hit one chosen request: a rule sees each
 request's PDU and lets it through, lets it through and drops its reply (the device acted,
-its answer is lost), or replaces it (the device is sent something else)."""
+its answer is lost), or replaces it (the device is sent something else); and a slow link,
+every reply held back for a while."""
 
 from __future__ import annotations
 
 import socket
 import struct
 import threading
+import time
 from collections.abc import Callable
 from typing import Final
 
@@ -17,10 +19,20 @@ DROP_REPLY: Final = "drop-reply"
 Rule = Callable[[bytes], str | bytes]
 
 
+def forward(pdu: bytes) -> str:
+    """The rule that lets every request through."""
+    return FORWARD
+
+
 class ModbusProxy:
-    def __init__(self, upstream: tuple[str, int], rule: Rule) -> None:
+    """``delay``: seconds each reply is held before it goes on (a slow link)."""
+
+    def __init__(self, upstream: tuple[str, int], rule: Rule = forward, *,
+                 delay: float = 0.0) -> None:
         self.upstream = upstream
         self.rule = rule
+        self.delay = delay
+        self.replies = 0
         self.lock = threading.Lock()
         self.dropped = 0
         self.listener = socket.create_server(("127.0.0.1", 0))
@@ -100,6 +112,10 @@ class ModbusProxy:
                     lost.discard(tid)
                     self.dropped += 1
                     continue
+            if self.delay:
+                time.sleep(self.delay)
+            with self.lock:
+                self.replies += 1
             try:
                 client.sendall(frame)
             except OSError:

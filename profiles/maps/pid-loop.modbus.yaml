@@ -19,6 +19,10 @@ channels:
        low: 0.0, high: 100.0, unit: "s", description: derivative gain}
   sp: {table: holding, address: 6, type: float32, word_order: big, byte_order: big,
        low: 0.0, high: 100.0, unit: "%", description: set-point}
+  # a spare register the drive does not use: a run can keep its ownership token there
+  # (safety.owner: owner, docs/safety.md); delete it if your drive has none
+  owner: {table: holding, address: 8, type: uint16, access: rw, low: 0, high: 65535,
+          description: spare (the tuner's ownership token)}
   pv: {table: input, address: 0, type: int16, scale: 0.01, unit: "%",
        description: process value}
   u: {table: input, address: 1, type: int16, scale: 0.01, unit: "%",
