@@ -14,13 +14,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from carlatune.drivers.can.bus import BusConfig
+from carlatune.drivers.modbus.driver import ModbusDriver
+from carlatune.drivers.modbus.url import parse_url
 from click.testing import CliRunner
 
 from carlatune import session
 from carlatune.cli import main
-from carlatune.drivers.can.bus import BusConfig
-from carlatune.drivers.modbus.driver import ModbusDriver
-from carlatune.drivers.modbus.url import parse_url
 from carlatune.errors import MachineLocked, UsageError
 from carlatune.machinelock import ENV, MachineLock, lock_dir
 from tests.served import journal, profile_copy, run, serving

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from carlatune.errors import ProfileError
-from carlatune.profile import parse_profile
+from carlatune.profile import Profile, parse_profile
 from carlatune.trial import run_trial, score
 from tests.modbus_proxy import ModbusProxy
 from tests.served import journal, profile_copy, run, serving
@@ -23,7 +23,7 @@ from tests.toys import LAG_PROFILE
 AT_10_HZ = LAG_PROFILE.replace("sample_rate: 50", "sample_rate: 10")
 
 
-def profile(text: str = AT_10_HZ, **safety: object) -> object:
+def profile(text: str = AT_10_HZ, **safety: object) -> Profile:
     lines = "".join(f"\n  {k}: {'null' if v is None else v}" for k, v in safety.items())
     return parse_profile(text.replace("stop:", f"safety:{lines}\nstop:") if safety else text,
                          source=Path("lag.yaml"))
@@ -43,6 +43,7 @@ def test_readings_on_time_keep_the_grid_and_late_ones_their_own_times() -> None:
     # halfway between asking and the answer
     assert np.allclose(t, np.arange(len(t)) / 10 + 0.025, atol=1e-9)
     # the metrics integrate over the times the readings were taken
+    assert late.reward is not None
     assert late.reward == pytest.approx(score(prof, late.signals)[0])
     stretched = {**late.signals, "t": 2 * t}
     assert score(prof, stretched)[0] == pytest.approx(2 * late.reward)
