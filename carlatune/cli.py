@@ -65,7 +65,8 @@ def main(ctx: click.Context, debug: bool) -> None:
     \b
     Exit codes: 0 ok, 1 internal error, 2 bad input, 3 not built yet,
     4 driver/communication error, 5 safety stop (or values not put back),
-    6 run directory locked, 130 interrupted (values put back).
+    6 locked (the run directory, or the machine by another run), 130 interrupted
+    (values put back).
     """
     ctx.ensure_object(dict)
     ctx.obj["debug"] = debug
