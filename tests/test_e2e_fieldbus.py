@@ -17,9 +17,9 @@ from typing import Any
 import pytest
 from carlatune.drivers.serve.maps import DEFAULT_CAN_GROUP
 from carlatune.drivers.sim.linear_motor import LinearMotor
-from carlatune.drivers.sim.references import linear_motor_optimal_stroke
 
 from carlatune import session
+from carlatune.bench.references import linear_motor_optimal_stroke
 from tests.served import SOCAT, journal, profile_copy, pty_pair, run, serving, summary
 from tests.toy_plant import free_port
 

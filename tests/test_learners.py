@@ -11,6 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from carlatune.bench.testfunctions import FIXED
 from carlatune.errors import UsageError
 from carlatune.learners import (
     CALA,
@@ -25,7 +26,6 @@ from carlatune.learners import (
 )
 from carlatune.learners.automaton import CARLA_OPTIONS, Automaton
 from carlatune.learners.options import resolve
-from carlatune.testfunctions import FIXED
 
 BOUNDS = {"kp": (0.5, 40.0), "ti": (1.0, 300.0)}
 

@@ -12,10 +12,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from carlatune.bench.testfunctions import FIXED
 from carlatune.errors import UsageError
 from carlatune.learners import CARLA, ESCARLA, make_learner
 from carlatune.learners.budget import RULES, BudgetCARLA
-from carlatune.testfunctions import FIXED
 
 BOUNDS = {"kp": (0.0, 20.0)}
 

@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
+from carlatune.bench.grid_reference import GridCARLA
 from carlatune.learners.automaton import _linear_draw
-from carlatune.learners.grid_reference import GridCARLA
 from carlatune.learners.mixture import Mixture
 
 bells = st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(0.003, 0.5), st.floats(0.0, 0.6)),

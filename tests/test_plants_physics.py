@@ -15,7 +15,13 @@ from carlatune.drivers.sim.double_integrator import DoubleIntegrator
 from carlatune.drivers.sim.fopdt_pid import FopdtPid
 from carlatune.drivers.sim.linear_motor import LinearMotor
 from carlatune.drivers.sim.plant import Plant
-from carlatune.drivers.sim.references import (
+from carlatune.drivers.sim.reservoirs import Reservoirs, transfer_price
+from carlatune.drivers.sim.tractor import Tractor, tractor_gains_from_slip
+from carlatune.drivers.sim.wire_winder import WireWinder
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from carlatune.bench.references import (
     best_linear_gains,
     fopdt_simc_gains,
     fopdt_ziegler_nichols_gains,
@@ -25,12 +31,6 @@ from carlatune.drivers.sim.references import (
     tractor_reference,
     wire_winder_optimum,
 )
-from carlatune.drivers.sim.reservoirs import Reservoirs, transfer_price
-from carlatune.drivers.sim.tractor import Tractor, tractor_gains_from_slip
-from carlatune.drivers.sim.wire_winder import WireWinder
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
 from carlatune.errors import UsageError
 
 

@@ -10,8 +10,8 @@ from typing import Any
 
 import pytest
 from carlatune.drivers.sim.process import LinearProcess, Process
-from carlatune.drivers.sim.references import process_simc_gains
 
+from carlatune.bench.references import process_simc_gains
 from carlatune.errors import UsageError
 
 

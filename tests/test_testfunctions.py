@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from carlatune.errors import UsageError
-from carlatune.testfunctions import (
+from carlatune.bench.testfunctions import (
     FIXED,
     RANDOM_KINDS,
     fixed,
@@ -17,6 +16,7 @@ from carlatune.testfunctions import (
     shift,
     union,
 )
+from carlatune.errors import UsageError
 
 
 def test_union_is_the_probabilistic_or() -> None:

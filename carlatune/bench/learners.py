@@ -32,12 +32,12 @@ import click
 import numpy as np
 from scipy import stats
 
+from carlatune.bench.grid_reference import GridCARLA
 from carlatune.bench.tables import table
+from carlatune.bench.testfunctions import FIXED, RANDOM_KINDS, TestFunction, random_functions
 from carlatune.learners import CARLA, ESCARLA, make_learner
 from carlatune.learners.automaton import CARLA_OPTIONS, Automaton
-from carlatune.learners.grid_reference import GridCARLA
 from carlatune.learners.options import resolve
-from carlatune.testfunctions import FIXED, RANDOM_KINDS, TestFunction, random_functions
 
 # Table 6.1: HOO's (rho, v1) per function; rho1' uses rho1's
 HOO_PARAMS = {"rho1": (0.5359, 3.9187), "rho2": (0.2872, 1.0447), "rho3": (0.4061, 2.4623),

@@ -4,7 +4,7 @@ Each run is a real dry run (:func:`carlatune.session.plan` and the
 :class:`~carlatune.tuner.Tuner` into a temporary run directory, without the checkpoints a
 benchmark never resumes from), observed trial by trial through the tuner's progress hook.
 Each machine is scored by the quantities its criterion in issue 5 names, against the
-references of :mod:`carlatune.drivers.sim.references`:
+references of :mod:`carlatune.bench.references`:
 
 - linear motor (time, position): share of high rewards per block of trials, distance of the
   policy to the day's optimal stroke;
@@ -115,8 +115,8 @@ HIGH = 0.5  # a "high" reward: more than half the best
 
 
 def _linear_motor(task: str) -> Callable[[Profile, Plant, Observed, int], dict[str, Value]]:
+    from carlatune.bench.references import linear_motor_optimal_stroke
     from carlatune.drivers.sim.linear_motor import LinearMotor
-    from carlatune.drivers.sim.references import linear_motor_optimal_stroke
 
     def summarize(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[str, Value]:
         assert isinstance(plant, LinearMotor)
@@ -296,7 +296,7 @@ def _reservoirs(profile: Profile, plant: Plant, obs: Observed, trials: int) -> d
 
 # -- state feedback ------------------------------------------------------------------------------
 def _state_feedback(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[str, Value]:
-    from carlatune.drivers.sim.references import lqr_reference
+    from carlatune.bench.references import lqr_reference
     from carlatune.drivers.sim.state_feedback import StateFeedbackPlant
 
     assert isinstance(plant, StateFeedbackPlant)
@@ -331,8 +331,8 @@ def _profile_reward(profile: Profile, seed: int, candidate: Mapping[str, float])
 
 
 def _fopdt(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[str, Value]:
+    from carlatune.bench.references import fopdt_simc_gains, fopdt_ziegler_nichols_gains
     from carlatune.drivers.sim.fopdt_pid import FopdtPid
-    from carlatune.drivers.sim.references import fopdt_simc_gains, fopdt_ziegler_nichols_gains
 
     assert isinstance(plant, FopdtPid)
     tuned = obs.final
@@ -355,8 +355,8 @@ def _fopdt(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[s
 
 
 def _process(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[str, Value]:
+    from carlatune.bench.references import process_simc_gains
     from carlatune.drivers.sim.process import Process
-    from carlatune.drivers.sim.references import process_simc_gains
 
     assert isinstance(plant, Process)
     tuned = obs.final

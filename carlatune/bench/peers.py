@@ -20,7 +20,7 @@ domain (a dense grid), and every trial is scored by that expectation at its acti
 parameters: :mod:`carlatune.bench.peers_machines`), ``lo`` is the smallest trial reward
 measured by any method and seed, ``hi`` the best answer known: the largest median over
 the seeds of a method's recommendation at a budget (each scored as a mean of three trials)
-or of the machine's known optimum (drivers/sim/references.py) where it has one; a trial is
+or of the machine's known optimum (bench/references.py) where it has one; a trial is
 scored by its measured reward (a lucky trial or answer above ``hi`` has no regret). Regret
 of a trial is ``1 - normalized reward``; per budget B a method gets the cumulative regret
 of its first B trials and the final regret of its recommendation after B trials (a
@@ -57,11 +57,11 @@ import numpy as np
 
 from carlatune.bench.learners import run_jobs, table
 from carlatune.bench.peers_machines import MachineEvaluator, reference_score
+from carlatune.bench.testfunctions import FIXED, RANDOM_KINDS, TestFunction, random_functions
 from carlatune.errors import UsageError
 from carlatune.learners import make_learner
 from carlatune.learners.budget import RULES, BudgetCARLA
 from carlatune.names import suggest
-from carlatune.testfunctions import FIXED, RANDOM_KINDS, TestFunction, random_functions
 
 BUDGETS = (50, 100, 300)
 PEERS = ("TPE", "optuna-CMA", "pycma")

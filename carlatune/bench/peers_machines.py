@@ -11,7 +11,7 @@ Normalization. A scan of the range (the test functions' way) does not carry to t
 parameters, so a machine's range is what was measured: ``lo`` is the smallest trial reward
 of any method and seed; ``hi`` the best answer known, its median over the seeds: a
 method's recommendation at a budget, or the known optimum of
-:mod:`carlatune.drivers.sim.references` where the machine has one (:data:`REFERENCES`),
+:mod:`carlatune.bench.references` where the machine has one (:data:`REFERENCES`),
 scored the same way on each seed's fresh plant (:func:`carlatune.bench.peers.machine_range`).
 Not the largest single trial or recommendation: on a noisy machine one lucky score would
 set every regret.
@@ -31,34 +31,34 @@ Reference = Callable[[Profile, Any], dict[str, float]]
 
 
 def _linear_motor_time(profile: Profile, plant: Any) -> dict[str, float]:
-    from carlatune.drivers.sim.references import linear_motor_optimal_stroke
+    from carlatune.bench.references import linear_motor_optimal_stroke
 
     target = profile.reward.terms[0].target
     return {"stroke": linear_motor_optimal_stroke(plant, "time", float(target))}
 
 
 def _linear_motor_position(profile: Profile, plant: Any) -> dict[str, float]:
-    from carlatune.drivers.sim.references import linear_motor_optimal_stroke
+    from carlatune.bench.references import linear_motor_optimal_stroke
 
     return {"stroke": linear_motor_optimal_stroke(plant, "position")}
 
 
 def _state_feedback(profile: Profile, plant: Any) -> dict[str, float]:
-    from carlatune.drivers.sim.references import best_linear_gains
+    from carlatune.bench.references import best_linear_gains
 
     (k1, k2), _cost = best_linear_gains(plant)
     return {"k1": k1, "k2": k2}
 
 
 def _tractor(profile: Profile, plant: Any) -> dict[str, float]:
-    from carlatune.drivers.sim.references import tractor_reference
+    from carlatune.bench.references import tractor_reference
 
     ref = tractor_reference(plant)
     return {n: ref[n] for n in profile.parameters}
 
 
 def _wire_winder(profile: Profile, plant: Any) -> dict[str, float]:
-    from carlatune.drivers.sim.references import wire_winder_optimum
+    from carlatune.bench.references import wire_winder_optimum
 
     # the flat-winding turns of the empty bobbin: where every run starts
     return wire_winder_optimum(plant, 0.0)

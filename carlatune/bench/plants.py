@@ -62,7 +62,8 @@ def _baseline_inputs(profile: Any, plant: Any) -> dict[str, float]:
 
 def bare_round(profile_name: str, seconds: float, seed: int) -> tuple[float, float]:
     """Plant steps per second and steps per trial, trials back to back for ``seconds``."""
-    from carlatune.drivers.sim.plant import make_plant, run_episode
+    from carlatune.bench.episode import run_episode
+    from carlatune.drivers.sim.plant import make_plant
     from carlatune.profile import load_profile
 
     profile = load_profile(profile_name)

@@ -22,8 +22,9 @@ from typing import Any
 import click
 import numpy as np
 
+from carlatune.bench.episode import run_episode
 from carlatune.bench.machines import CORNER_TOLERANCE, EQUILIBRIA, corner
-from carlatune.drivers.sim.plant import make_plant, run_episode
+from carlatune.drivers.sim.plant import make_plant
 from carlatune.learners import make_learner
 from carlatune.profile import load_profile
 

@@ -91,20 +91,6 @@ def make_plant(name: str, **options: Any) -> Plant:
         raise UsageError(f"plant {name!r}: {err}") from err
 
 
-def run_episode(plant: Plant, inputs: Mapping[str, float]) -> tuple[dict[str, float], int]:
-    """One trial on a bare plant, the protocol the trial runner drives it by: ``start``
-    raised with ``inputs`` (a rising edge), steps until ``done``, ``start`` released. The
-    outputs at ``done`` and the plant steps taken, the release included."""
-    running = {**inputs, "start": 1.0}
-    out = plant.step(running)
-    steps = 1
-    while out["done"] < 1.0:
-        out = plant.step(running)
-        steps += 1
-    plant.step({**running, "start": 0.0})
-    return out, steps + 1
-
-
 def builtin_plants() -> list[str]:
     """Names of the plants carlatune ships (not those registered by tests or plugins)."""
     return sorted(n for n, target in PLANTS.items() if target.startswith("carlatune."))

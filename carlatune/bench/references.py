@@ -15,15 +15,15 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+
+from carlatune.bench.episode import run_episode
 from carlatune.drivers.sim.fopdt_pid import FopdtPid
 from carlatune.drivers.sim.linear_motor import LinearMotor
-from carlatune.drivers.sim.plant import run_episode
 from carlatune.drivers.sim.process import Process
 from carlatune.drivers.sim.reservoirs import Reservoirs
 from carlatune.drivers.sim.state_feedback import StateFeedbackPlant
 from carlatune.drivers.sim.tractor import Tractor, tractor_gains_from_slip
 from carlatune.drivers.sim.wire_winder import WireWinder
-
 from carlatune.errors import UsageError
 
 
