@@ -63,7 +63,7 @@ def main(ctx: click.Context, debug: bool) -> None:
     """Tune PID gains and set-points online with learning automata (CARLA, ESCARLA).
 
     \b
-    Exit codes: 0 ok, 1 internal error, 2 bad input, 3 not built yet,
+    Exit codes: 0 ok, 1 internal error, 2 bad input,
     4 driver/communication error, 5 safety stop (or values not put back),
     6 run directory locked, 130 interrupted (values put back).
     """

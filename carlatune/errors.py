@@ -5,7 +5,6 @@
     CarlatuneError                 exit 1  (anything not listed below)
      +-- UsageError                exit 2  bad input: profile, option, file, run directory
      |    +-- ProfileError         exit 2  a profile that does not load or validate
-     +-- NotBuiltError             exit 3  a command or option that is not built yet
      +-- DriverError               exit 4  the medium failed: connection, timeout, protocol
      |    +-- LinkError            exit 4  the link failed: connection refused or lost, bus
      |         |                           error (an outage, which may pass)
@@ -54,12 +53,6 @@ class ProfileError(UsageError):
         super().__init__(f"{where}{what}{message}")
 
 
-class NotBuiltError(CarlatuneError):
-    """A command or feature that exists in the interface but is not built yet."""
-
-    exit_code = 3
-
-
 class DriverError(CarlatuneError):
     """The medium failed. The message names the register, frame or signal involved."""
 
@@ -103,7 +96,6 @@ EXIT_CODES: dict[str, int] = {
     "ok": EXIT_OK,
     "error": CarlatuneError.exit_code,
     "bad input": UsageError.exit_code,
-    "not built": NotBuiltError.exit_code,
     "driver": DriverError.exit_code,
     "safety stop": SafetyStop.exit_code,
     "run locked": RunLocked.exit_code,

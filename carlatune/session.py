@@ -132,15 +132,9 @@ class Plan:
     #: a resumed run's learning trials done so far (None: a new run)
     done: int | None = None
 
-    def writes(self) -> dict[str, float]:
-        from carlatune.trial import written_values
-
-        return written_values(self.profile, self.profile.baseline)
-
 
 def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
          seed: int | None = None, out: Path | None = None,
-         baseline: Mapping[str, float] | None = None,
          baseline_from: Callable[[Profile], Mapping[str, float]] | None = None,
          model: str | None = None, address: Mapping[str, Any] | None = None) -> Plan:
     """``model``: a process model (SPEC or file, :mod:`carlatune.process_model`) a dry run
@@ -154,8 +148,7 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
                              "its plant is simulated")
         profile = override(profile, address)
         address = {k: profile.driver_config[k] for k in address}
-    if baseline_from is not None:
-        baseline = baseline_from(profile)
+    baseline = baseline_from(profile) if baseline_from is not None else None
     profile = with_baseline(profile, baseline)
     seed = profile.seed if seed is None else seed
     trials = profile.stop.trials if trials is None else trials

@@ -30,7 +30,7 @@ from carlatune.errors import CarlatuneError, DriverError, SafetyStop, UsageError
 from carlatune.journal import append, read_journal
 from carlatune.learners.base import Learner
 from carlatune.profile.model import Profile
-from carlatune.restore import Before, capture, profile_values, put_back, put_back_text
+from carlatune.restore import Before, capture, put_back, put_back_text
 from carlatune.rundir import RunDir
 from carlatune.signals import Interrupted, shielded
 from carlatune.trial import ABORTED, FAILED, OK, TrialResult, run_trial, written_values
@@ -120,8 +120,7 @@ def _now() -> str:
 
 class Tuner:
     def __init__(self, profile: Profile, driver: Driver, learner: Learner, run: RunDir, *,
-                 trials: int, progress: ProgressFn | None = None,
-                 learner_factory: Callable[[], Learner] | None = None) -> None:
+                 trials: int, progress: ProgressFn | None = None) -> None:
         self.profile = profile
         self.driver = driver
         self.learner = learner
@@ -146,7 +145,6 @@ class Tuner:
         self.before: Before | None = None
         #: the values the machine holds now for the ramped channels (None: unknown)
         self.holding: dict[str, float] | None = None
-        self._fresh = learner_factory
         #: the wall clock the checkpoints are spaced by (injectable, as the driver's clock)
         self.wall: Callable[[], float] = time.monotonic
         #: the clock outages are waited out on (the restore window, the waits between its
@@ -211,11 +209,11 @@ class Tuner:
         if before:
             self.before = Before.from_record(before[0])
         elif self.records:
-            # written before the machine's values were journaled: the profile's are all
-            # that is known of them
-            log.warning("%s: the journal does not say what the machine held before the "
-                        "run; the profile's values will be put back", self.run.path)
-            self.before = Before(profile_values(self.profile), ())
+            # the first line of every journal with trials in it: without it nothing says
+            # what to put back
+            raise UsageError(f"{self.run.journal_path}: trials but no line of what the "
+                             "machine held before the run (kind: before): it cannot be "
+                             "resumed")
         told = self._restore_learner()
         for rec in self.learn_records()[told:]:
             cand = self.learner.ask()

@@ -30,16 +30,14 @@ def test_console_entry_in_subprocess() -> None:
     assert "carlatune" in out.stdout
 
 
-def test_unbuilt_benchmark_says_so_and_exits_3() -> None:
+@pytest.mark.parametrize("name", ["learners", "machines", "io", "peers", "plants", "startup"])
+def test_every_benchmark_is_there_and_shows_its_help(name: str) -> None:
     from carlatune.bench import BENCHES
 
-    for name, (module, _) in BENCHES.items():
-        try:
-            __import__(module)
-        except ModuleNotFoundError:
-            result = CliRunner().invoke(main, ["bench", name])
-            assert result.exit_code == 3, result.output
-            assert "not built yet" in result.output
+    assert name in BENCHES
+    result = CliRunner().invoke(main, ["bench", name, "--help"])
+    assert result.exit_code == 0, result.output
+    assert f"Usage: main bench {name} " in result.output
 
 
 def test_unknown_benchmark_is_bad_input() -> None:

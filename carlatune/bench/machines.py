@@ -1,8 +1,8 @@
 """``carlatune bench machines``: dry runs of every built-in simulated profile over seeds.
 
-Each run is a real dry run (:func:`carlatune.session.plan` and the
-:class:`~carlatune.tuner.Tuner` into a temporary run directory, without the checkpoints a
-benchmark never resumes from), observed trial by trial through the tuner's progress hook.
+Each run is a real dry run, as ``carlatune dry-run`` makes it (:func:`carlatune.session.plan`
+and :func:`~carlatune.session.execute` into a temporary run directory), observed trial by
+trial through the tuner's progress hook.
 Each machine is scored by the quantities its criterion in issue 5 names, against the
 references of :mod:`carlatune.bench.references`:
 
@@ -44,8 +44,7 @@ from carlatune.drivers.sim.driver import SimDriver
 from carlatune.drivers.sim.plant import Plant
 from carlatune.errors import UsageError
 from carlatune.profile import Profile, load_profile
-from carlatune.rundir import RunDir
-from carlatune.session import DRY_RUN, build_driver, build_learner, plan
+from carlatune.session import DRY_RUN, build_driver, build_learner, execute, plan
 from carlatune.trial import run_trial, written_values
 from carlatune.tuner import LEARN, VERIFY, Tuner
 
@@ -398,15 +397,6 @@ CASES: dict[str, Case] = {c.profile: c for c in (
 )}
 
 
-class _BenchTuner(Tuner):
-    """The tuner without checkpoints: they exist to resume a run, which a benchmark never
-    does, and each rewrites the whole learner state (quadratic in the trials: most of a
-    long dry run's time)."""
-
-    def checkpoint(self) -> None:
-        pass
-
-
 def run_case(name: str, seed: int, trials: int,
              source: str | Path | None = None) -> dict[str, Any]:
     """One dry run of built-in profile ``name`` (or of the variant of it in file ``source``,
@@ -434,14 +424,10 @@ def run_case(name: str, seed: int, trials: int,
     with tempfile.TemporaryDirectory(prefix="carlatune-bench-") as tmp:
         p = plan(source if source is not None else name, mode=DRY_RUN, trials=trials,
                  seed=seed, out=Path(tmp) / "run")
-        run = RunDir.create(p.run_path, p.profile.text, p.meta)
-        with run, p.driver:
-            tuner = _BenchTuner(p.profile, p.driver, p.learner, run, trials=p.trials,
-                                progress=watch)
-            tuner.tune()
+        execute(p, progress=watch)
         # the verification trial is not told to the learner: this is its answer after the
         # last learning trial
-        obs.recommended[len(obs.rewards)] = tuner.learner.recommend()
+        obs.recommended[len(obs.rewards)] = p.learner.recommend()
         phases = getattr(p.learner, "phases", None)
         obs.phases = list(phases()) if callable(phases) else []
         assert isinstance(p.driver, SimDriver)

@@ -6,28 +6,12 @@ import click
 
 from carlatune.bench import BENCHES
 from carlatune.commands.lazy import LazyGroup
-from carlatune.errors import NotBuiltError, UsageError
+from carlatune.errors import UsageError
 from carlatune.names import suggest
 
 
 class BenchGroup(LazyGroup):
     """Subcommands imported lazily, so one benchmark's heavy imports never slow another."""
-
-    def load(self, name: str) -> click.Command:
-        module_name, help_text = BENCHES[name]
-        try:
-            return super().load(name)
-        except ModuleNotFoundError as err:
-            if err.name != module_name:
-                raise
-
-        @click.command(name, help=f"{help_text} [not built yet]",
-                       context_settings={"ignore_unknown_options": True})
-        @click.argument("args", nargs=-1, type=click.UNPROCESSED)
-        def pending(args: tuple[str, ...]) -> None:
-            raise NotBuiltError(f"'carlatune bench {name}' is not built yet") from None
-
-        return pending
 
     def resolve_command(self, ctx: click.Context,
                         args: list[str]) -> tuple[str | None, click.Command | None, list[str]]:

@@ -96,7 +96,7 @@ class CARLA(BoxLearner):
     def from_state(cls, state: Mapping[str, Any]) -> CARLA:
         learner = cls.restore_common(state)
         learner.agents = [Automaton.from_state(learner.options, a) for a in state["agents"]]
-        best = state.get("best")  # absent from states written before it was kept
+        best = state["best"]
         learner.best = None if best is None else (
             {n: float(v) for n, v in learner.in_order(best[0]).items()}, float(best[1]))
         return learner

@@ -378,9 +378,8 @@ class ESCARLA(BoxLearner):
              **{k: learner.in_order(rec[k]) for k in ("action", "interval", "excluded")}}
             for rec in state["history"]]
         learner.best = None if state["best"] is None else int(state["best"])
-        # both absent from states written before they were kept
         for key in ("best_trial", "phase_best"):
-            bt = state.get(key)
+            bt = state[key]
             setattr(learner, key, None if bt is None else (
                 {k: float(v) for k, v in learner.in_order(bt[0]).items()}, float(bt[1])))
         return learner
