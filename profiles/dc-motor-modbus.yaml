@@ -1,6 +1,6 @@
-# generated from dc-motor.yaml by carlatune.drivers.serve.profiles, with the driver
-# section of the machine served over Modbus (`carlatune serve`); regenerate with
-# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# generated from dc-motor.yaml by tools/generate_profiles.py, with the driver section
+# of the machine served over Modbus (`carlatune serve`); regenerate with
+# `python tools/generate_profiles.py`, do not edit.
 # The DC motor of the dissertation (section 7.1.2, Busoniu et al. 2010), as a gain-tuning
 # problem: turn the shaft from 0 to pi; the learner tunes the gains of u = -K (x - x_g) once
 # per episode; the reward is the negated episode cost of eq 7.2 (Q = diag(5, 0.01),

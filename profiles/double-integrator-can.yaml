@@ -1,6 +1,6 @@
-# generated from double-integrator.yaml by carlatune.drivers.serve.profiles, with the driver
-# section of the machine served over CAN (`carlatune serve`); regenerate with
-# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# generated from double-integrator.yaml by tools/generate_profiles.py, with the driver section
+# of the machine served over CAN (`carlatune serve`); regenerate with
+# `python tools/generate_profiles.py`, do not edit.
 # The double integrator of the dissertation (section 7.1.1), as a gain-tuning problem: the
 # learner tunes the state-feedback gains of u = -K (x - x_g) once per episode; the reward is
 # the negated episode cost of eq 7.2 (Q = diag(0, 1), R = 1, -50 on leaving the bounds).

@@ -1,6 +1,6 @@
-# generated from fopdt-pid.yaml by carlatune.drivers.serve.profiles, with the driver
-# section of the machine served over Modbus (`carlatune serve`); regenerate with
-# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# generated from fopdt-pid.yaml by tools/generate_profiles.py, with the driver section
+# of the machine served over Modbus (`carlatune serve`); regenerate with
+# `python tools/generate_profiles.py`, do not edit.
 # A generic industrial loop: a first-order-plus-dead-time process under a PID (parallel form,
 # output limits with anti-windup, filtered derivative on the measurement). Copy this file to
 # tune a loop of your own: point `driver` at your controller (modbus: or can:, see

@@ -1,6 +1,6 @@
-# generated from linear-motor.yaml by carlatune.drivers.serve.profiles, with the driver
-# section of the machine served over Modbus (`carlatune serve`); regenerate with
-# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# generated from linear-motor.yaml by tools/generate_profiles.py, with the driver section
+# of the machine served over Modbus (`carlatune serve`); regenerate with
+# `python tools/generate_profiles.py`, do not edit.
 # The linear motor of the dissertation (section 6.2.1), time task: punch the mass so that
 # it passes the sensor at t0 = 0.23 s after the start of the stroke. The thesis does not give
 # t0; 0.23 s makes the mass pass the sensor while still sliding fast (stroke about 0.58),

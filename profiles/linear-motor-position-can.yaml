@@ -1,6 +1,6 @@
-# generated from linear-motor-position.yaml by carlatune.drivers.serve.profiles, with the driver
-# section of the machine served over CAN (`carlatune serve`); regenerate with
-# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# generated from linear-motor-position.yaml by tools/generate_profiles.py, with the driver section
+# of the machine served over CAN (`carlatune serve`); regenerate with
+# `python tools/generate_profiles.py`, do not edit.
 # The linear motor of the dissertation (section 6.2.1), position task: punch the mass so
 # that it comes to rest with its 1 cm element in front of the sensor, which then fires for
 # the rest of the 4 s window.

@@ -1,6 +1,6 @@
-# generated from reservoirs.yaml by carlatune.drivers.serve.profiles, with the driver
-# section of the machine served over CAN (`carlatune serve`); regenerate with
-# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# generated from reservoirs.yaml by tools/generate_profiles.py, with the driver section
+# of the machine served over CAN (`carlatune serve`); regenerate with
+# `python tools/generate_profiles.py`, do not edit.
 # The hydrologic problem of the dissertation (section 6.2.4): two provinces choose the target
 # levels of their reservoirs; ESCARLA explores phase after phase so that the team finds one
 # equilibrium and then another (thesis Table 6.3).

@@ -1,6 +1,6 @@
-# generated from tractor.yaml by carlatune.drivers.serve.profiles, with the driver
-# section of the machine served over Modbus (`carlatune serve`); regenerate with
-# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# generated from tractor.yaml by tools/generate_profiles.py, with the driver section
+# of the machine served over Modbus (`carlatune serve`); regenerate with
+# `python tools/generate_profiles.py`, do not edit.
 # The autonomous tractor of the dissertation (section 6.2.2): learn the slip factor kT; the
 # PID gains follow from it by eq 6.14 and the feed-forward of eq 6.13 uses it too. One trial
 # is one turn of the eight-shaped reference.

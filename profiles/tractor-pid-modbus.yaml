@@ -1,6 +1,6 @@
-# generated from tractor-pid.yaml by carlatune.drivers.serve.profiles, with the driver
-# section of the machine served over Modbus (`carlatune serve`); regenerate with
-# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# generated from tractor-pid.yaml by tools/generate_profiles.py, with the driver section
+# of the machine served over Modbus (`carlatune serve`); regenerate with
+# `python tools/generate_profiles.py`, do not edit.
 # The autonomous tractor of the dissertation (section 6.2.2) with three agents tuning the
 # PID gains Kp, Kd, Ki directly (no model of the slip): the harder problem the slip factor
 # derivation avoids. The feed-forward keeps the machine's nominal slip.

@@ -1,6 +1,6 @@
-# generated from wire-winder.yaml by carlatune.drivers.serve.profiles, with the driver
-# section of the machine served over Modbus (`carlatune serve`); regenerate with
-# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# generated from wire-winder.yaml by tools/generate_profiles.py, with the driver section
+# of the machine served over Modbus (`carlatune serve`); regenerate with
+# `python tools/generate_profiles.py`, do not edit.
 # The wire winding machine of the dissertation (section 6.2.3), flat flanges: two agents
 # learn the turning points of the traverse at the left and the right flange. Stationary.
 name: wire-winder-modbus

@@ -1,6 +1,6 @@
-# generated from wire-winder-round.yaml by carlatune.drivers.serve.profiles, with the driver
-# section of the machine served over Modbus (`carlatune serve`); regenerate with
-# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# generated from wire-winder-round.yaml by tools/generate_profiles.py, with the driver section
+# of the machine served over Modbus (`carlatune serve`); regenerate with
+# `python tools/generate_profiles.py`, do not edit.
 # The wire winding machine of the dissertation (section 6.2.3), round flanges that bend
 # outwards as the bobbin fills: the best turning points drift (a non-stationary problem),
 # so the exploration keeps a fixed spreading rate instead of narrowing over the budget.

@@ -5,15 +5,17 @@ profile they come from, its plant options included)."""
 from __future__ import annotations
 
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 import yaml
-from carlatune.drivers.serve import profiles as gen
 from carlatune.drivers.serve.maps import HAND_WRITTEN
 
 from carlatune import session
 from carlatune.profile import load_profile
+from tools import generate_profiles as gen
 
 SIM = """\
 # a comment that must survive
@@ -55,10 +57,16 @@ def profiles_dir(tmp_path: Path, root: Path) -> Path:
     return tmp_path
 
 
-def test_shipped_fieldbus_profiles_match_the_generator(root: Path) -> None:
+def test_the_shipped_generated_files_are_the_tools_output(root: Path) -> None:
+    # as a developer runs it: the script, from the checkout, on the shipped folder
+    out = subprocess.run([sys.executable, "tools/generate_profiles.py", "--check"], cwd=root,
+                         capture_output=True, text=True)
+    assert (out.returncode, out.stderr) == (0, "")
+
+
+def test_every_simulated_profile_has_its_twins(root: Path) -> None:
     directory = root / "profiles"
-    assert gen.stale_files(directory) == []
-    made = gen.generated_files(directory)
+    made = gen.profile_files(directory)
     # every simulated profile has its two field-bus profiles, plant options or not
     sims = [p for p in directory.glob("*.yaml") if "sim" in yaml.safe_load(p.read_text())["driver"]]
     # but the process plant's: its maps are hand-written, and so are its twins, the
@@ -93,10 +101,10 @@ def test_generated_profile_keeps_everything_but_the_driver(profiles_dir: Path) -
 def test_generator_writes_checks_and_reports_orphans(profiles_dir: Path) -> None:
     sim_profile(profiles_dir, "motor-a")
     sim_profile(profiles_dir, "motor-b", options=", options: {friction: 0.4}")
-    assert gen.stale_files(profiles_dir) == ["motor-a-can.yaml: missing",
-                                             "motor-a-modbus.yaml: missing",
-                                             "motor-b-can.yaml: missing",
-                                             "motor-b-modbus.yaml: missing"]
+    assert gen.stale_profiles(profiles_dir) == ["motor-a-can.yaml: missing",
+                                                "motor-a-modbus.yaml: missing",
+                                                "motor-b-can.yaml: missing",
+                                                "motor-b-modbus.yaml: missing"]
     assert gen.main(["--dir", str(profiles_dir)]) == 0
     # a plant with options is served under its profile's name: it gets its twins too
     assert sorted(p.name for p in profiles_dir.glob("*.yaml")) == [
@@ -107,22 +115,19 @@ def test_generator_writes_checks_and_reports_orphans(profiles_dir: Path) -> None
     (profiles_dir / "motor-a-can.yaml").write_text(
         (profiles_dir / "motor-a-can.yaml").read_text().replace("stroke", "strok"))
     (profiles_dir / "motor-a.yaml").rename(profiles_dir / "motor-c.yaml")
-    problems = gen.stale_files(profiles_dir)
+    problems = gen.stale_profiles(profiles_dir)
     assert "motor-a-can.yaml: no simulated profile generates it" in problems
     assert "motor-c-modbus.yaml: missing" in problems
     assert gen.main(["--dir", str(profiles_dir), "--check"]) == 1
 
 
 @pytest.mark.parametrize("args", [[], ["--check"]])
-def test_generators_refuse_a_missing_folder_by_name(tmp_path: Path, args: list[str],
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
-    from carlatune.drivers.serve import maps
-
+def test_the_generator_refuses_a_missing_folder_by_name(
+        tmp_path: Path, args: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     missing = tmp_path / "no-such"
-    for generator in (gen, maps):
-        assert generator.main(["--dir", str(missing), *args]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert err == [f"error: {missing}: no such folder"]
+    assert gen.main(["--dir", str(missing), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: {missing}: no such folder"]
     assert not missing.exists()
 
 
@@ -137,7 +142,7 @@ def test_a_source_with_two_driver_keys_is_one_clear_error(profiles_dir: Path) ->
 def test_generated_profiles_load_and_dry_run_against_the_plant(
         profiles_dir: Path, tmp_path: Path, medium: str) -> None:
     sim_profile(profiles_dir, "motor")
-    gen.write_files(profiles_dir)
+    gen.write_profiles(profiles_dir)
     path = profiles_dir / f"motor-{medium}.yaml"
     profile = load_profile(path)
     assert profile.driver_kind == medium and profile.machine == "motor"

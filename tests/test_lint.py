@@ -23,8 +23,8 @@ def _tool(name: str) -> str:
 
 
 def test_ruff() -> None:
-    out = subprocess.run([_tool("ruff"), "check", "carlatune", "drivers", "tests"], cwd=ROOT,
-                         capture_output=True, text=True)
+    out = subprocess.run([_tool("ruff"), "check", "carlatune", "drivers", "tests", "tools"],
+                         cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
 
 

@@ -34,6 +34,19 @@ def test_wheel_has_no_bare_top_level_packages(wheel: Path) -> None:
     assert "carlatune/profiles/maps/linear-motor.dbc" in names
 
 
+def test_wheel_holds_no_writer_into_the_source_tree(wheel: Path) -> None:
+    """The generators of profiles/ and of the schema are tools of a checkout (tools/): the
+    installed code finds its data through importlib.resources, never by walking up from
+    its own ``__file__`` to where a checkout keeps its sources."""
+    archive = zipfile.ZipFile(wheel)
+    modules = [n for n in archive.namelist() if n.endswith(".py")]
+    assert "carlatune/drivers/serve/maps.py" in modules  # the in-memory builders stay
+    for gone in ("carlatune/drivers/serve/profiles.py", "carlatune/drivers/serve/generated.py",
+                 "carlatune/profile/__main__.py"):
+        assert gone not in modules
+    assert [n for n in modules if "__file__" in archive.read(n).decode("utf-8")] == []
+
+
 @pytest.mark.slow
 def test_fresh_venv_from_wheel(wheel: Path, tmp_path: Path) -> None:
     """pip install of the wheel into a new venv: --help works, profiles are found, no

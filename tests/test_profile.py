@@ -93,14 +93,14 @@ def test_mutated_profile_loads_or_raises_profile_error(pos: int, insert: str) ->
 
 def test_shipped_json_schema_is_generated_from_the_definitions(root: Path) -> None:
     shipped = json.loads((root / "profiles" / "schema.json").read_text())
-    assert shipped == json_schema(), "regenerate: python -m carlatune.profile"
+    assert shipped == json_schema(), "regenerate: python tools/generate_schema.py"
 
 
 def test_docs_reference_is_generated_from_the_definitions(root: Path) -> None:
     from carlatune.metrics import markdown_table
 
     doc = (root / "docs" / "profiles.md").read_text()
-    assert markdown_reference() in doc, "regenerate: python -m carlatune.profile"
+    assert markdown_reference() in doc, "regenerate: python tools/generate_schema.py"
     assert markdown_table() in doc
 
 

@@ -108,12 +108,14 @@ def test_serve_names_the_culprit_without_a_traceback(tmp_path: Path) -> None:
     assert "Traceback" not in result.output
 
 
-def test_a_twin_dry_runs_the_machine_its_source_profile_serves(tmp_path: Path) -> None:
+def test_a_twin_dry_runs_the_machine_its_source_profile_serves(tmp_path: Path,
+                                                               root: Path) -> None:
     # the twin of an optioned profile in its own folder: its dry run uses the options
     (tmp_path / "heavy.yaml").write_text(HEAVY.replace("name: linear-motor", "name: heavy"))
     twin = yaml.safe_load(HEAVY)
     twin.update(name="heavy-modbus", machine="heavy",
-                driver={"modbus": {"map": str(maps.MAPS_DIR / "linear-motor.modbus.yaml")}})
+                driver={"modbus": {"map": str(root / "profiles" / "maps" /
+                                              "linear-motor.modbus.yaml")}})
     (tmp_path / "heavy-modbus.yaml").write_text(yaml.safe_dump(twin))
     driver = session.build_driver(load_profile(tmp_path / "heavy-modbus.yaml"),
                                   session.DRY_RUN, seed=0)

@@ -20,19 +20,20 @@ from carlatune.drivers.sim.plant import builtin_plants
 
 from carlatune.errors import UsageError
 from tests.toy_plant import NAME, ToyLag
+from tools import generate_profiles as gen
 
 
 def test_shipped_maps_match_the_generator(root: Path) -> None:
     directory = root / "profiles" / "maps"
     machines = builtin_plants()
-    assert maps.stale_files(directory, machines) == []
+    assert gen.stale_maps(directory, machines) == []
     assert shipped_maps_dir().resolve() == directory.resolve()
 
 
 def test_stale_and_orphan_files_are_reported(tmp_path: Path) -> None:
-    maps.write_files(tmp_path, [])
+    gen.write_maps(tmp_path, [])
     (tmp_path / "ghost.dbc").write_text("")
-    assert maps.stale_files(tmp_path, []) == ["ghost.dbc: no registered plant generates it"]
+    assert gen.stale_maps(tmp_path, []) == ["ghost.dbc: no registered plant generates it"]
 
 
 def test_generated_maps_cover_the_plant_and_load() -> None:
@@ -108,7 +109,7 @@ def test_the_process_plant_is_served_with_the_templates_hand_written_maps(root: 
 
 
 def test_a_missing_hand_written_map_is_reported(tmp_path: Path) -> None:
-    maps.write_files(tmp_path, ["process"])
+    gen.write_maps(tmp_path, ["process"])
     assert list(tmp_path.iterdir()) == []  # the generator writes none of them
-    assert maps.stale_files(tmp_path, ["process"]) == [
+    assert gen.stale_maps(tmp_path, ["process"]) == [
         "pid-loop.modbus.yaml: missing", "pid-loop.can.yaml: missing", "pid-loop.dbc: missing"]

@@ -1,11 +1,10 @@
 """Register maps and DBC files of the served machines, generated from the plants' channels.
 
 The files in ``profiles/maps/`` are what ``carlatune serve`` exposes and what the machines'
-profiles read, so they are generated here and a test checks the shipped files against this
-generator for every registered plant. Regenerate after changing a plant::
-
-    python -m carlatune.drivers.serve.maps          # write profiles/maps/
-    python -m carlatune.drivers.serve.maps --check  # exit 1 if a file is out of date
+profiles read: they are these builders' text, written by ``python tools/generate_profiles.py``
+(a development tool, not installed), and a test checks the shipped files against them for
+every registered plant. ``serve`` builds the same maps in memory for a registered plant
+without shipped files.
 
 Layout: inputs are holding registers and outputs input registers, float32 with big word
 and byte order, in channel order from address 0 (two registers each). On CAN, inputs go
@@ -29,17 +28,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from collections.abc import Iterable, Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import yaml
 from cantools.database.can import Database, Message, Node, Signal
 from cantools.database.conversion import BaseConversion
 from carlatune.drivers.base import Channel
-from carlatune.drivers.serve.generated import differences, generator_main, write_texts
-from carlatune.drivers.sim.plant import Plant, builtin_plants, make_plant
+from carlatune.drivers.sim.plant import Plant, make_plant
 
 DEFAULT_MODBUS_URL = "tcp://127.0.0.1:5020"
 DEFAULT_DEVICE_ID = 1
@@ -51,8 +47,6 @@ COMMAND_BASE_ID = 0x100
 STATUS_BASE_ID = 0x200
 SIGNALS_PER_FRAME = 2
 
-MAPS_DIR = Path(__file__).resolve().parents[2] / "profiles" / "maps"
-
 #: plant -> the stem of its hand-written files in profiles/maps (<stem>.modbus.yaml,
 #: <stem>.can.yaml, <stem>.dbc), which the generator leaves alone
 HAND_WRITTEN: dict[str, str] = {"process": "pid-loop"}
@@ -63,14 +57,9 @@ def served_stem(plant: str) -> str:
     return HAND_WRITTEN.get(plant, plant)
 
 
-def hand_written_files(plant: str) -> list[str]:
-    stem = HAND_WRITTEN[plant]
-    return [f"{stem}.modbus.yaml", f"{stem}.can.yaml", f"{stem}.dbc"]
-
-
 def header(machine: str) -> str:
-    return (f"# {machine}: generated from the plant's channels by carlatune.drivers.serve.maps;\n"
-            f"# regenerate with `python -m carlatune.drivers.serve.maps`, do not edit.\n")
+    return (f"# {machine}: generated from the plant's channels (carlatune.drivers.serve.maps);\n"
+            f"# regenerate with `python tools/generate_profiles.py`, do not edit.\n")
 
 
 def _limits(ch: Channel) -> dict[str, float]:
@@ -182,42 +171,3 @@ def generated_files(machine: str, plant: Plant | None = None) -> dict[str, str]:
     return {f"{machine}.modbus.yaml": modbus_map_text(machine, p, also),
             f"{machine}.can.yaml": can_map_text(machine, p),
             f"{machine}.dbc": dbc_text(machine, p, also)}
-
-
-def stale_files(directory: Path, machines: Sequence[str]) -> list[str]:
-    """Files that differ from the generator, are missing, or belong to no machine (a
-    hand-written machine's files must be there; their text is the author's)."""
-    expected: dict[str, str] = {}
-    hand_written: list[str] = []
-    for machine in machines:
-        if machine in HAND_WRITTEN:
-            hand_written += hand_written_files(machine)
-        else:
-            expected.update(generated_files(machine))
-    problems = differences(directory, expected)
-    problems += [f"{name}: missing" for name in hand_written
-                 if not (directory / name).is_file()]
-    for path in sorted(directory.glob("*")):
-        if path.suffix in (".yaml", ".dbc") and path.name not in (*expected, *hand_written):
-            problems.append(f"{path.name}: no registered plant generates it")
-    return problems
-
-
-def write_files(directory: Path, machines: Sequence[str]) -> list[Path]:
-    files: dict[str, str] = {}
-    for machine in machines:
-        if machine not in HAND_WRITTEN:
-            files.update(generated_files(machine))
-    return write_texts(directory, files)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    machines = builtin_plants()
-    return generator_main(argv, prog="python -m carlatune.drivers.serve.maps", doc=__doc__,
-                          default_dir=MAPS_DIR,
-                          stale=lambda d: stale_files(d, machines),
-                          write=lambda d: write_files(d, machines))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,5 +1,5 @@
-# dc-motor: generated from the plant's channels by carlatune.drivers.serve.maps;
-# regenerate with `python -m carlatune.drivers.serve.maps`, do not edit.
+# dc-motor: generated from the plant's channels (carlatune.drivers.serve.maps);
+# regenerate with `python tools/generate_profiles.py`, do not edit.
 machine: dc-motor
 interface: udp_multicast
 channel: 239.74.163.2

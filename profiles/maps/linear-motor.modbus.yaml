@@ -1,5 +1,5 @@
-# linear-motor: generated from the plant's channels by carlatune.drivers.serve.maps;
-# regenerate with `python -m carlatune.drivers.serve.maps`, do not edit.
+# linear-motor: generated from the plant's channels (carlatune.drivers.serve.maps);
+# regenerate with `python tools/generate_profiles.py`, do not edit.
 machine: linear-motor
 url: tcp://127.0.0.1:5020
 device_id: 1

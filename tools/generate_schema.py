@@ -1,5 +1,8 @@
-"""``python -m carlatune.profile``: regenerate profiles/schema.json and the key reference
-of docs/profiles.md from the definitions in :mod:`carlatune.profile.schema`."""
+"""``python tools/generate_schema.py``: regenerate profiles/schema.json and the key reference
+of docs/profiles.md from the definitions in :mod:`carlatune.profile.schema`.
+
+A development tool, run from a checkout: not installed with the package (tests/test_profile.py
+checks that the shipped files are its output)."""
 
 from __future__ import annotations
 
@@ -10,7 +13,7 @@ from pathlib import Path
 from carlatune.metrics import markdown_table
 from carlatune.profile.schema import json_schema, markdown_reference
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 BEGIN, END = "<!-- reference:begin -->", "<!-- reference:end -->"
 
 
