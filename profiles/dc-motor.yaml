@@ -1,7 +1,8 @@
 # The DC motor of the dissertation (section 7.1.2, Busoniu et al. 2010), as a gain-tuning
 # problem: turn the shaft from 0 to pi; the learner tunes the gains of u = -K (x - x_g) once
 # per episode; the reward is the negated episode cost of eq 7.2 (Q = diag(5, 0.01),
-# R = 0.01). The best linear policy is the LQR (references.lqr_reference).
+# R = 0.01). The best linear policy is the LQR, the reference `carlatune bench machines`
+# scores against.
 name: dc-motor
 description: DC motor (thesis 7.1.2) - tune state-feedback gains per episode
 machine: dc-motor

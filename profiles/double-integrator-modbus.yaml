@@ -4,7 +4,7 @@
 # The double integrator of the dissertation (section 7.1.1), as a gain-tuning problem: the
 # learner tunes the state-feedback gains of u = -K (x - x_g) once per episode; the reward is
 # the negated episode cost of eq 7.2 (Q = diag(0, 1), R = 1, -50 on leaving the bounds).
-# The best linear policy is the LQR (carlatune.drivers.sim.references.lqr_reference).
+# The best linear policy is the LQR, the reference `carlatune bench machines` scores against.
 name: double-integrator-modbus
 description: Double integrator (thesis 7.1.1) - tune state-feedback gains per episode - over Modbus
 machine: double-integrator
@@ -30,10 +30,7 @@ reward:
   terms:
     - {metric: final, signal: cost, weight: -1.0}
 learner:
-  # the default learner: over 20 seeds the episode cost at 300 was 1.000 of the LQR's
-  # (quartiles 1.000-1.007), within 5 % in 20 of 20 runs; CARLA with its defaults
-  # (type: carla) 1.025, 18 of 20 (docs/performance.md, Machines)
-  type: carla-budget
+  type: carla-budget    # the default learner, its defaults (docs/algorithms.md)
 stop:
-  trials: 300            # the benchmark's budget: within 5 % of the LQR cost by then
+  trials: 300            # episodes: the budget `carlatune bench machines` scores it at
 seed: 0

@@ -39,10 +39,7 @@ reward:
     - {metric: final, signal: overshoot, weight: -100.0}
   failed: -1000.0        # an aborted trial (pv out of its envelope) scores worse than any
 learner:
-  # the default learner: over 20 seeds of 300 trials the tuned PID's reward was -77.9
-  # (SIMC -91.0) and beat SIMC in 20 of 20 runs; CARLA with its defaults (type: carla)
-  # -84.2, 19 of 20 (docs/performance.md, Machines)
-  type: carla-budget
+  type: carla-budget    # the default learner, its defaults (docs/algorithms.md)
 stop:
   trials: 300
 seed: 0

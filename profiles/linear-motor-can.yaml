@@ -35,9 +35,8 @@ reward:
   terms:
     - {metric: final, signal: first_fire_time, transform: gaussian, target: 0.23, c: 1000}
 learner:
-  # the default learner: over 5 seeds of 150 trials its dry runs averaged a reward of 0.80
-  # while learning and 0.99-1.00 at the tuned stroke, the thesis's CARLA (type: carla,
-  # options {alpha: 0.8, spread: 0.25}) 0.09 and 0.14-0.93 (docs/performance.md, Peers)
+  # the default learner, its defaults (docs/algorithms.md); the thesis's CARLA is
+  # type: carla, options {alpha: 0.8, spread: 0.25} (docs/machines/linear-motor.md)
   type: carla-budget
 stop:
   trials: 150

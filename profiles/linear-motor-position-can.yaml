@@ -32,12 +32,12 @@ reward:
   terms:
     - {metric: final, signal: fire_fraction}
 learner:
-  # the default learner, its spreading rate ending at 0.002 instead of 0.005: the needle
-  # (strokes where the mass stops in front of the sensor) is about 0.005 wide, and a policy
-  # as wide as that spends half its trials beside it (docs/machines/linear-motor.md)
+  # the default learner, its spreading rate ending narrower than the needle (the strokes
+  # where the mass stops in front of the sensor, about 0.005 wide) so that the policy ends
+  # on it rather than beside it (docs/machines/linear-motor.md)
   type: carla-budget
   options:
     spread_end: 0.002
 stop:
-  trials: 300            # as measured (carlatune bench machines)
+  trials: 300            # the budget `carlatune bench machines` scores it at
 seed: 0

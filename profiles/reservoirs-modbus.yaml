@@ -31,11 +31,10 @@ learner:
   type: escarla
   options:
     # two phases (Table 6.3); a phase ends when both agents reach convergence 0.98 or after
-    # 5000 trials. The thesis's alpha 0.1 leaves the policies nearly flat after 3000 noisy
-    # episodes; a bell that keeps its mass as it narrows (Alg 5.3 line 19 as printed) and
-    # alpha 1 let each phase converge; the covariance often peaks while the team crosses
-    # the other basin, so the excluded interval is moved onto where the phase converged
-    # (measured on the page)
+    # 5000 trials. alpha 1 (the thesis's is 0.1) and a bell that keeps its mass as it
+    # narrows (Alg 5.3 line 19 as printed) make a phase converge within that; the excluded
+    # interval is moved onto where the phase converged, not where its covariance peaked
+    # (why each: docs/machines/reservoirs.md)
     max_phases: 2
     max_phase_trials: 5000
     conv_stp: 0.98

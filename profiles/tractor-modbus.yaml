@@ -39,13 +39,11 @@ reward:
   terms:
     - {metric: final, signal: cost, weight: -1.0}
 learner:
-  # the default learner with a wider final spread: over 20 seeds of 200 turns the learned
-  # slip came within 0.009 of the true one (median) and, held, drove 0.98 times the best
-  # fixed slip's area per turn (docs/machines/tractor.md); with spread_end 0.005 (the
-  # default) 0.008 and 0.99, with 100 turns 0.011 and 1.00; the thesis's CARLA+ defaults
-  # (type: carla, options {}) 0.10 and 2.13
+  # the default learner, its spreading rate ending at 0.01 of the range: the policy keeps
+  # moving enough to follow the reward's slope under the GPS noise
+  # (docs/machines/tractor.md); the thesis's CARLA+ is type: carla, options {}
   type: carla-budget
   options: {spread_end: 0.01}
 stop:
-  trials: 200            # as measured (carlatune bench machines)
+  trials: 200            # turns: the budget `carlatune bench machines` scores it at
 seed: 0

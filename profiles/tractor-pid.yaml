@@ -9,9 +9,9 @@ driver:
     plant: tractor
 parameters:
   # ranges round the eq 6.14 gains (slip 0.6: kp 0.5, kd 1.25, ki 0.067), wide enough for
-  # the stronger feedback a loop driven with the nominal feed-forward needs (with kd <= 2.5
-  # and ki <= 0.15 the agents settled at both upper bounds); the baseline is the eq 6.14
-  # tuning for the machine's nominal slip, 0.5
+  # the stronger feedback a loop driven with the nominal feed-forward needs
+  # (docs/machines/tractor.md); the baseline is the eq 6.14 tuning for the machine's
+  # nominal slip, 0.5
   kp: {low: 0.1, high: 2.0, baseline: 0.4167, unit: rad/m, doc: proportional gain}
   kd: {low: 0.5, high: 5.0, baseline: 1.25, unit: rad s/m, doc: derivative gain}
   ki: {low: 0.0, high: 0.5, baseline: 0.0463, unit: rad/(m s), doc: integral gain}
@@ -30,10 +30,7 @@ reward:
   terms:
     - {metric: final, signal: cost, weight: -1.0}
 learner:
-  # the default learner: over 20 seeds of 200 turns the tuned gains, held, cost 1.11 times
-  # the best fixed slip's area per turn (docs/machines/tractor.md; 2.22 with the narrower
-  # ranges kp <= 1, kd <= 2.5, ki <= 0.15)
-  type: carla-budget
+  type: carla-budget    # the default learner, its defaults (docs/algorithms.md)
 stop:
-  trials: 200            # as measured (carlatune bench machines)
+  trials: 200            # turns: the budget `carlatune bench machines` scores it at
 seed: 0

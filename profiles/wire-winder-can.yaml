@@ -35,13 +35,9 @@ reward:
     - {metric: final, signal: dp_right, weight: -1.0}
 learner:
   # the default learner with a fixed spreading rate (no schedule: the optimum may move, so the
-  # exploration must not die out) and a learning rate of 1.0: over 20 seeds of 300 trials
-  # 90 % / 74 % (left / right) of the turns in trials 101-300 left the edge inside +-0.25 mm
-  # (half a wire) and the turning points lay a median 0.20 / 0.22 mm from the optimum; before
-  # the default learner's shared warm-start coin and clipped outliers: 86 % / 89 %, and
-  # with alpha 0.6: 84 % / 77 %, 0.24 / 0.23 mm; the thesis's settings
-  # (type: carla, options {spread_min: 0.02, bias: up}): 60 % / 57 %, 0.66 / 0.63 mm
-  # (docs/machines/wire-winder.md)
+  # exploration must not die out) and a learning rate of 1.0, as on the round bobbin
+  # (docs/machines/wire-winder.md); the thesis's settings are type: carla, options
+  # {spread_min: 0.02, bias: up}
   type: carla-budget
   options:
     schedule: false

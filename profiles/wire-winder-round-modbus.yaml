@@ -37,14 +37,8 @@ reward:
 learner:
   # the default learner with a fixed spreading rate (no schedule: the optimum drifts, so the
   # exploration must not die out) and a learning rate of 1.0, which moves the policy fast
-  # enough to follow: over 20 seeds of 300 trials 87 % / 85 % (left / right) of the turns in
-  # trials 101-300 left the edge inside +-0.25 mm (half a wire), the turning points lay a
-  # median 0.25 / 0.24 mm from the optimum and the left one followed 1.97 mm of its 1.97 mm
-  # drift (before the default learner's shared warm-start coin and clipped outliers: 82 % /
-  # 86 %, 1.76 mm;
-  # with alpha 0.6: 54 % / 76 %, 0.41 / 0.32 mm, 1.48 mm); the thesis's
-  # settings (type: carla, options {spread_min: 0.02, bias: up}): 35 % / 46 %, 0.97 /
-  # 1.02 mm, 1.02 mm (docs/machines/wire-winder.md)
+  # enough to follow the drift (docs/machines/wire-winder.md); the thesis's settings are
+  # type: carla, options {spread_min: 0.02, bias: up}
   type: carla-budget
   options:
     schedule: false
