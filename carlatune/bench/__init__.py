@@ -2,6 +2,12 @@
 
 Each benchmark is a click command in a module of its own, found by name in ``BENCHES`` and
 imported only when run. Claims about convergence and speed in the docs come from these.
+What only the benchmarks use lives here too: the thesis's test functions
+(:mod:`~carlatune.bench.testfunctions`), each plant's known optimum
+(:mod:`~carlatune.bench.references`), Howell's CARLA on a grid
+(:mod:`~carlatune.bench.grid_reference`), an episode on a bare plant
+(:mod:`~carlatune.bench.episode`). Nothing outside this package imports any of it;
+``carlatune bench`` reads only ``BENCHES`` (tests/test_bench_boundary.py).
 """
 
 from __future__ import annotations
