@@ -79,10 +79,10 @@ def main(ctx: click.Context, debug: bool) -> None:
     """Tune PID gains and set-points online with learning automata (CARLA, ESCARLA).
 
     \b
-    Exit codes: 0 ok, 1 internal error, 2 bad input, 3 not built yet,
+    Exit codes: 0 ok, 1 internal error, 2 bad input,
     4 driver/communication error, 5 safety stop (or values not put back),
     6 locked (the run directory, or the machine by another run), 130 interrupted
-    (values put back).
+    (values put back), 141 output closed.
     """
     ctx.ensure_object(dict)
     ctx.obj["debug"] = debug

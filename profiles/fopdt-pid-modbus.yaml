@@ -1,6 +1,6 @@
-# generated from fopdt-pid.yaml by carlatune.drivers.serve.profiles, with the driver
-# section of the machine served over Modbus (`carlatune serve`); regenerate with
-# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# generated from fopdt-pid.yaml by tools/generate_profiles.py, with the driver section
+# of the machine served over Modbus (`carlatune serve`); regenerate with
+# `python tools/generate_profiles.py`, do not edit.
 # A generic industrial loop: a first-order-plus-dead-time process under a PID (parallel form,
 # output limits with anti-windup, filtered derivative on the measurement). Copy this file to
 # tune a loop of your own: point `driver` at your controller (modbus: or can:, see
@@ -39,10 +39,7 @@ reward:
     - {metric: final, signal: overshoot, weight: -100.0}
   failed: -1000.0        # an aborted trial (pv out of its envelope) scores worse than any
 learner:
-  # the default learner: over 20 seeds of 300 trials the tuned PID's reward was -77.9
-  # (SIMC -91.0) and beat SIMC in 20 of 20 runs; CARLA with its defaults (type: carla)
-  # -84.2, 19 of 20 (docs/performance.md, Machines)
-  type: carla-budget
+  type: carla-budget    # the default learner, its defaults (docs/algorithms.md)
 stop:
   trials: 300
 seed: 0

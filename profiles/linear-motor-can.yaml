@@ -1,6 +1,6 @@
-# generated from linear-motor.yaml by carlatune.drivers.serve.profiles, with the driver
-# section of the machine served over CAN (`carlatune serve`); regenerate with
-# `python -m carlatune.drivers.serve.profiles`, do not edit.
+# generated from linear-motor.yaml by tools/generate_profiles.py, with the driver section
+# of the machine served over CAN (`carlatune serve`); regenerate with
+# `python tools/generate_profiles.py`, do not edit.
 # The linear motor of the dissertation (section 6.2.1), time task: punch the mass so that
 # it passes the sensor at t0 = 0.23 s after the start of the stroke. The thesis does not give
 # t0; 0.23 s makes the mass pass the sensor while still sliding fast (stroke about 0.58),
@@ -35,9 +35,8 @@ reward:
   terms:
     - {metric: final, signal: first_fire_time, transform: gaussian, target: 0.23, c: 1000}
 learner:
-  # the default learner: over 5 seeds of 150 trials its dry runs averaged a reward of 0.80
-  # while learning and 0.99-1.00 at the tuned stroke, the thesis's CARLA (type: carla,
-  # options {alpha: 0.8, spread: 0.25}) 0.09 and 0.14-0.93 (docs/performance.md, Peers)
+  # the default learner, its defaults (docs/algorithms.md); the thesis's CARLA is
+  # type: carla, options {alpha: 0.8, spread: 0.25} (docs/machines/linear-motor.md)
   type: carla-budget
 stop:
   trials: 150
