@@ -40,12 +40,14 @@ few seconds of signals.
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import hashlib
 import json
 import logging
 import os
 import re
+import stat
 import tempfile
 import zipfile
 from collections.abc import Mapping
@@ -63,6 +65,27 @@ log = logging.getLogger("carlatune.rundir")
 
 #: the folder of the copies of the files a run's profile refers to
 FILES = "files"
+#: the file a process working on the run holds a lock on (flock), with its pid
+LOCK = "lock"
+
+
+def _others(path: Path) -> bool:
+    """Whether ``path`` holds anything but a lock file (the one a process that was refused,
+    or that died before writing, leaves)."""
+    try:
+        with os.scandir(path) as entries:
+            return any(entry.name != LOCK for entry in entries)
+    except FileNotFoundError:
+        return False
+
+
+def _not_a_lock(target: Path, st: os.stat_result) -> str:
+    what = ("a symlink" if stat.S_ISLNK(st.st_mode) else
+            "a folder" if stat.S_ISDIR(st.st_mode) else
+            f"a file with {st.st_nlink} links" if stat.S_ISREG(st.st_mode) else
+            "not a regular file")
+    return (f"{target}: {what}, not a run's lock: refused (remove it if no carlatune "
+            "process works on the run)")
 
 
 def _umask() -> int:
@@ -127,19 +150,34 @@ class RunDir:
     @classmethod
     def create(cls, path: Path, profile_text: str, meta: dict[str, Any],
                files: Mapping[str, Referenced] | None = None) -> RunDir:
-        """A new run directory: the profile, a copy of each file it refers to (``files``,
-        by key path; recorded in meta.json under ``files``), then meta.json, last, so a
-        folder with a meta.json holds everything its run reads."""
-        if path.exists() and any(path.iterdir()):
+        """A new run directory, returned locked (its ``with`` block, or :meth:`release`,
+        lets go): the lock first, then the profile, a copy of each file it refers to
+        (``files``, by key path; recorded in meta.json under ``files``), then meta.json,
+        last, so a folder with a meta.json holds everything its run reads. Of two
+        processes creating one folder at once, one writes and the other is refused
+        (:class:`RunLocked`) having written nothing."""
+        if path.exists() and not path.is_dir():
+            raise UsageError(f"{path}: not a folder: a run directory is one")
+        if _others(path) and not (path / LOCK).exists():
+            # someone's folder, not a run's: not even a lock file is written into it
             raise UsageError(f"{path}: run directory exists and is not empty "
                              "(use 'carlatune resume' to continue it)")
         path.mkdir(parents=True, exist_ok=True)
-        (path / "signals").mkdir(exist_ok=True)
         run = cls(path)
-        atomic_write(path / "profile.yaml", profile_text.encode("utf-8"))
-        if files is not None:
-            meta = {**meta, "files": run._copy_files(files)}
-        run.write_json("meta.json", meta)
+        run._acquire()
+        try:
+            if _others(path):  # a run began here, or another process made it first
+                raise UsageError(f"{path}: run directory exists and is not empty "
+                                 "(use 'carlatune resume' to continue it)")
+            run._mark()
+            (path / "signals").mkdir(exist_ok=True)
+            atomic_write(path / "profile.yaml", profile_text.encode("utf-8"))
+            if files is not None:
+                meta = {**meta, "files": run._copy_files(files)}
+            run.write_json("meta.json", meta)
+        except BaseException:
+            run.release()
+            raise
         return run
 
     def _copy_files(self, files: Mapping[str, Referenced]) -> dict[str, dict[str, str]]:
@@ -164,25 +202,60 @@ class RunDir:
         return cls(path)
 
     def __enter__(self) -> RunDir:
-        fh = open(self.path / "lock", "a+")
+        if self._lock is None:  # a run directory :meth:`create` made is locked already
+            self._acquire()
+            self._mark()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+    def release(self) -> None:
+        if self._lock is not None:
+            fcntl.flock(self._lock, fcntl.LOCK_UN)
+            self._lock.close()
+            self._lock = None
+
+    def _acquire(self) -> None:
+        """Take the lock; the file is opened without following a symlink and must be a
+        regular file of one link, so the lock can never truncate a file elsewhere."""
+        target = self.path / LOCK
         try:
+            st = os.lstat(target)
+        except FileNotFoundError:
+            st = None
+        if st is not None and not (stat.S_ISREG(st.st_mode) and st.st_nlink == 1):
+            raise UsageError(_not_a_lock(target, st))
+        try:
+            fd = os.open(target, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK
+                         | os.O_CLOEXEC, 0o666)
+        except OSError as err:
+            if err.errno == errno.ELOOP:  # made a symlink since the lstat
+                raise UsageError(f"{target}: a symlink, not a run's lock: refused (remove "
+                                 "it if no carlatune process works on the run)") from None
+            raise
+        fh = os.fdopen(fd, "r+")
+        try:
+            st = os.fstat(fd)
+            if not (stat.S_ISREG(st.st_mode) and st.st_nlink == 1):
+                raise UsageError(_not_a_lock(target, st))
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             fh.close()
             raise RunLocked(f"{self.path}: another carlatune process is working on this "
                             "run") from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"{os.getpid()}\n")
-        fh.flush()
+        except BaseException:
+            fh.close()
+            raise
         self._lock = fh
-        return self
 
-    def __exit__(self, *exc: object) -> None:
-        if self._lock is not None:
-            fcntl.flock(self._lock, fcntl.LOCK_UN)
-            self._lock.close()
-            self._lock = None
+    def _mark(self) -> None:
+        """Say in the lock file which process holds it (for a person looking)."""
+        assert self._lock is not None
+        self._lock.seek(0)
+        self._lock.truncate()
+        self._lock.write(f"{os.getpid()}\n")
+        self._lock.flush()
 
     # -- files ------------------------------------------------------------------------------
     @property

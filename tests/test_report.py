@@ -282,7 +282,7 @@ def test_not_a_run_dir_is_one_line_and_exit_2(tmp_path: Path) -> None:
 
 def test_a_run_with_no_trial_yet_is_refused(tmp_path: Path) -> None:
     prof = parse_profile(LAG_PROFILE, source=Path("lag.yaml"))
-    RunDir.create(tmp_path / "run", prof.text, {"mode": "dry-run"})
+    RunDir.create(tmp_path / "run", prof.text, {"mode": "dry-run"}).release()
     code, _, err = invoke("report", str(tmp_path / "run"))
     assert code == 2 and "no learning trial completed yet" in err
 

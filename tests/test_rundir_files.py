@@ -55,7 +55,7 @@ def unfinished(profile: Path | str, run: Path, mode: str = session.DRY_RUN,
     """A run that stopped before its first trial: what ``execute`` writes before it opens
     the driver."""
     p = session.plan(profile, mode=mode, trials=trials, out=run)
-    RunDir.create(p.run_path, p.profile.text, p.meta, p.files)
+    RunDir.create(p.run_path, p.profile.text, p.meta, p.files).release()
 
 
 def export(run: Path) -> dict[str, Any]:
@@ -191,7 +191,8 @@ def test_a_checkpoint_keeps_the_order_of_its_keys(tmp_path: Path) -> None:
 def test_a_run_made_before_runs_held_their_files_resumes_as_it_did(tmp_path: Path) -> None:
     run = tmp_path / "run"
     p = session.plan("fopdt-pid-modbus", mode=session.DRY_RUN, trials=1, out=run)
-    RunDir.create(p.run_path, p.profile.text, p.meta)  # no files: no record of them
+    # no files: no record of them
+    RunDir.create(p.run_path, p.profile.text, p.meta).release()
     assert "files" not in meta(run)
     assert session.plan_resume(run).driver.kind == "sim"
 

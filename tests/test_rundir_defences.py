@@ -1,0 +1,201 @@
+"""The run directory defends itself: its lock is taken before any file in it is written
+and is never a symlink or other non-regular file; a journal with a line deleted, repeated
+or moved is refused naming the line; a killed write's temporary files are cleaned on
+resume; an unusable checkpoint is rebuilt from the journal; a profile's name never puts a
+run outside ``runs/`` and never breaks a report."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from click.testing import CliRunner
+
+from carlatune.cli import main
+from carlatune.errors import RunLocked, UsageError
+from carlatune.journal import read_journal
+from carlatune.rundir import RunDir
+from tests.clihelp import ROOT
+from tests.toys import LAG_PROFILE
+
+#: a dry run that waits at a barrier before it starts (``ready`` written, then ``go``
+#: awaited), and, once it holds the run directory, until ``release`` exists: two of them
+#: start at once, and the one that won is still holding the folder when the other ends
+RACER = """
+import sys, time
+from pathlib import Path
+sys.path.insert(0, {root!r})
+from carlatune.drivers.sim.plant import register_plant
+register_plant("toy-lag", "tests.toys:LagPlant")
+from carlatune import tuner
+from carlatune.cli import main
+ready, go, release = (Path(a) for a in sys.argv[1:4])
+del sys.argv[1:4]
+sys.argv[0] = "carlatune"
+tune = tuner.Tuner.tune
+def held(self):
+    while not release.exists():
+        time.sleep(0.01)
+    return tune(self)
+tuner.Tuner.tune = held
+ready.touch()
+while not go.exists():
+    time.sleep(0.001)
+main()
+"""
+#: a bound on a wait only a hung process reaches (never a measure of speed)
+HUNG = 120.0
+
+
+def invoke(*args: str) -> tuple[int, str, str]:
+    r = CliRunner().invoke(main, list(args))
+    return r.exit_code, r.stdout, r.stderr
+
+
+def strip(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [{k: v for k, v in r.items() if k not in ("started", "ended")} for r in records]
+
+
+def _wait(what: str, done: Any) -> None:
+    deadline = time.monotonic() + HUNG
+    while not done():
+        if time.monotonic() > deadline:
+            pytest.fail(f"{what} did not happen within {HUNG:g} s: a process hangs")
+        time.sleep(0.01)
+
+
+# -- the lock is taken before anything is written ------------------------------------------
+
+def _racers(tmp_path: Path, out: Path, round_: int) -> tuple[dict[int, subprocess.Popen[str]],
+                                                             Path]:
+    """Two dry runs on ``out``, seeds 1 and 2, each from its own copy of the profile (so
+    the folder shows whose files it holds), released together from a barrier."""
+    go, release = tmp_path / f"go-{round_}", tmp_path / f"release-{round_}"
+    procs: dict[int, subprocess.Popen[str]] = {}
+    ready: list[Path] = []
+    for seed in (1, 2):
+        profile = tmp_path / f"lag-{seed}.yaml"
+        profile.write_text(LAG_PROFILE + f"# started with seed {seed}\n")
+        ready.append(tmp_path / f"ready-{round_}-{seed}")
+        procs[seed] = subprocess.Popen(
+            [sys.executable, "-c", RACER.format(root=str(ROOT)), str(ready[-1]), str(go),
+             str(release), "dry-run", str(profile), "--seed", str(seed), "--trials", "3",
+             "--quiet", "--out", str(out)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    _wait("both dry runs getting to the barrier", lambda: all(r.exists() for r in ready))
+    go.touch()
+    return procs, release
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("round_", range(3))
+def test_two_dry_runs_started_at_once_on_one_new_out_one_wins(tmp_path: Path,
+                                                               round_: int) -> None:
+    out = tmp_path / "run"
+    procs, release = _racers(tmp_path, out, round_)
+    try:
+        _wait("one of the two ending", lambda: any(p.poll() is not None
+                                                   for p in procs.values()))
+        loser = next(s for s, p in procs.items() if p.poll() is not None)
+        winner = 3 - loser
+        _, err = procs[loser].communicate()
+        assert procs[loser].returncode == 6, err
+        assert err == (f"carlatune: error: {out}: another carlatune process is working on "
+                       "this run\n")
+        # what the winner wrote before its first trial, all its own
+        assert json.loads((out / "meta.json").read_text())["seed"] == winner
+        assert (out / "profile.yaml").read_text().endswith(f"seed {winner}\n")
+    finally:
+        release.touch()
+        for p in procs.values():
+            p.communicate(timeout=HUNG)
+    assert procs[winner].returncode == 0
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["seed"] == winner and meta["profile_source"].endswith(f"lag-{winner}.yaml")
+    assert (out / "profile.yaml").read_text() == (tmp_path / f"lag-{winner}.yaml").read_text()
+    assert [r["kind"] for r in read_journal(out / "journal.jsonl")] == [
+        "before", "baseline", "learn", "learn", "learn", "verify", "restore"]
+
+
+def test_a_folder_being_created_is_refused_as_locked(tmp_path: Path) -> None:
+    with RunDir.create(tmp_path / "run", LAG_PROFILE, {"seed": 1}):
+        with pytest.raises(RunLocked):
+            RunDir.create(tmp_path / "run", "other", {"seed": 2})
+        with pytest.raises(RunLocked):
+            RunDir.existing(tmp_path / "run").__enter__()
+    assert json.loads((tmp_path / "run" / "meta.json").read_text()) == {"seed": 1}
+    assert (tmp_path / "run" / "profile.yaml").read_text() == LAG_PROFILE
+
+
+def test_a_folder_of_someone_elses_gets_no_lock_file(tmp_path: Path) -> None:
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("mine")
+    with pytest.raises(UsageError, match="exists and is not empty"):
+        RunDir.create(tmp_path / "mine", LAG_PROFILE, {})
+    assert os.listdir(tmp_path / "mine") == ["notes.txt"]
+
+
+def test_a_folder_a_refused_process_left_a_lock_in_is_a_new_run(tmp_path: Path) -> None:
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "lock").touch()
+    RunDir.create(tmp_path / "run", LAG_PROFILE, {}).release()
+    assert (tmp_path / "run" / "meta.json").is_file()
+
+
+# -- the lock is a regular file of the run's own ---------------------------------------------
+
+def _run_with_lock(tmp_path: Path, lag_profile: Path) -> Path:
+    run = tmp_path / "run"
+    code, _, err = invoke("dry-run", str(lag_profile), "--trials", "3", "--out", str(run),
+                          "--quiet")
+    assert code == 0, err
+    (run / "lock").unlink()
+    return run
+
+
+@pytest.mark.parametrize("kind", ["symlink", "dangling symlink", "hard link", "fifo",
+                                  "folder"])
+def test_a_lock_that_is_not_a_regular_file_is_refused(tmp_path: Path, lag_profile: Path,
+                                                      kind: str) -> None:
+    run = _run_with_lock(tmp_path, lag_profile)
+    target = tmp_path / "precious.txt"
+    target.write_text("not to be truncated\n")
+    lock = run / "lock"
+    if kind == "symlink":
+        lock.symlink_to(target)
+    elif kind == "dangling symlink":
+        lock.symlink_to(tmp_path / "created-through-the-link")
+    elif kind == "hard link":
+        os.link(target, lock)
+    elif kind == "fifo":
+        os.mkfifo(lock)
+    else:
+        lock.mkdir()
+    journal = (run / "journal.jsonl").read_bytes()
+    for command in (("resume", str(run)), ("apply", str(run), "--yes")):
+        code, _, err = invoke(*command)
+        assert code == 2, err
+        assert err.startswith(f"carlatune: error: {lock}: ") and "refused" in err
+        assert err.count("\n") == 1
+    assert target.read_text() == "not to be truncated\n"
+    assert not (tmp_path / "created-through-the-link").exists()
+    assert (run / "journal.jsonl").read_bytes() == journal
+    assert not (run / "apply.jsonl").exists()
+
+
+def test_a_symlinked_lock_in_a_new_folder_is_refused(tmp_path: Path) -> None:
+    target = tmp_path / "precious.txt"
+    target.write_text("kept\n")
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "lock").symlink_to(target)
+    with pytest.raises(UsageError, match="a symlink, not a run's lock: refused"):
+        RunDir.create(tmp_path / "run", LAG_PROFILE, {})
+    assert target.read_text() == "kept\n"
+    assert os.listdir(tmp_path / "run") == ["lock"]
