@@ -32,7 +32,7 @@ import yaml
 
 from carlatune import __version__
 from carlatune.errors import UsageError
-from carlatune.journal import read_journal
+from carlatune.journal import read_run_journal
 from carlatune.profile import Profile, parse_profile, profile_hash
 from carlatune.rundir import RunDir
 
@@ -75,7 +75,7 @@ def gains(run: RunDir) -> dict[str, Any]:
     """The export as plain data."""
     profile = run_profile(run)
     meta = run.meta()
-    records = read_journal(run.journal_path)
+    records = read_run_journal(run.journal_path)
     by_kind: dict[str, list[dict[str, Any]]] = {}
     for r in records:
         by_kind.setdefault(r["kind"], []).append(r)

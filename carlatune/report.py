@@ -34,7 +34,7 @@ import numpy as np
 from carlatune import __version__
 from carlatune.errors import CarlatuneError, UsageError
 from carlatune.export import gains, run_profile
-from carlatune.journal import read_journal
+from carlatune.journal import read_journal, read_run_journal
 from carlatune.learners import learner_class
 from carlatune.learners.base import Learner
 from carlatune.profile import Profile
@@ -98,7 +98,7 @@ def load_run(path: Path) -> RunData:
         raise UsageError(f"{path}: not a run directory (no such directory)")
     run = RunDir.existing(path)
     profile = run_profile(run)
-    records = read_journal(run.journal_path)
+    records = read_run_journal(run.journal_path)
     ckpt = run.read_json("checkpoint.json")
     if not any(r.get("kind") == "verify" for r in records) and not ckpt:
         raise UsageError(f"{path}: no learning trial completed yet, nothing to report")

@@ -201,7 +201,7 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None) -> Pla
     """The plan of a run directory's run, its driver built as the run's was (with the
     address it recorded); ``address`` overrides that record for this command only
     (``apply --url ...``: the machine has moved since)."""
-    from carlatune.journal import read_journal
+    from carlatune.journal import read_run_journal
     from carlatune.preflight import preflight
     from carlatune.rundir import RunDir
 
@@ -217,7 +217,7 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None) -> Pla
     with referenced.recording(run.copies()):
         driver = build_driver(profile, mode, seed, model["sim"] if model else None)
     preflight(profile, driver)
-    done = sum(r.get("kind") == "learn" for r in read_journal(run.journal_path, warn=False))
+    done = sum(r.get("kind") == "learn" for r in read_run_journal(run.journal_path, warn=False))
     return Plan(profile, mode, seed, int(meta["trials"]), driver,
                 build_learner(profile, seed, int(meta["trials"])),
                 run_path, meta, done=done)

@@ -27,7 +27,7 @@ from typing import Any
 
 from carlatune.drivers.base import Clock, Driver, WallClock
 from carlatune.errors import CarlatuneError, DriverError, SafetyStop, UsageError
-from carlatune.journal import append, read_journal
+from carlatune.journal import BASELINE, BEFORE, LEARN, RESTORE, VERIFY, append, read_run_journal
 from carlatune.learners.base import Learner
 from carlatune.profile.model import Profile
 from carlatune.restore import Before, capture, profile_values, put_back, put_back_text
@@ -37,9 +37,7 @@ from carlatune.trial import ABORTED, FAILED, OK, TrialResult, run_trial, written
 
 log = logging.getLogger("carlatune.tuner")
 
-BASELINE, LEARN, VERIFY, RESTORE = "baseline", "learn", "verify", "restore"
-#: the journal line of what the machine held before the first write
-BEFORE = "before"
+#: the kinds of journal line are carlatune.journal's, which checks their order
 TRIALS = (BASELINE, LEARN, VERIFY)
 #: the wait after the n-th failure in a row, of a restore attempt or of a trial on the link
 #: to the machine: BACKOFF seconds, doubling up to BACKOFF_MAX (0.5, 1, 2, 4, 5, 5, ... s);
@@ -204,7 +202,7 @@ class Tuner:
     # -- resume --------------------------------------------------------------------------------
     def load_previous(self) -> None:
         """Read the journal and bring learner (and a simulated plant) up to date."""
-        everything = read_journal(self.run.journal_path, repair=True)
+        everything = read_run_journal(self.run.journal_path, repair=True)
         self.records = [r for r in everything if r["kind"] in TRIALS]
         self.learned = len(self.learn_records())
         before = [r for r in everything if r["kind"] == BEFORE]
@@ -237,17 +235,26 @@ class Tuner:
     def _restore_learner(self) -> int:
         """The learner from its checkpoint; the number of learning trials it was told. The
         checkpoint is a cache of the journal: one that is unreadable, of another version or
-        of another learner is left aside and every journaled trial told again."""
+        of another learner is left aside and every journaled trial told again. One told of
+        more trials than the journal holds (written after their lines, which are fsynced
+        first) means the journal lost its last lines: an error, not a run carried on."""
         try:
             ckpt = self.run.read_json("checkpoint.json")
             if ckpt is None:
                 return 0
-            self.learner = type(self.learner).from_state(ckpt["learner"])
-            return int(ckpt["told"])
+            learner = type(self.learner).from_state(ckpt["learner"])
+            told = int(ckpt["told"])
         except (CarlatuneError, KeyError, TypeError, ValueError) as err:
             log.warning("%s: checkpoint not used (%s); the learner is rebuilt from the "
                         "journal", self.run.path, err)
             return 0
+        if told > self.learned:
+            raise UsageError(f"{self.run.journal_path}: {self.learned} learning trials, but "
+                             f"checkpoint.json was written after {told}: lines were deleted "
+                             "from the journal's end; the journal is the run's record and "
+                             "is not carried on without them")
+        self.learner = learner
+        return told
 
     def _replay(self, everything: list[dict[str, Any]]) -> None:
         """A simulated plant continues from the state the journaled trials left it in."""

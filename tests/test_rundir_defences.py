@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -19,9 +20,9 @@ from click.testing import CliRunner
 
 from carlatune.cli import main
 from carlatune.errors import RunLocked, UsageError
-from carlatune.journal import read_journal
+from carlatune.journal import read_journal, read_run_journal
 from carlatune.rundir import RunDir
-from tests.clihelp import ROOT
+from tests.clihelp import ROOT, carlatune
 from tests.toys import LAG_PROFILE
 
 #: a dry run that waits at a barrier before it starts (``ready`` written, then ``go``
@@ -199,3 +200,135 @@ def test_a_symlinked_lock_in_a_new_folder_is_refused(tmp_path: Path) -> None:
         RunDir.create(tmp_path / "run", LAG_PROFILE, {})
     assert target.read_text() == "kept\n"
     assert os.listdir(tmp_path / "run") == ["lock"]
+
+
+# -- the journal: a line deleted, repeated or moved ------------------------------------------
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A dry run of 8 learning trials: before, baseline, learn 1..8, verify, restore."""
+    folder = tmp_path_factory.mktemp("finished")
+    profile = folder / "lag.yaml"
+    profile.write_text(LAG_PROFILE)
+    code, _, err = invoke("dry-run", str(profile), "--trials", "8", "--seed", "4", "--out",
+                          str(folder / "run"), "--quiet")
+    assert code == 0, err
+    return folder / "run"
+
+
+def _edited(finished: Path, tmp_path: Path, edit: str) -> tuple[Path, int]:
+    """A copy of ``finished`` with its journal edited; the line (from 1) at which the
+    damage shows. Line 1 is 'before', 2 the baseline, 3 + k learning trial k + 1."""
+    run = tmp_path / "run"
+    shutil.copytree(finished, run)
+    journal = run / "journal.jsonl"
+    lines = journal.read_text().splitlines(keepends=True)
+    if edit == "deleted":            # learning trial 3 gone
+        del lines[4]
+        line = 5
+    elif edit == "repeated":         # learning trial 3 twice
+        lines.insert(5, lines[4])
+        line = 6
+    elif edit == "moved":            # learning trials 3 and 4 swapped
+        lines[4], lines[5] = lines[5], lines[4]
+        line = 5
+    elif edit == "baseline deleted":
+        del lines[1]
+        line = 2
+    elif edit == "before repeated":
+        lines.insert(3, lines[0])
+        line = 4
+    elif edit == "a trial after the verification":
+        lines.insert(11, lines[9])
+        line = 12
+    else:
+        raise AssertionError(edit)
+    journal.write_text("".join(lines))
+    return run, line
+
+
+EDITS = ["deleted", "repeated", "moved", "baseline deleted", "before repeated",
+         "a trial after the verification"]
+
+
+@pytest.mark.parametrize("edit", EDITS)
+def test_a_journal_with_a_line_deleted_repeated_or_moved_is_refused(
+        finished: Path, tmp_path: Path, edit: str) -> None:
+    run, line = _edited(finished, tmp_path, edit)
+    journal = run / "journal.jsonl"
+    with pytest.raises(UsageError, match=rf"^{journal}:{line}: journal out of sequence: "):
+        read_run_journal(journal)
+    # the plain reading (policy, apply lines) knows no trial order
+    assert read_journal(journal)
+
+
+@pytest.mark.parametrize("command", ["resume", "export", "report"])
+@pytest.mark.parametrize("edit", ["deleted", "repeated", "moved"])
+def test_resume_report_and_export_refuse_it_in_one_line(
+        finished: Path, tmp_path: Path, edit: str, command: str) -> None:
+    if command == "report":
+        pytest.importorskip("matplotlib")
+    run, line = _edited(finished, tmp_path, edit)
+    (run / "gains.yaml").unlink()
+    (run / "checkpoint.json").unlink()  # no cache to lean on: resume reads the journal
+    before = (run / "journal.jsonl").read_bytes()
+    code, out, err = invoke(command, str(run))
+    assert code == 2, err
+    assert err.startswith(f"carlatune: error: {run / 'journal.jsonl'}:{line}: journal out "
+                          "of sequence: ")
+    assert err.count("\n") == 1 and out == ""
+    assert (run / "journal.jsonl").read_bytes() == before
+    assert not (run / "gains.yaml").exists() and not (run / "report").exists()
+
+
+def test_a_torn_last_line_is_still_dropped_and_the_run_resumed(finished: Path,
+                                                               tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    shutil.copytree(finished, run)
+    lines = (run / "journal.jsonl").read_text().splitlines(keepends=True)
+    # killed while writing learning trial 6: five whole trials and half a line
+    (run / "journal.jsonl").write_text("".join(lines[:7]) + lines[7][:40])
+    for name in ("checkpoint.json", "gains.yaml"):
+        (run / name).unlink()
+    code, _, err = invoke("resume", str(run), "--quiet")
+    assert code == 0, err
+    assert strip(read_run_journal(run / "journal.jsonl")) == \
+        strip(read_run_journal(finished / "journal.jsonl"))
+
+
+# -- the checkpoint: a cache, rebuilt from the journal; a killed write's temporaries ---------
+
+@pytest.mark.parametrize("checkpoint", ["{not json", '{"told": 3}', '["a list"]',
+                                        '{"told": 3, "learner": {"kind": "other"}}'])
+def test_an_unusable_checkpoint_is_rebuilt_from_the_journal(
+        finished: Path, tmp_path: Path, checkpoint: str) -> None:
+    run = tmp_path / "run"
+    shutil.copytree(finished, run)
+    lines = (run / "journal.jsonl").read_text().splitlines(keepends=True)
+    (run / "journal.jsonl").write_text("".join(lines[:7]))  # killed after trial 5
+    (run / "checkpoint.json").write_text(checkpoint)
+    (run / "gains.yaml").unlink()
+    r = carlatune("resume", str(run), "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert "checkpoint not used" in r.stderr and "rebuilt from the journal" in r.stderr
+    assert strip(read_run_journal(run / "journal.jsonl")) == \
+        strip(read_run_journal(finished / "journal.jsonl"))
+
+
+def test_a_checkpoint_told_of_more_trials_than_the_journal_holds_is_refused(
+        finished: Path, tmp_path: Path) -> None:
+    """The journal's last lines deleted: nothing in the journal shows it (a crash leaves
+    the same), but the checkpoint, written after the lines it counts, does."""
+    run = tmp_path / "run"
+    shutil.copytree(finished, run)
+    journal = run / "journal.jsonl"
+    lines = journal.read_text().splitlines(keepends=True)
+    journal.write_text("".join(lines[:7]))  # learning trials 6, 7, 8 and the rest gone
+    assert json.loads((run / "checkpoint.json").read_text())["told"] == 8
+    before = journal.read_bytes()
+    code, _, err = invoke("resume", str(run), "--quiet")
+    assert code == 2, err
+    assert err == (f"carlatune: error: {journal}: 5 learning trials, but checkpoint.json was "
+                   "written after 8: lines were deleted from the journal's end; the journal "
+                   "is the run's record and is not carried on without them\n")
+    assert journal.read_bytes() == before
