@@ -67,6 +67,11 @@ log = logging.getLogger("carlatune.rundir")
 FILES = "files"
 #: the file a process working on the run holds a lock on (flock), with its pid
 LOCK = "lock"
+#: the temporary file of an :func:`atomic_write` of the file it names (mkstemp's names)
+_TEMPORARY = re.compile(r"\.(.+)\.[A-Za-z0-9_]{8}\.tmp")
+#: the files of a run's top folder that its own process writes whole (a temporary file of
+#: another is someone else's: an export or report of the user's may be writing it)
+_OWN = frozenset({"profile.yaml", "meta.json", "checkpoint.json", "gains.yaml"})
 
 
 def _others(path: Path) -> bool:
@@ -205,6 +210,7 @@ class RunDir:
         if self._lock is None:  # a run directory :meth:`create` made is locked already
             self._acquire()
             self._mark()
+            self._clear_temporaries()
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -256,6 +262,24 @@ class RunDir:
         self._lock.truncate()
         self._lock.write(f"{os.getpid()}\n")
         self._lock.flush()
+
+    def _clear_temporaries(self) -> None:
+        """Remove what a kill in the middle of :func:`atomic_write` left: its temporary
+        files. Only under the lock, where no other process is writing one."""
+        for folder, own in ((self.path, _OWN), (self.path / "signals", None),
+                            (self.path / FILES, None)):
+            try:
+                names = os.listdir(folder)
+            except (FileNotFoundError, NotADirectoryError):
+                continue
+            for name in names:
+                target = folder / name
+                match = _TEMPORARY.fullmatch(name)
+                if match and (own is None or match[1] in own) and target.is_file() \
+                        and not target.is_symlink():
+                    log.info("%s: removing a temporary file a killed write left", target)
+                    with contextlib.suppress(FileNotFoundError):
+                        target.unlink()
 
     # -- files ------------------------------------------------------------------------------
     @property

@@ -332,3 +332,28 @@ def test_a_checkpoint_told_of_more_trials_than_the_journal_holds_is_refused(
                    "written after 8: lines were deleted from the journal's end; the journal "
                    "is the run's record and is not carried on without them\n")
     assert journal.read_bytes() == before
+
+
+def test_a_killed_writes_temporary_files_are_removed_on_resume(finished: Path,
+                                                               tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    shutil.copytree(finished, run)
+    lines = (run / "journal.jsonl").read_text().splitlines(keepends=True)
+    (run / "journal.jsonl").write_text("".join(lines[:7]))
+    for name in ("checkpoint.json", "gains.yaml"):
+        (run / name).unlink()
+    # what a kill -9 inside atomic_write leaves (tempfile.mkstemp's names)
+    stale = [run / ".checkpoint.json.k2j_9xqa.tmp", run / ".meta.json.abcdefgh.tmp",
+             run / "signals" / ".0006.npz.z0_aq8lm.tmp"]
+    for path in stale:
+        path.write_text('{"told": 99, "torn')
+    kept = [run / "notes.tmp", run / ".notes.tmp", run / ".notes.txt.abcdefgh.tmp",
+            run / "signals" / "mine.txt"]
+    for path in kept:
+        path.write_text("the user's")
+    code, _, err = invoke("resume", str(run), "--quiet")
+    assert code == 0, err
+    assert [p for p in stale if p.exists()] == []
+    assert all(p.read_text() == "the user's" for p in kept)
+    assert strip(read_run_journal(run / "journal.jsonl")) == \
+        strip(read_run_journal(finished / "journal.jsonl"))
