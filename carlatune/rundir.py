@@ -40,6 +40,7 @@ few seconds of signals.
 from __future__ import annotations
 
 import contextlib
+import datetime as _dt
 import errno
 import fcntl
 import hashlib
@@ -49,6 +50,7 @@ import os
 import re
 import stat
 import tempfile
+import unicodedata
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -142,6 +144,37 @@ def copy_name(key: str, original: Path, taken: set[str]) -> str:
         n += 1
         name = f"{stem}-{n}{suffix}"
     return name
+
+
+#: where a run directory goes when no ``--out`` is given
+RUNS = Path("runs")
+#: the longest directory name a profile's name makes, in UTF-8 bytes (a file system allows
+#: 255, and the time stamp follows)
+NAME_BYTES = 96
+
+
+def dir_name(profile_name: str) -> str:
+    """A profile's name as one directory name inside :data:`RUNS`: path separators,
+    whitespace, NUL and other control or invisible characters become ``_``, leading dots go
+    (so ``..`` or ``../../x`` names no folder above), and it is cut to NAME_BYTES. Any other
+    character (``$``, quotes, ``<``, non-ASCII letters) is kept: a path is data to every
+    part of carlatune, never a shell word or a pattern."""
+    safe = "".join("_" if c in "/\\" or c.isspace() or unicodedata.category(c)[0] == "C"
+                   else c for c in profile_name).lstrip(".")
+    cut = safe.encode("utf-8")[:NAME_BYTES].decode("utf-8", errors="ignore")
+    return cut or "run"
+
+
+def default_path(profile_name: str, runs: Path = RUNS) -> Path:
+    """``runs/<name>-<time>``, with ``-2``, ``-3``, ... while taken; always a folder
+    directly inside ``runs``, whatever the name (:func:`dir_name`)."""
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = runs / f"{dir_name(profile_name)}-{stamp}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
 
 
 class RunDir:

@@ -106,13 +106,9 @@ def build_learner(profile: Profile, seed: int, trials: int | None = None) -> Lea
 
 
 def default_run_dir(profile: Profile) -> Path:
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / f"{profile.name}-{stamp}"
-    path, n = base, 1
-    while path.exists():
-        n += 1
-        path = base.with_name(f"{base.name}-{n}")
-    return path
+    from carlatune.rundir import default_path
+
+    return default_path(profile.name)
 
 
 @dataclasses.dataclass

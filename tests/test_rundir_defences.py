@@ -21,7 +21,7 @@ from click.testing import CliRunner
 from carlatune.cli import main
 from carlatune.errors import RunLocked, UsageError
 from carlatune.journal import read_journal, read_run_journal
-from carlatune.rundir import RunDir
+from carlatune.rundir import NAME_BYTES, RunDir, default_path, dir_name
 from tests.clihelp import ROOT, carlatune
 from tests.toys import LAG_PROFILE
 
@@ -357,3 +357,48 @@ def test_a_killed_writes_temporary_files_are_removed_on_resume(finished: Path,
     assert all(p.read_text() == "the user's" for p in kept)
     assert strip(read_run_journal(run / "journal.jsonl")) == \
         strip(read_run_journal(finished / "journal.jsonl"))
+
+
+# -- a profile's name decides no path outside runs/ ------------------------------------------
+
+@pytest.mark.parametrize(("name", "expected"), [
+    ("../../x", "_.._x"),
+    ("/abs/olute", "_abs_olute"),
+    ("a/b\\c", "a_b_c"),
+    ("..", "run"),
+    (".", "run"),
+    ("", "run"),
+    (".hidden", "hidden"),
+    ("nul\x00here", "nul_here"),
+    ("bell\x07tab\tnewline\nesc\x1b", "bell_tab_newline_esc_"),
+    ("right\u202eto-left", "right_to-left"),
+    ("two words", "two_words"),
+    ("pay $5 <b>'x'</b> (a|b)*", "pay_$5_<b>'x'<_b>_(a|b)*"),
+    ("Pumpe-Süd", "Pumpe-Süd"),
+])
+def test_a_name_becomes_one_safe_directory_name(name: str, expected: str) -> None:
+    assert dir_name(name) == expected
+
+
+def test_a_long_name_is_cut_whole_characters_within_the_limit() -> None:
+    cut = dir_name("ü" * 200)
+    assert cut == "ü" * (NAME_BYTES // 2) and len(cut.encode()) <= NAME_BYTES
+
+
+@pytest.mark.parametrize("name", ["../../x", "/abs/x", "..", "a/../../b", "\x00", "-x"])
+def test_the_default_run_directory_is_always_inside_runs(tmp_path: Path, name: str) -> None:
+    path = default_path(name, tmp_path / "runs")
+    assert path.parent == tmp_path / "runs"
+    assert path.resolve().parent == (tmp_path / "runs").resolve()
+
+
+def test_a_dry_run_named_to_escape_lands_in_runs(tmp_path: Path) -> None:
+    profile = tmp_path / "escape.yaml"
+    profile.write_text(LAG_PROFILE.replace("name: toy-lag", 'name: "../../escape"'))
+    work = tmp_path / "deep" / "work"
+    work.mkdir(parents=True)
+    r = carlatune("dry-run", str(profile), "--trials", "2", "--quiet", cwd=work)
+    assert r.returncode == 0, r.stderr
+    made = list((work / "runs").iterdir())
+    assert len(made) == 1 and made[0].name.startswith("_.._escape-")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["deep", "escape.yaml"]
