@@ -131,8 +131,19 @@ def _rebuild_learner(data: RunData) -> Learner | None:
 
 # -- plots ------------------------------------------------------------------------------------
 
+def _text(text: str) -> str:
+    """A profile's words (its name, parameters, signals, units) as plain text on a plot:
+    matplotlib reads text between two ``$`` as mathtext, which drew ``pay $5 or $6`` in
+    italics and failed on ``$$`` or ``a $\\frac$``; an escaped ``$`` is drawn as itself."""
+    return text.replace("$", r"\$")
+
+
 def _label(name: str, unit: str) -> str:
-    return f"{name} [{unit}]" if unit else name
+    return _text(f"{name} [{unit}]" if unit else name)
+
+
+def _title(data: RunData, what: str) -> str:
+    return _text(f"{data.profile.name}: {what}")
 
 
 def _new_figure(width: float, height: float) -> Figure:
@@ -182,7 +193,7 @@ def plot_reward(data: RunData) -> Figure:
                 label=f"verification, recommended ({r:.4g})")
     ax.set_xlabel("trial")
     ax.set_ylabel("reward (larger is better)")
-    ax.set_title(f"{data.profile.name}: reward per trial")
+    ax.set_title(_title(data, "reward per trial"))
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     return fig
@@ -222,7 +233,7 @@ def plot_parameters(data: RunData) -> Figure:
         ax.set_ylabel(_label(p.name, p.unit))
         ax.grid(alpha=0.3)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="x-small")
-    axes[0].set_title(f"{data.profile.name}: sampled parameters and policy")
+    axes[0].set_title(_title(data, "sampled parameters and policy"))
     axes[-1].set_xlabel("trial")
     return fig
 
@@ -255,11 +266,11 @@ def plot_density(data: RunData, curves: Mapping[str, tuple[np.ndarray, np.ndarra
         ax.set_xlim(p.low, p.high)
         ax.set_ylim(bottom=0)
         ax.set_xlabel(_label(p.name, p.unit))
-        ax.set_ylabel(f"density [1/{p.unit}]" if p.unit and p.unit != "1" else "density")
+        ax.set_ylabel(_text(f"density [1/{p.unit}]") if p.unit and p.unit != "1"
+                      else "density")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="x-small")
-    axes[0].set_title(f"{data.profile.name}: final policy density after "
-                      f"{len(data.learn)} trials")
+    axes[0].set_title(_title(data, f"final policy density after {len(data.learn)} trials"))
     return fig
 
 
@@ -313,8 +324,7 @@ def plot_phases(data: RunData, records: list[dict[str, Any]]) -> Figure:
         ax.set_xlabel(_label(p.name, p.unit))
         ax.grid(axis="x", alpha=0.3)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="x-small")
-    axes[0].set_title(f"{data.profile.name}: ESCARLA phases and excluded intervals "
-                      "(eq 5.41)")
+    axes[0].set_title(_title(data, "ESCARLA phases and excluded intervals (eq 5.41)"))
     return fig
 
 
@@ -354,7 +364,7 @@ def plot_response(data: RunData, traces: list[tuple[str, dict[str, np.ndarray]]]
         ax.set_ylabel(_label(name, data.profile.signals[name].unit))
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize="x-small")
-    axes[0].set_title(f"{data.profile.name}: recorded signals")
+    axes[0].set_title(_title(data, "recorded signals"))
     axes[-1].set_xlabel("time [s]")
     return fig
 

@@ -402,3 +402,37 @@ def test_a_dry_run_named_to_escape_lands_in_runs(tmp_path: Path) -> None:
     made = list((work / "runs").iterdir())
     assert len(made) == 1 and made[0].name.startswith("_.._escape-")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["deep", "escape.yaml"]
+
+
+@pytest.mark.parametrize("name", ["a $\\frac$ b", "$$", "x $^$ \\$y$ <script>&amp;",
+                                  "(a|b)*[z]{2}\\1"])
+def test_shell_html_or_regex_characters_in_a_name_do_not_break_report(
+        tmp_path: Path, name: str) -> None:
+    pytest.importorskip("matplotlib")
+    import html
+
+    profile = tmp_path / "odd.yaml"
+    profile.write_text(LAG_PROFILE.replace("name: toy-lag", f"name: {json.dumps(name)}")
+                       .replace('unit: "1"', 'unit: "$/$"'))
+    run = tmp_path / "run"
+    code, _, err = invoke("dry-run", str(profile), "--trials", "3", "--out", str(run),
+                          "--quiet")
+    assert code == 0, err
+    code, out, err = invoke("report", str(run))
+    assert code == 0, err
+    assert out.splitlines()[-1] == str(run / "report" / "report.html")
+    page = (run / "report" / "report.html").read_text()
+    assert f"<h1>carlatune report: {html.escape(name)}</h1>" in page
+    code, out, err = invoke("export", str(run), "--format", "json")
+    assert code == 0 and json.loads(out)["profile"]["name"] == name
+
+
+def test_plot_text_is_never_mathtext() -> None:
+    pytest.importorskip("matplotlib")
+    from matplotlib import cbook
+
+    from carlatune.report import _label, _text
+
+    for text in ("$$", "a $x$ b", "\\$a$", "$", "no dollar"):
+        assert not cbook.is_math_text(_text(text))
+        assert not cbook.is_math_text(_label(text, "$/$"))
