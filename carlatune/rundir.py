@@ -20,7 +20,9 @@
       signals/NNNN.npz  the recorded signals of each trial
       gains.yaml        the export, written at the end
       apply.jsonl       carlatune apply's record: what the machine held, what was written
-      lock              held (flock) by the process working on the run
+      lock              held (flock) by the process working on the run, with its pid:
+                        taken before any other file is written; a regular file, never
+                        followed through a symlink
 
 A run needs nothing outside its folder: resume builds the driver from the copies in files/,
 each checked against its sha256 (and profile.yaml against the profile hash), so the
@@ -34,7 +36,13 @@ there for reports (the checkpoint: resume re-tells the journaled trials it had n
 the signals and policy lines: a report notes what is missing), so those are not fsynced
 one by one: at a dry run's speed the fsyncs cost more than the trials. A kill -9 loses
 none of them (the page cache outlives the process); only a power cut can cost the last
-few seconds of signals.
+few seconds of signals. The temporary files a kill in the middle of a write leaves are
+removed by the next process that takes the lock.
+
+The folder defends itself against what is not a crash (docs/safety.md, "The run
+directory"): a second process on it, a lock that is a symlink, edited copies, a journal
+with a line deleted, repeated or moved (:func:`carlatune.journal.read_run_journal`), a
+profile name that would put the folder elsewhere (:func:`dir_name`).
 """
 
 from __future__ import annotations
