@@ -20,7 +20,9 @@
       signals/NNNN.npz  the recorded signals of each trial
       gains.yaml        the export, written at the end
       apply.jsonl       carlatune apply's record: what the machine held, what was written
-      lock              held (flock) by the process working on the run
+      lock              held (flock) by the process working on the run, with its pid:
+                        taken before any other file is written; a regular file, never
+                        followed through a symlink
 
 A run needs nothing outside its folder: resume builds the driver from the copies in files/,
 each checked against its sha256 (and profile.yaml against the profile hash), so the
@@ -34,19 +36,29 @@ there for reports (the checkpoint: resume re-tells the journaled trials it had n
 the signals and policy lines: a report notes what is missing), so those are not fsynced
 one by one: at a dry run's speed the fsyncs cost more than the trials. A kill -9 loses
 none of them (the page cache outlives the process); only a power cut can cost the last
-few seconds of signals.
+few seconds of signals. The temporary files a kill in the middle of a write leaves are
+removed by the next process that takes the lock.
+
+The folder defends itself against what is not a crash (docs/safety.md, "The run
+directory"): a second process on it, a lock that is a symlink, edited copies, a journal
+with a line deleted, repeated or moved (:func:`carlatune.journal.read_run_journal`), a
+profile name that would put the folder elsewhere (:func:`dir_name`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import datetime as _dt
+import errno
 import fcntl
 import hashlib
 import json
 import logging
 import os
 import re
+import stat
 import tempfile
+import unicodedata
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -63,6 +75,32 @@ log = logging.getLogger("carlatune.rundir")
 
 #: the folder of the copies of the files a run's profile refers to
 FILES = "files"
+#: the file a process working on the run holds a lock on (flock), with its pid
+LOCK = "lock"
+#: the temporary file of an :func:`atomic_write` of the file it names (mkstemp's names)
+_TEMPORARY = re.compile(r"\.(.+)\.[A-Za-z0-9_]{8}\.tmp")
+#: the files of a run's top folder that its own process writes whole (a temporary file of
+#: another is someone else's: an export or report of the user's may be writing it)
+_OWN = frozenset({"profile.yaml", "meta.json", "checkpoint.json", "gains.yaml"})
+
+
+def _others(path: Path) -> bool:
+    """Whether ``path`` holds anything but a lock file (the one a process that was refused,
+    or that died before writing, leaves)."""
+    try:
+        with os.scandir(path) as entries:
+            return any(entry.name != LOCK for entry in entries)
+    except FileNotFoundError:
+        return False
+
+
+def _not_a_lock(target: Path, st: os.stat_result) -> str:
+    what = ("a symlink" if stat.S_ISLNK(st.st_mode) else
+            "a folder" if stat.S_ISDIR(st.st_mode) else
+            f"a file with {st.st_nlink} links" if stat.S_ISREG(st.st_mode) else
+            "not a regular file")
+    return (f"{target}: {what}, not a run's lock: refused (remove it if no carlatune "
+            "process works on the run)")
 
 
 def _umask() -> int:
@@ -116,6 +154,37 @@ def copy_name(key: str, original: Path, taken: set[str]) -> str:
     return name
 
 
+#: where a run directory goes when no ``--out`` is given
+RUNS = Path("runs")
+#: the longest directory name a profile's name makes, in UTF-8 bytes (a file system allows
+#: 255, and the time stamp follows)
+NAME_BYTES = 96
+
+
+def dir_name(profile_name: str) -> str:
+    """A profile's name as one directory name inside :data:`RUNS`: path separators,
+    whitespace, NUL and other control or invisible characters become ``_``, leading dots go
+    (so ``..`` or ``../../x`` names no folder above), and it is cut to NAME_BYTES. Any other
+    character (``$``, quotes, ``<``, non-ASCII letters) is kept: a path is data to every
+    part of carlatune, never a shell word or a pattern."""
+    safe = "".join("_" if c in "/\\" or c.isspace() or unicodedata.category(c)[0] == "C"
+                   else c for c in profile_name).lstrip(".")
+    cut = safe.encode("utf-8")[:NAME_BYTES].decode("utf-8", errors="ignore")
+    return cut or "run"
+
+
+def default_path(profile_name: str, runs: Path = RUNS) -> Path:
+    """``runs/<name>-<time>``, with ``-2``, ``-3``, ... while taken; always a folder
+    directly inside ``runs``, whatever the name (:func:`dir_name`)."""
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = runs / f"{dir_name(profile_name)}-{stamp}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
+
+
 class RunDir:
     """A run directory, locked for the lifetime of the object's ``with`` block."""
 
@@ -127,19 +196,34 @@ class RunDir:
     @classmethod
     def create(cls, path: Path, profile_text: str, meta: dict[str, Any],
                files: Mapping[str, Referenced] | None = None) -> RunDir:
-        """A new run directory: the profile, a copy of each file it refers to (``files``,
-        by key path; recorded in meta.json under ``files``), then meta.json, last, so a
-        folder with a meta.json holds everything its run reads."""
-        if path.exists() and any(path.iterdir()):
+        """A new run directory, returned locked (its ``with`` block, or :meth:`release`,
+        lets go): the lock first, then the profile, a copy of each file it refers to
+        (``files``, by key path; recorded in meta.json under ``files``), then meta.json,
+        last, so a folder with a meta.json holds everything its run reads. Of two
+        processes creating one folder at once, one writes and the other is refused
+        (:class:`RunLocked`) having written nothing."""
+        if path.exists() and not path.is_dir():
+            raise UsageError(f"{path}: not a folder: a run directory is one")
+        if _others(path) and not (path / LOCK).exists():
+            # someone's folder, not a run's: not even a lock file is written into it
             raise UsageError(f"{path}: run directory exists and is not empty "
                              "(use 'carlatune resume' to continue it)")
         path.mkdir(parents=True, exist_ok=True)
-        (path / "signals").mkdir(exist_ok=True)
         run = cls(path)
-        atomic_write(path / "profile.yaml", profile_text.encode("utf-8"))
-        if files is not None:
-            meta = {**meta, "files": run._copy_files(files)}
-        run.write_json("meta.json", meta)
+        run._acquire()
+        try:
+            if _others(path):  # a run began here, or another process made it first
+                raise UsageError(f"{path}: run directory exists and is not empty "
+                                 "(use 'carlatune resume' to continue it)")
+            run._mark()
+            (path / "signals").mkdir(exist_ok=True)
+            atomic_write(path / "profile.yaml", profile_text.encode("utf-8"))
+            if files is not None:
+                meta = {**meta, "files": run._copy_files(files)}
+            run.write_json("meta.json", meta)
+        except BaseException:
+            run.release()
+            raise
         return run
 
     def _copy_files(self, files: Mapping[str, Referenced]) -> dict[str, dict[str, str]]:
@@ -164,25 +248,79 @@ class RunDir:
         return cls(path)
 
     def __enter__(self) -> RunDir:
-        fh = open(self.path / "lock", "a+")
+        if self._lock is None:  # a run directory :meth:`create` made is locked already
+            self._acquire()
+            self._mark()
+            self._clear_temporaries()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+    def release(self) -> None:
+        if self._lock is not None:
+            fcntl.flock(self._lock, fcntl.LOCK_UN)
+            self._lock.close()
+            self._lock = None
+
+    def _acquire(self) -> None:
+        """Take the lock; the file is opened without following a symlink and must be a
+        regular file of one link, so the lock can never truncate a file elsewhere."""
+        target = self.path / LOCK
         try:
+            st = os.lstat(target)
+        except FileNotFoundError:
+            st = None
+        if st is not None and not (stat.S_ISREG(st.st_mode) and st.st_nlink == 1):
+            raise UsageError(_not_a_lock(target, st))
+        try:
+            fd = os.open(target, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK
+                         | os.O_CLOEXEC, 0o666)
+        except OSError as err:
+            if err.errno == errno.ELOOP:  # made a symlink since the lstat
+                raise UsageError(f"{target}: a symlink, not a run's lock: refused (remove "
+                                 "it if no carlatune process works on the run)") from None
+            raise
+        fh = os.fdopen(fd, "r+")
+        try:
+            st = os.fstat(fd)
+            if not (stat.S_ISREG(st.st_mode) and st.st_nlink == 1):
+                raise UsageError(_not_a_lock(target, st))
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             fh.close()
             raise RunLocked(f"{self.path}: another carlatune process is working on this "
                             "run") from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"{os.getpid()}\n")
-        fh.flush()
+        except BaseException:
+            fh.close()
+            raise
         self._lock = fh
-        return self
 
-    def __exit__(self, *exc: object) -> None:
-        if self._lock is not None:
-            fcntl.flock(self._lock, fcntl.LOCK_UN)
-            self._lock.close()
-            self._lock = None
+    def _mark(self) -> None:
+        """Say in the lock file which process holds it (for a person looking)."""
+        assert self._lock is not None
+        self._lock.seek(0)
+        self._lock.truncate()
+        self._lock.write(f"{os.getpid()}\n")
+        self._lock.flush()
+
+    def _clear_temporaries(self) -> None:
+        """Remove what a kill in the middle of :func:`atomic_write` left: its temporary
+        files. Only under the lock, where no other process is writing one."""
+        for folder, own in ((self.path, _OWN), (self.path / "signals", None),
+                            (self.path / FILES, None)):
+            try:
+                names = os.listdir(folder)
+            except (FileNotFoundError, NotADirectoryError):
+                continue
+            for name in names:
+                target = folder / name
+                match = _TEMPORARY.fullmatch(name)
+                if match and (own is None or match[1] in own) and target.is_file() \
+                        and not target.is_symlink():
+                    log.info("%s: removing a temporary file a killed write left", target)
+                    with contextlib.suppress(FileNotFoundError):
+                        target.unlink()
 
     # -- files ------------------------------------------------------------------------------
     @property

@@ -117,13 +117,9 @@ def build_learner(profile: Profile, seed: int, trials: int | None = None) -> Lea
 
 
 def default_run_dir(profile: Profile) -> Path:
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / f"{profile.name}-{stamp}"
-    path, n = base, 1
-    while path.exists():
-        n += 1
-        path = base.with_name(f"{base.name}-{n}")
-    return path
+    from carlatune.rundir import default_path
+
+    return default_path(profile.name)
 
 
 @dataclasses.dataclass
@@ -232,7 +228,7 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None, *,
     address it recorded); ``address`` overrides that record for this command only
     (``apply --url ...``: the machine has moved since). ``command``: what the machine's
     lock says it is held for."""
-    from carlatune.journal import read_journal
+    from carlatune.journal import read_run_journal
     from carlatune.preflight import preflight
     from carlatune.rundir import RunDir
 
@@ -250,7 +246,7 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None, *,
     with referenced.recording(run.copies()):
         driver = build_driver(profile, mode, seed, model["sim"] if model else None)
     preflight(profile, driver)
-    done = sum(r.get("kind") == "learn" for r in read_journal(run.journal_path, warn=False))
+    done = sum(r.get("kind") == "learn" for r in read_run_journal(run.journal_path, warn=False))
     return Plan(profile, mode, seed, int(meta["trials"]), driver,
                 build_learner(profile, seed, int(meta["trials"])),
                 run_path, meta, done=done, command=command)
