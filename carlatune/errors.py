@@ -39,6 +39,10 @@ class UsageError(CarlatuneError, ValueError):
     exit_code = 2
 
 
+#: what str.splitlines splits on: none of it may reach a one-line message
+_LINE_BREAKS = frozenset("\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029")
+
+
 class ProfileError(UsageError):
     """A profile that does not load or validate. The message names the file, line and key."""
 
@@ -51,7 +55,10 @@ class ProfileError(UsageError):
         if path is not None:
             where = path + (f":{line}" if line is not None else "") + ": "
         what = f"{key}: " if key else ""
-        super().__init__(f"{where}{what}{message}")
+        # one line, whatever a file's keys and values hold (a quoted "a\nb" key)
+        text = f"{where}{what}{message}"
+        super().__init__("".join(repr(c)[1:-1] if c in _LINE_BREAKS else c for c in text)
+                         if any(c in _LINE_BREAKS for c in text) else text)
 
 
 class NotBuiltError(CarlatuneError):

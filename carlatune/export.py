@@ -35,6 +35,7 @@ from carlatune.errors import UsageError
 from carlatune.journal import read_journal
 from carlatune.profile import Profile, parse_profile, profile_hash
 from carlatune.rundir import RunDir
+from carlatune.yamlload import read_yaml
 
 FORMATS = ("yaml", "json", "csv", "st")
 FORMAT_VERSION = 1
@@ -262,10 +263,7 @@ def export(run_path: Path, fmt: str = "yaml", out: Path | None = None) -> tuple[
 def read_baseline(path: Path, profile: Profile) -> dict[str, float]:
     """Baseline values from a gains file (the yaml export); every parameter must be there
     and inside its bounds."""
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as err:
-        raise UsageError(f"{path}: cannot read gains file: {err}") from err
+    data = read_yaml(path, "gains file").data
     params = data.get("parameters") if isinstance(data, dict) else None
     if not isinstance(params, dict):
         raise UsageError(f"{path}: not a carlatune gains file (no 'parameters')")

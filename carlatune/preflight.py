@@ -25,8 +25,8 @@ from carlatune.drivers.base import Channel, Driver
 from carlatune.errors import CarlatuneError, UsageError
 from carlatune.names import suggest
 from carlatune.profile.model import Derived, Profile
-from carlatune.profile.yamlpos import Path_
 from carlatune.restore import profile_values
+from carlatune.yamlload import Path_
 
 Check = Callable[[Profile, Driver], None]
 

@@ -31,8 +31,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from carlatune.drivers.sim.process import (
     DEFAULT_LIMITS,
     DERIVATIVES,
@@ -47,8 +45,8 @@ from carlatune.errors import UsageError
 from carlatune.metrics import METRICS
 from carlatune.names import suggest
 from carlatune.profile.model import Profile
-from carlatune.profile.yamlpos import Path_, key_text, line_of, load_with_lines
 from carlatune.trial import written_values
+from carlatune.yamlload import Path_, key_text, line_of, read_yaml
 
 #: kind -> its parameters and what each means, for messages and docs
 PARAMETERS: dict[str, dict[str, str]] = {
@@ -131,16 +129,9 @@ def _number(where: _Where, key: str, value: str) -> float:
 def _from_file(path: Path) -> ProcessModel:
     if not path.is_file():
         raise UsageError(f"--model {str(path)!r}: no such model file")
-    try:
-        data, lines = load_with_lines(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as err:
-        raise UsageError(f"{path}: cannot read the model file: {err}") from None
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        at = f":{mark.line + 1}" if mark is not None else ""
-        raise UsageError(f"{path}{at}: not valid YAML: {getattr(err, 'problem', err)}"
-                         ) from None
-    where = _Where(str(path), lines)
+    doc = read_yaml(path, "model file")
+    data = doc.data
+    where = _Where(str(path), doc.lines)
     if not isinstance(data, Mapping):
         raise where.error(None, "a model file is a mapping (kind: fopdt, K: ..., ...)")
     values = dict(data)

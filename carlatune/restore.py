@@ -27,8 +27,8 @@ from typing import Any
 from carlatune.drivers.base import Driver
 from carlatune.errors import DriverError, UsageError
 from carlatune.profile.model import Profile
-from carlatune.profile.yamlpos import key_text
 from carlatune.trial import SetWriteError, ramp, written_values
+from carlatune.yamlload import key_text
 
 #: read-back tolerance: a float32 register holds about 7 significant digits
 REL_TOL, ABS_TOL = 1e-6, 1e-9

@@ -52,7 +52,7 @@ def test_toy_profile_loads_with_defaults() -> None:
     ("name: toy-lag\n", "", r"missing required key 'name'"),
     ("    - {signal: done, above: 0.5}", "    - {signal: done}", r"needs 'above' or 'below'"),
     ("seed: 3", "seed: 3\nseed: 4", r"duplicate key 'seed'"),
-    ("  kp: {low", "  kp {low", r"lag.yaml:\d+: malformed YAML"),
+    ("  kp: {low", "  kp {low", r"lag.yaml:\d+: not valid YAML"),
 ])
 def test_bad_profiles_name_file_line_and_key(old: str, new: str, message: str) -> None:
     assert old in LAG_PROFILE

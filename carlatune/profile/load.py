@@ -7,8 +7,6 @@ from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from carlatune.errors import ProfileError, UsageError
 from carlatune.names import suggest
 from carlatune.profile.model import (
@@ -26,7 +24,12 @@ from carlatune.profile.model import (
     Trial,
 )
 from carlatune.profile.schema import PROFILE, Validator
-from carlatune.profile.yamlpos import load_with_lines
+from carlatune.yamlload import parse_yaml, read_text
+
+#: the most samples one trial records (duration x sample_rate)
+MAX_SAMPLES = 1_000_000
+#: the most writes of one ramp across a parameter's whole range (its max_step)
+MAX_RAMP = 10_000
 
 
 def builtin_dir() -> Path:
@@ -56,27 +59,16 @@ def resolve(name_or_path: str | Path) -> Path:
 
 def load_profile(name_or_path: str | Path) -> Profile:
     path = resolve(name_or_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise UsageError(f"{path}: cannot read: {err}") from err
-    return parse_profile(text, source=path)
+    return parse_profile(read_text(path, "profile"), source=path)
 
 
 def parse_profile(text: str, *, source: Path) -> Profile:
-    shown = str(source)
-    try:
-        data, lines = load_with_lines(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
-        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
-        raise ProfileError(f"malformed YAML: {problem}", path=shown,
-                           line=mark.line + 1 if mark is not None else None) from None
-    if not isinstance(data, dict):
-        raise ProfileError("a profile must be a mapping of keys", path=shown, line=1)
-    v = Validator(lines, shown)
-    doc: dict[str, Any] = v.check(data, PROFILE, ())
-    return _build(doc, v, source, text)
+    doc = parse_yaml(text, source)
+    if not isinstance(doc.data, dict):
+        raise ProfileError("a profile must be a mapping of keys", path=doc.source, line=1)
+    v = Validator(doc.lines, doc.source)
+    checked: dict[str, Any] = v.check(doc.data, PROFILE, ())
+    return _build(checked, v, source, text)
 
 
 def profile_hash(profile: Profile) -> str:
@@ -107,6 +99,9 @@ def _build(doc: dict[str, Any], v: Validator, source: Path, text: str) -> Profil
         if not p["low"] <= p["baseline"] <= p["high"]:
             raise v.fail((*where, "baseline"), f"{p['baseline']:g} is outside "
                                                f"[{p['low']:g}, {p['high']:g}]")
+        if p["max_step"] is not None and (p["high"] - p["low"]) / p["max_step"] > MAX_RAMP:
+            raise v.fail((*where, "max_step"), f"{p['max_step']:g} would take more than "
+                         f"{MAX_RAMP} writes to cross [{p['low']:g}, {p['high']:g}]")
         write = name if p["write"] == "" else p["write"]
         params[name] = Parameter(name, p["low"], p["high"], p["baseline"], p["unit"], write,
                                  p["max_step"], p["doc"])
@@ -127,6 +122,9 @@ def _build(doc: dict[str, Any], v: Validator, source: Path, text: str) -> Profil
         if e["above"] is None and e["below"] is None:
             raise v.fail(("trial", "end_when", i), "needs 'above' or 'below'")
         ends.append(EndCondition(e["signal"], e["above"], e["below"], e["after"]))
+    if t["duration"] * t["sample_rate"] > MAX_SAMPLES:
+        raise v.fail(("trial", "sample_rate"), f"{t['sample_rate']:g} per second for "
+                     f"{t['duration']:g} s is more than {MAX_SAMPLES} samples a trial")
     for i, x in enumerate(t["excitation"]):
         if x["at"] > t["duration"]:
             raise v.fail(("trial", "excitation", i, "at"),

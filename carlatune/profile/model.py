@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from carlatune.errors import ProfileError
-from carlatune.profile.yamlpos import Path_, key_text, line_of
+from carlatune.yamlload import Path_, key_text, line_of
 
 
 @dataclass(frozen=True)

@@ -105,11 +105,12 @@ def profile_machines(plant: str) -> list[Machine]:
 def _is_sim(path: Path) -> bool:
     """Whether a profile file drives a simulated plant, read cheaply (no validation): a
     field-bus profile of the same name is no machine to serve."""
-    import yaml
+    from carlatune.errors import ProfileError
+    from carlatune.yamlload import read_yaml
 
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        data = read_yaml(path, "profile").data
+    except ProfileError:
         return True  # let the loader name what is wrong with it
     driver = data.get("driver") if isinstance(data, dict) else None
     return isinstance(driver, dict) and "sim" in driver

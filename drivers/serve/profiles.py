@@ -33,6 +33,7 @@ from carlatune.drivers.serve.generated import (
 from carlatune.drivers.serve.maps import HAND_WRITTEN
 
 from carlatune.errors import UsageError
+from carlatune.yamlload import parse_yaml, read_text
 
 PROFILES_DIR = Path(__file__).resolve().parents[2] / "profiles"
 
@@ -60,13 +61,10 @@ def read_source(path: Path) -> Source | None:
     profile (its plant options included: ``serve`` takes the profile's name) of a plant
     whose maps are generated. A plant with hand-written maps (the process plant, served
     with the ``pid-loop`` maps) has hand-written field-bus profiles too: the templates."""
-    text = path.read_text(encoding="utf-8")
+    text = read_text(path, "profile")
     if text.startswith(MARK):
         return None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise UsageError(f"{path}: malformed YAML: {err}") from None
+    data = parse_yaml(text, path).data
     driver = data.get("driver") if isinstance(data, dict) else None
     sim = driver.get("sim") if isinstance(driver, dict) else None
     if not isinstance(sim, dict) or not isinstance(sim.get("plant"), str):
@@ -105,7 +103,7 @@ def _scalar(key: str, value: Any) -> str:
 
 def fieldbus_text(source: Source, medium: str) -> str:
     """The ``medium`` profile generated from ``source``."""
-    data = yaml.safe_load(source.text)
+    data = parse_yaml(source.text, source.path).data
     name = f"{data['name']}-{medium}"
     lines = source.text.splitlines()
     served = source.path.stem
