@@ -16,9 +16,17 @@ from typing import Any
 
 from carlatune.errors import ProfileError
 from carlatune.names import suggest
-from carlatune.profile.yamlpos import Path_, key_text, line_of
+from carlatune.yamlload import Path_, key_text, line_of
 
 _NO_DEFAULT: Any = object()
+
+#: the longest time a profile may give (a trial, a wait, a moment in a trial): a day
+MAX_SECONDS = 86400.0
+#: the most learning trials a run may ask for
+MAX_TRIALS = 1_000_000
+#: the largest magnitude of any number in a profile: engineering units, gains and weights
+#: are far below it, and arithmetic on them (a range, a weighted sum) stays finite
+MAX_MAGNITUDE = 1e12
 
 
 @dataclass(frozen=True)
@@ -71,7 +79,7 @@ TERM = Field("object", "One weighted term of the reward.", fields={
     "band": _num("Settling band, as a fraction of the step size.", default=0.02,
                  exclusive_minimum=0.0),
     "after": _num("Only samples from this many seconds after the trial's start count.",
-                  default=0.0, minimum=0.0),
+                  default=0.0, minimum=0.0, maximum=MAX_SECONDS),
     "transform": _str("Applied to the metric before weighting: `none`, or `gaussian`: "
                       "exp(-c (m - target)^2) (the linear motor's time reward).",
                       default="none", choices=("none", "gaussian")),
@@ -128,16 +136,17 @@ PROFILE = Field("object", "A tuning job on one machine.", fields={
     })),
     "trial": Field("object", "How one trial is run.", required=True, fields={
         "settle": _num("Seconds to wait after writing the parameters.", default=0.0,
-                       minimum=0.0),
+                       minimum=0.0, maximum=MAX_SECONDS),
         "duration": _num("Longest recording, seconds.", required=True,
-                         exclusive_minimum=0.0),
+                         exclusive_minimum=0.0, maximum=MAX_SECONDS),
         "sample_rate": _num("Samples per second.", required=True, exclusive_minimum=0.0,
                             maximum=10000.0),
         "start": _str("Input channel whose rising edge starts a trial (`null`: none).",
                       nullable=True, default="start"),
         "excitation": Field("list", "Timed writes during the trial.", default=[],
                             values=Field("object", "One timed write.", fields={
-            "at": _num("Seconds after the start.", required=True, minimum=0.0),
+            "at": _num("Seconds after the start.", required=True, minimum=0.0,
+                       maximum=MAX_SECONDS),
             "write": Field("map", "Channel -> value.", required=True, min_items=1,
                            values=_num("value")),
         })),
@@ -148,10 +157,11 @@ PROFILE = Field("object", "A tuning job on one machine.", fields={
                           default=None),
             "below": _num("Ends when the signal is at or below this.", nullable=True,
                           default=None),
-            "after": _num("Not before this many seconds.", default=0.0, minimum=0.0),
+            "after": _num("Not before this many seconds.", default=0.0, minimum=0.0,
+                          maximum=MAX_SECONDS),
         })),
         "rest": _num("Seconds to wait after a trial, before the next.", default=0.0,
-                     minimum=0.0),
+                     minimum=0.0, maximum=MAX_SECONDS),
     }),
     "reward": Field("object", "How a trial is scored (larger is better).", required=True,
                     fields={
@@ -171,11 +181,11 @@ PROFILE = Field("object", "A tuning job on one machine.", fields={
                     fields={
         "watchdog": _num("Longest a reading may take, seconds; a slower one (a stale or "
                          "silent machine) ends the run with a safety stop.", nullable=True,
-                         default=None, exclusive_minimum=0.0),
+                         default=None, exclusive_minimum=0.0, maximum=3600.0),
         "max_failures": Field("integer", "Failed trials in a row that end the run; after a "
                               "trial that failed on the link to the machine (connection "
                               "refused or lost, no answer) the next waits 0.5 s, doubling "
-                              "up to 5 s.", default=3, minimum=1),
+                              "up to 5 s.", default=3, minimum=1, maximum=1000),
         "on_abort": _str("After a trial aborted by a signal envelope: `continue` tuning, or "
                          "`stop` the run.", default="continue", choices=("continue", "stop")),
         "abort_writes": Field("map", "Channel -> value written right after an aborted "
@@ -192,7 +202,8 @@ PROFILE = Field("object", "A tuning job on one machine.", fields={
                          "read (docs/safety.md).", default={}, values=_num("value")),
     }),
     "stop": Field("object", "When the run ends.", default={}, fields={
-        "trials": Field("integer", "Number of learning trials.", default=100, minimum=1),
+        "trials": Field("integer", "Number of learning trials.", default=100, minimum=1,
+                        maximum=MAX_TRIALS),
         "convergence": _num("Stop early once the learner's convergence reaches this.",
                             nullable=True, default=None, exclusive_minimum=0.0,
                             maximum=1.0),
@@ -283,8 +294,11 @@ class Validator:
             raise self.fail(path, f"expected a number, got {_type(value)}")
         if spec.kind == "integer" and not isinstance(value, int):
             raise self.fail(path, f"expected a whole number, got {value!r}")
-        if isinstance(value, float) and math.isnan(value):
-            raise self.fail(path, "must be a number, not NaN")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise self.fail(path, f"must be a finite number, not {value!r}")
+        if abs(value) > MAX_MAGNITUDE:
+            raise self.fail(path, f"{value!r} is beyond the largest magnitude a profile "
+                                  f"takes ({MAX_MAGNITUDE:g})")
         if spec.minimum is not None and value < spec.minimum:
             raise self.fail(path, f"{value!r} is below the minimum {spec.minimum:g}")
         if spec.maximum is not None and value > spec.maximum:
