@@ -13,20 +13,21 @@ from pathlib import Path
 import cantools
 from cantools.database.can import Database, Message, Signal
 from carlatune.drivers.base import Channel
+from carlatune.drivers.section import Place, place_of
 
-from carlatune.errors import ProfileError
 from carlatune.names import suggest
 
 
-def load_database(path: Path, key: str) -> Database:
+def load_database(path: Path, key: str | Place) -> Database:
+    """The database at ``path``; ``key`` is where the profile or map names it."""
+    where = place_of(key)
     try:
         db = cantools.database.load_file(str(path), strict=True)
     except (OSError, cantools.database.UnsupportedDatabaseFormatError,
             cantools.database.Error, ValueError) as err:
-        raise ProfileError(f"{path}: not a CAN database cantools can read: {err}",
-                           key=key) from None
+        raise where.error(f"{path}: not a CAN database cantools can read: {err}") from None
     if not isinstance(db, Database):
-        raise ProfileError(f"{path}: a diagnostics database, not a CAN one", key=key)
+        raise where.error(f"{path}: a diagnostics database, not a CAN one")
     return db
 
 
@@ -51,22 +52,23 @@ class CanLayout:
     frame_of: dict[str, Message]  # signal -> frame
 
     @classmethod
-    def build(cls, db: Database, command_frames: list[str], key: str) -> CanLayout:
+    def build(cls, db: Database, command_frames: list[str], key: str | Place) -> CanLayout:
+        where = place_of(key)
         names = [m.name for m in db.messages]
         commands: dict[str, Message] = {}
         for name in command_frames:
             if name not in names:
-                raise ProfileError(f"the database has no frame {name!r}{suggest(name, names)}",
-                                   key=f"{key}.{name}")
+                raise where.child(name).error(f"the database has no frame {name!r}"
+                                              f"{suggest(name, names)}")
             commands[name] = db.get_message_by_name(name)
         frame_of: dict[str, Message] = {}
         for frame in db.messages:
             for signal in frame.signals:
                 other = frame_of.get(signal.name)
                 if other is not None:
-                    raise ProfileError(f"signal {signal.name!r} is in both {frame_label(other)}"
-                                       f" and {frame_label(frame)}: channel names must be "
-                                       f"unique", key=key)
+                    raise where.error(f"signal {signal.name!r} is in both {frame_label(other)}"
+                                      f" and {frame_label(frame)}: channel names must be "
+                                      f"unique")
                 frame_of[signal.name] = frame
         received = {m.frame_id: m for m in db.messages if m.name not in commands}
         return cls(db, commands, received, frame_of)
@@ -77,11 +79,11 @@ class CanLayout:
     def outputs(self) -> dict[str, Channel]:
         return {s.name: signal_channel(s) for f in self.received.values() for s in f.signals}
 
-    def require_signal(self, name: str, key: str) -> Message:
+    def require_signal(self, name: str, key: str | Place) -> Message:
         frame = self.frame_of.get(name)
         if frame is None:
-            raise ProfileError(f"the database has no signal {name!r}"
-                               f"{suggest(name, self.frame_of)}", key=key)
+            raise place_of(key).error(f"the database has no signal {name!r}"
+                                      f"{suggest(name, self.frame_of)}")
         return frame
 
 

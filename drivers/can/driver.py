@@ -23,11 +23,11 @@ from carlatune.drivers.base import Clock, Driver
 from carlatune.drivers.can.bus import BusConfig, interfaces
 from carlatune.drivers.can.dbc import CanLayout, frame_label, initial_value, load_database
 from carlatune.drivers.can.receiver import Receiver
-from carlatune.drivers.modbus.mapfile import read_yaml
-from carlatune.drivers.section import Section
+from carlatune.drivers.section import Place, Section
 from carlatune.drivers.serve.clock import ScaledClock
 
-from carlatune.errors import DriverError, DriverTimeout, LinkError, ProfileError
+from carlatune.errors import DriverError, DriverTimeout, LinkError
+from carlatune.yamlload import read_yaml
 
 log = logging.getLogger("carlatune.drivers.can")
 
@@ -67,16 +67,21 @@ class CanDriver(Driver):
         """``driver: {can: {...}}``; keys documented in docs/drivers.md."""
         s = Section(config, "driver.can", SECTION_KEYS)
         merged: dict[str, Any] = {}
+        # a key the map file gives and the profile does not: its errors name the map's line
+        origins: dict[str, Place] = {}
         dbc_dir = base_dir
         if s.has("map"):
             map_path = s.file("map", base_dir)
             dbc_dir = map_path.parent
-            merged.update(Section(read_yaml(map_path), str(map_path), MAP_KEYS).data)
+            doc = read_yaml(map_path, "CAN map")
+            top = Place.top(doc)
+            merged.update(Section(doc.data, top, MAP_KEYS).data)
             merged.pop("machine", None)
+            origins = {k: top.child(k) for k in merged if k not in config}
         if s.has("dbc"):
             dbc_dir = base_dir
         merged.update({k: v for k, v in config.items() if k != "map"})
-        m = Section(merged, "driver.can", SECTION_KEYS)
+        m = Section(merged, "driver.can", SECTION_KEYS, origins=origins)
         use_conf = m.flag("use_can_conf", False)
         if not use_conf and not (m.has("interface") and m.has("channel")):
             missing = "interface" if not m.has("interface") else "channel"
@@ -87,23 +92,23 @@ class CanDriver(Driver):
         bus = BusConfig(interface, channel, bitrate, dict(m.mapping("bus_options")), use_conf)
         if not m.has("dbc"):
             raise m.error("dbc", "a DBC file is required")
-        db = load_database(m.file("dbc", dbc_dir), m.key("dbc"))
+        db = load_database(m.file("dbc", dbc_dir), m.place("dbc"))
         commands = m.mapping("commands")
-        layout = CanLayout.build(db, [str(k) for k in commands], m.key("commands"))
+        layout = CanLayout.build(db, [str(k) for k in commands], m.place("commands"))
         periods: dict[str, float | None] = {}
         for name, spec in commands.items():
-            c = Section(spec if spec is not None else {}, f"{m.key('commands')}.{name}",
+            c = Section(spec if spec is not None else {}, m.place("commands").child(name),
                         ("period",))
             periods[str(name)] = (c.number("period", positive=True, high=3600.0)
                                   if c.has("period") else None)
         stale: dict[str, float] = {}
         sig = m.mapping("signals")
         for name, spec in sig.items():
-            path = f"{m.key('signals')}.{name}"
+            path = m.place("signals").child(name)
             frame = layout.require_signal(str(name), path)
             if frame.name in layout.commands:
-                raise ProfileError(f"signal {name!r} is a command ({frame_label(frame)}), "
-                                   f"not a received signal", key=path)
+                raise path.error(f"signal {name!r} is a command ({frame_label(frame)}), not "
+                                 "a received signal")
             c = Section(spec, path, ("stale_after",))
             stale[str(name)] = c.number("stale_after", positive=True)
         time_scale = m.number("time_scale", 1.0, positive=True)

@@ -3,7 +3,9 @@
 A map file describes a device: where it listens (``url``, ``device_id``) and its channels.
 A profile's ``driver.modbus`` section points at one with ``map:``, and ``carlatune serve``
 reads the same file, so a served machine and its profile agree on the address by
-construction. Keys given in the profile section override the file's.
+construction. Keys given in the profile section override the file's. The file is read
+through :mod:`carlatune.yamlload` (its limits), and every error in it names the file, the
+line and the key (``tank.modbus.yaml:14: channels.kp.address: ...``).
 """
 
 from __future__ import annotations
@@ -12,11 +14,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
 from carlatune.drivers.modbus.registers import Register, parse_map
-from carlatune.drivers.section import Section
+from carlatune.drivers.modbus.url import parse_url
+from carlatune.drivers.section import Place, Section
 
-from carlatune.errors import ProfileError
+from carlatune.errors import UsageError
+from carlatune.yamlload import read_yaml
 
 MAP_KEYS = ("url", "device_id", "channels", "machine")
 
@@ -29,28 +32,23 @@ class ModbusMap:
     machine: str | None = None
 
 
-def read_yaml(path: Path) -> Any:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ProfileError(f"cannot read: {err.strerror}", path=str(path)) from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        line = mark.line + 1 if mark is not None else None
-        raise ProfileError(f"not valid YAML: {getattr(err, 'problem', err)}",
-                           path=str(path), line=line) from None
-
-
-def parse_modbus_map(data: Any, source: str) -> ModbusMap:
-    s = Section(data, source, MAP_KEYS)
-    return ModbusMap(registers=parse_map(s.raw("channels"), s.key("channels")),
-                     url=s.string("url") if s.has("url") else None,
+def parse_modbus_map(data: Any, where: str | Place) -> ModbusMap:
+    """A map from its loaded data; ``where`` names it in errors (a :class:`Place` at the top
+    of the file it was read from, for errors with lines)."""
+    s = Section(data, where, MAP_KEYS)
+    url = s.string("url") if s.has("url") else None
+    if url is not None:
+        try:
+            parse_url(url, s.place("url").key)
+        except UsageError as err:
+            raise s.place("url").error(str(err), keyed=False) from None
+    return ModbusMap(registers=parse_map(s.raw("channels"), s.place("channels")),
+                     url=url,
                      device_id=s.integer("device_id", low=0, high=255)
                      if s.has("device_id") else None,
                      machine=s.string("machine") if s.has("machine") else None)
 
 
 def load_modbus_map(path: Path) -> ModbusMap:
-    return parse_modbus_map(read_yaml(path), str(path))
+    doc = read_yaml(path, "register map")
+    return parse_modbus_map(doc.data, Place.top(doc))

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from carlatune.drivers.base import Channel
-from carlatune.drivers.section import Section
+from carlatune.drivers.section import Place, Section, place_of
 
-from carlatune.errors import DriverError, ProfileError
+from carlatune.errors import DriverError
 
 TABLES = ("holding", "input", "coil", "discrete")
 BIT_TABLES = frozenset({"coil", "discrete"})
@@ -144,8 +144,9 @@ def _engineering_range(reg: Register) -> tuple[float, float]:
     return min(a, b), max(a, b)
 
 
-def parse_entry(name: str, data: Any, path: str) -> Register:
-    """One map entry, checked; ``path`` names it in errors (``driver.modbus.map.kp``)."""
+def parse_entry(name: str, data: Any, path: str | Place) -> Register:
+    """One map entry, checked; ``path`` names it in errors (``driver.modbus.map.kp``, or a
+    map file's ``channels.kp`` with its file and line)."""
     s = Section(data, path, ENTRY_KEYS)
     table = s.choice("table", TABLES)
     type_ = s.choice("type", TYPES, "bool" if table in BIT_TABLES else None)
@@ -179,7 +180,7 @@ def parse_entry(name: str, data: Any, path: str) -> Register:
     return Register(**{**reg.__dict__, "low": low, "high": high})
 
 
-def check_overlaps(registers: Iterable[Register], path: str) -> None:
+def check_overlaps(registers: Iterable[Register], path: str | Place) -> None:
     """Two entries sharing an address in one table are a mistake in the map: refuse it."""
     by_table: dict[str, list[Register]] = {}
     for reg in registers:
@@ -188,17 +189,17 @@ def check_overlaps(registers: Iterable[Register], path: str) -> None:
         regs.sort(key=lambda r: r.address)
         for a, b in itertools.pairwise(regs):
             if b.address < a.address + a.size:
-                raise ProfileError(
+                raise place_of(path).child(b.name).error(
                     f"{b.where()} overlaps {a.where()}, which takes {table} "
-                    f"{a.address}..{a.address + a.size - 1}", key=path)
+                    f"{a.address}..{a.address + a.size - 1}")
 
 
-def parse_map(channels: Any, path: str) -> dict[str, Register]:
+def parse_map(channels: Any, path: str | Place) -> dict[str, Register]:
     """A whole channel map (``{name: entry}``), checked entry by entry and for overlaps."""
+    where = place_of(path)
     if not isinstance(channels, Mapping) or not channels:
-        raise ProfileError("expected a non-empty mapping of channel names to registers",
-                           key=path)
-    regs = {str(name): parse_entry(str(name), entry, f"{path}.{name}")
+        raise where.error("expected a non-empty mapping of channel names to registers")
+    regs = {str(name): parse_entry(str(name), entry, where.child(str(name)))
             for name, entry in channels.items()}
     check_overlaps(regs.values(), path)
     return regs

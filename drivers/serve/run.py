@@ -21,14 +21,13 @@ from types import FrameType
 from typing import Any
 
 import cantools
-import yaml
 from cantools.database.can import Database
 from carlatune.drivers.can.bus import BusConfig, parse_bus
 from carlatune.drivers.can.dbc import CanLayout, load_database
 from carlatune.drivers.can.driver import MAP_KEYS
 from carlatune.drivers.modbus.mapfile import ModbusMap, load_modbus_map, parse_modbus_map
 from carlatune.drivers.modbus.url import ModbusUrl, parse_url
-from carlatune.drivers.section import Section
+from carlatune.drivers.section import Place, Section
 from carlatune.drivers.serve import maps
 from carlatune.drivers.serve.can import CanPlantServer
 from carlatune.drivers.serve.machine import resolve_machine
@@ -36,6 +35,7 @@ from carlatune.drivers.serve.modbus import ModbusPlantDevice, serve_modbus
 from carlatune.drivers.sim.plant import Plant
 
 from carlatune.errors import UsageError
+from carlatune.yamlload import parse_yaml, read_yaml
 
 
 def shipped_maps_dir() -> Path:
@@ -46,15 +46,16 @@ def machine_modbus_map(machine: str, plant: Plant) -> ModbusMap:
     path = shipped_maps_dir() / f"{maps.served_stem(machine)}.modbus.yaml"
     if path.is_file():
         return load_modbus_map(path)
-    return parse_modbus_map(yaml.safe_load(maps.modbus_map_text(machine, plant)),
-                            f"generated map of {machine}")
+    doc = parse_yaml(maps.modbus_map_text(machine, plant), f"generated map of {machine}")
+    return parse_modbus_map(doc.data, Place.top(doc))
 
 
 def machine_can_files(machine: str, plant: Plant) -> tuple[Section, Database]:
     path = shipped_maps_dir() / f"{maps.served_stem(machine)}.can.yaml"
     if path.is_file():
-        section = Section(yaml.safe_load(path.read_text(encoding="utf-8")), str(path), MAP_KEYS)
-        db = load_database(path.parent / section.string("dbc"), section.key("dbc"))
+        doc = read_yaml(path, "CAN map")
+        section = Section(doc.data, Place.top(doc), MAP_KEYS)
+        db = load_database(path.parent / section.string("dbc"), section.place("dbc"))
     else:
         section = Section(maps.can_map_data(machine, plant), f"generated map of {machine}",
                           MAP_KEYS)
@@ -126,7 +127,7 @@ def serve_can_machine(machine: str, spec: str | None, *, time_scale: float = 1.0
     plant = served.build()
     section, db = machine_can_files(served.plant, plant)
     layout = CanLayout.build(db, [str(k) for k in section.mapping("commands")],
-                             section.key("commands"))
+                             section.place("commands"))
     bus = can_bus(section, spec)
     server = CanPlantServer(plant, layout, bus, time_scale=time_scale, seed=seed)
     caught: list[int] = []
