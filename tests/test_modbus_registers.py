@@ -143,3 +143,6 @@ def test_urls() -> None:
         parse_url("rtu:/dev/ttyS0?baud=9600")
     with pytest.raises(UsageError, match="unknown scheme"):
         parse_url("udp://x:1")
+    # urlsplit's own ValueError is a bad address like any other
+    with pytest.raises(UsageError, match=r"^url: not an address: 'tcp://\[::1:502'"):
+        parse_url("tcp://[::1:502")

@@ -35,7 +35,10 @@ def parse_url(text: str, what: str = "url") -> ModbusUrl:
     """Parse a Modbus address; ``what`` names the option or key in the error."""
     if not isinstance(text, str) or not text:
         raise UsageError(f"{what}: expected tcp://host:port or rtu:/dev/ttyX, got {text!r}")
-    parts = urlsplit(text)
+    try:
+        parts = urlsplit(text)
+    except ValueError as err:  # an unclosed IPv6 bracket: tcp://[::1
+        raise UsageError(f"{what}: not an address: {text!r}: {err}") from None
     if parts.scheme == "tcp":
         try:
             port = parts.port
