@@ -208,8 +208,9 @@ def _lines(node: Node, path: Path_, out: dict[Path_, int], source: str) -> None:
                     _lines(m, path, out, source)
                 continue
             if not isinstance(key_node, ScalarNode) or key_node.tag != _STR:
-                what = (shown(key_node.value) if isinstance(key_node, ScalarNode)
-                        else "a list" if isinstance(key_node, SequenceNode) else "a mapping")
+                what = ("a list" if isinstance(key_node, SequenceNode) else "a mapping"
+                        if isinstance(key_node, MappingNode) else shown(key_node.value)
+                        if key_node.value else "empty")
                 raise ProfileError(f"key {what} is not a name: keys must be text (quote it)",
                                    path=source, line=line, key=key_text(path))
             key = key_node.value
