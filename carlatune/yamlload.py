@@ -36,7 +36,10 @@ from yaml.composer import Composer
 from yaml.constructor import ConstructorError, SafeConstructor
 from yaml.events import AliasEvent, ScalarEvent
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
+from yaml.parser import Parser
+from yaml.reader import Reader
 from yaml.resolver import Resolver
+from yaml.scanner import Scanner
 
 from carlatune.errors import ProfileError
 
@@ -167,31 +170,33 @@ class _Constructor(SafeConstructor):
                                    node.start_mark) from None
         return value
 
+class _PyLoader(Reader, Scanner, Parser, _BoundedComposer, _Constructor, Resolver):
+    """PyYAML's own scanner and parser (where PyYAML is built without libyaml)."""
+
+    def __init__(self, text: str) -> None:
+        Reader.__init__(self, text)
+        Scanner.__init__(self)
+        Parser.__init__(self)
+        _BoundedComposer.__init__(self)
+        _Constructor.__init__(self)
+        Resolver.__init__(self)
+
+
+_LOADER: type[_PyLoader] | type[_CLoader] = _PyLoader
 if yaml.__with_libyaml__:
-    # libyaml scans and parses (a long file in milliseconds, no recursion); the events are
-    # composed here, where the limits are counted
     from yaml._yaml import CParser
 
-    class _Loader(_BoundedComposer, CParser, _Constructor, Resolver):
+    class _CLoader(_BoundedComposer, CParser, _Constructor, Resolver):
+        """libyaml scans and parses (a long file in milliseconds, no recursion); the events
+        are composed here, where the limits are counted."""
+
         def __init__(self, text: str) -> None:
             CParser.__init__(self, text)
             _BoundedComposer.__init__(self)
             _Constructor.__init__(self)
             Resolver.__init__(self)
-else:  # pragma: no cover - PyYAML built without libyaml
-    from yaml.parser import Parser
-    from yaml.reader import Reader
-    from yaml.scanner import Scanner
 
-    class _Loader(Reader, Scanner, Parser, _BoundedComposer,  # type: ignore[no-redef]
-                  _Constructor, Resolver):
-        def __init__(self, text: str) -> None:
-            Reader.__init__(self, text)
-            Scanner.__init__(self)
-            Parser.__init__(self)
-            _BoundedComposer.__init__(self)
-            _Constructor.__init__(self)
-            Resolver.__init__(self)
+    _LOADER = _CLoader
 
 
 def _lines(node: Node, path: Path_, out: dict[Path_, int], source: str) -> None:
@@ -233,8 +238,9 @@ def _marked(err: yaml.YAMLError, source: str, text: str) -> ProfileError:
     if isinstance(err, yaml.reader.ReaderError):
         # a character YAML does not allow (a control character): its position, no mark
         line = text.encode("utf-8", "surrogatepass")[:max(err.position, 0)].count(b"\n") + 1
-        problem = (f"character {err.character!r} is not allowed in YAML" if
-                   isinstance(err.character, str) else err.reason)
+        character = (chr(err.character) if isinstance(err.character, int)
+                     else str(err.character))
+        problem = f"character {character!r} is not allowed in YAML"
     if not problem:
         problem = (str(err).splitlines() or [type(err).__name__])[0]
     if problem == "exceeded maximum nesting depth":  # libyaml's own bound, far above ours
@@ -250,8 +256,9 @@ def parse_yaml(text: str, source: str | Path) -> YamlDoc:
     if size > MAX_BYTES:
         raise ProfileError(f"{size} bytes: larger than the limit of {MAX_BYTES} bytes for a "
                            "YAML file", path=name)
-    loader = _Loader(text)
+    loader = None
     try:
+        loader = _LOADER(text)
         node = loader.get_single_node()
         lines: dict[Path_, int] = {}
         if node is None:
@@ -261,7 +268,8 @@ def parse_yaml(text: str, source: str | Path) -> YamlDoc:
     except yaml.YAMLError as err:
         raise _marked(err, name, text) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
     return YamlDoc(data, lines, name, text)
 
 
