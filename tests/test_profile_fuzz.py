@@ -178,13 +178,14 @@ def test_a_register_map_mutated_validates_or_is_one_error(workdir: Path,
         (workdir / "maps" / MAP).write_text(original)
 
 
-def test_the_fuzzers_mutations_reach_the_schema_and_the_loader(workdir: Path) -> None:
-    """The fuzzer is worth its examples only if mutated files get past YAML and fail on
-    keys, and some still validate: both outcomes happen on a fixed sample."""
+def test_validate_tells_a_good_profile_from_a_bad_one(workdir: Path) -> None:
+    """The fuzzers' check is not vacuous: the same call passes a built-in profile (exit 0)
+    and refuses it with an infinite duration (exit 2)."""
     text = (PROFILES / "fopdt-pid.yaml").read_text()
     bad = text.replace("  duration: 125.0", "  duration: .inf")
-    assert CliRunner().invoke(main, ["profiles", "validate", str(
-        _write(workdir, "a.yaml", bad))]).exit_code == 2
-    assert CliRunner().invoke(main, ["profiles", "validate", str(
-        _write(workdir, "b.yaml", text))]).exit_code == 0
     assert not math.isfinite(yaml.safe_load(bad)["trial"]["duration"])
+    runner = CliRunner()
+    good = runner.invoke(main, ["profiles", "validate", str(_write(workdir, "a.yaml", text))])
+    refused = runner.invoke(main, ["profiles", "validate", str(_write(workdir, "b.yaml", bad))])
+    assert (good.exit_code, refused.exit_code) == (0, 2)
+    assert "trial.duration: must be a finite number, not inf" in refused.output
