@@ -17,7 +17,8 @@ ROOT = Path(__file__).resolve().parent.parent
 SOURCES = {"carlatune": ROOT / "carlatune", "carlatune.drivers": ROOT / "drivers"}
 
 #: what a driver (anything under drivers/ but the server) may import from the core
-DRIVER_FOUNDATION = {"carlatune.errors", "carlatune.names", "carlatune.derived"}
+DRIVER_FOUNDATION = {"carlatune.errors", "carlatune.names", "carlatune.derived",
+                     "carlatune.yamlload"}
 #: ``carlatune serve`` is an application over the core: it loads profiles to know what to serve
 APPLICATIONS = {"carlatune.drivers.serve"}
 
