@@ -2,7 +2,9 @@
 
 As optuna's study loop, a failed trial (a driver timeout, a NaN reading, a reward that
 cannot be computed) does not end the run: it is journaled as failed with its parameters,
-the learner is told the profile's penalty reward, and the loop goes on. Only a safety stop,
+the learner is told that it failed (``tell_failed``: no reward is invented for it; the
+journal's ``reward`` of the trial is the profile's ``reward.failed``, or the worst reward
+measured, for the record and the report's plot only), and the loop goes on. Only a safety stop,
 repeated failures, the trial budget or the user end a run. Before the first write every
 channel the run writes is read from the machine (and journaled); on every way out those
 values are written back (:mod:`carlatune.restore`), shielded from further signals
@@ -185,6 +187,14 @@ class Tuner:
                     if r["measured_reward"] is not None]
         return min(measured) if measured else 0.0
 
+    def _tell(self, candidate: dict[str, float], status: str, reward: float | None) -> None:
+        """The learner told a learning trial's outcome, the same way in the loop and in a
+        resume's replay of the journal: its measured reward, or that it failed."""
+        if status == OK and reward is not None:
+            self.learner.tell(candidate, float(reward))
+        else:
+            self.learner.tell_failed(candidate)
+
     def _checkpoint_due(self, *, force: bool = False) -> None:
         told = self.learned
         if told == self._checkpoint_told:
@@ -222,7 +232,7 @@ class Tuner:
             if cand != rec["candidate"]:
                 raise UsageError(f"{self.run.path}: journal trial {rec['trial']} does not "
                                  "match the learner's checkpoint (was the run edited?)")
-            self.learner.tell(cand, float(rec["reward"]))
+            self._tell(cand, rec["status"], rec["measured_reward"])
         if self.driver.kind == "sim":
             self._replay(everything)
         moved = [r for r in everything if r["kind"] != BEFORE]
@@ -283,8 +293,7 @@ class Tuner:
         told = result.reward if result.status == OK else self.penalty()
         rec = self._record(kind, number, candidate, written, result, told, started)
         if kind == LEARN:
-            assert told is not None and math.isfinite(told)
-            self.learner.tell(candidate, told)
+            self._tell(candidate, result.status, result.reward)
             self._checkpoint_due()
             # the policy after the trial, for reports (thesis Fig 6.9); journaled apart
             # from the trial line so that a trial is never held up by its statistics

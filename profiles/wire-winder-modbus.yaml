@@ -34,7 +34,7 @@ reward:
     - {metric: final, signal: dp_left, weight: -1.0}
     - {metric: final, signal: dp_right, weight: -1.0}
 learner:
-  # the default learner with a fixed spreading rate (no schedule: the optimum may move, so the
+  # the default learner with a fixed spreading rate (spread_end = spread: the optimum may move, so the
   # exploration must not die out) and a learning rate of 1.0: over 20 seeds of 300 trials
   # 90 % / 74 % (left / right) of the turns in trials 101-300 left the edge inside +-0.25 mm
   # (half a wire) and the turning points lay a median 0.20 / 0.22 mm from the optimum; before
@@ -44,7 +44,7 @@ learner:
   # (docs/machines/wire-winder.md)
   type: carla-budget
   options:
-    schedule: false
+    spread_end: 0.03
     spread: 0.03
     alpha: 1.0
 stop:

@@ -33,7 +33,7 @@ reward:
     - {metric: final, signal: dp_left, weight: -1.0}
     - {metric: final, signal: dp_right, weight: -1.0}
 learner:
-  # the default learner with a fixed spreading rate (no schedule: the optimum drifts, so the
+  # the default learner with a fixed spreading rate (spread_end = spread: the optimum drifts, so the
   # exploration must not die out) and a learning rate of 1.0, which moves the policy fast
   # enough to follow: over 20 seeds of 300 trials 87 % / 85 % (left / right) of the turns in
   # trials 101-300 left the edge inside +-0.25 mm (half a wire), the turning points lay a
@@ -45,7 +45,7 @@ learner:
   # 1.02 mm, 1.02 mm (docs/machines/wire-winder.md)
   type: carla-budget
   options:
-    schedule: false
+    spread_end: 0.03
     spread: 0.03
     alpha: 1.0
 stop:

@@ -11,7 +11,6 @@ from click.testing import CliRunner
 from carlatune.bench import peers
 from carlatune.bench.peers import (
     PEERS,
-    REC_RULES,
     ProblemRef,
     has_own_learner,
     machine_range,
@@ -118,18 +117,33 @@ def test_quick_run_prints_every_problem_and_method() -> None:
     assert tanks["reference"] is None
 
 
-def test_no_functions_runs_the_machines_alone_with_the_rules_read_off_one_run() -> None:
+def test_no_functions_runs_the_machines_alone() -> None:
     res: Any = bench("--quick", "--skip-missing", "--jobs", "1", "--json", "--no-functions",
-                     "--only", "double-integrator", "--rules")
+                     "--only", "double-integrator")
     assert res.exit_code == 0, res.output
     probs = json.loads(res.output)["problems"]
     assert list(probs) == ["double-integrator"]
     rows = probs["double-integrator"]["budgets"]["40"]
-    for rule in REC_RULES:
-        # the same trials as the default's, another final answer
-        assert rows[f"rec={rule}"]["cumulative"] == rows["default"]["cumulative"]
-        assert 0.0 <= rows[f"rec={rule}"]["final"] <= 1.0
+    assert 0.0 <= rows["default"]["final"] <= 1.0
     assert probs["double-integrator"]["seconds"] > 0.0
+
+
+def test_aborts_fail_the_worst_trials_and_a_variant_may_tell_them_a_penalty() -> None:
+    """With --aborts a test function's worst trials fail: the default learner is told so
+    (tell_failed), a failed_reward variant is told that reward instead, and they differ;
+    without aborts the failed_reward variant is the default."""
+    args = ("--quick", "--skip-missing", "--jobs", "1", "--json", "--no-ablations",
+            "--no-machines", "--only", "rho1", "--variant", 'told={"failed_reward": -1000}')
+    plain = json.loads(bench(*args).output)["problems"]["rho1"]["budgets"]["40"]
+    res: Any = bench(*args, "--aborts", "0.5")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.output)
+    assert data["settings"]["aborts"] == 0.5
+    rows = data["problems"]["rho1"]["budgets"]["40"]
+    assert plain["told"] == plain["default"]
+    assert rows["told"]["cumulative"] != rows["default"]["cumulative"]
+    bad = bench(*args[:-1], 'told={"failed_reward": "low"}')
+    assert bad.exit_code == 2 and "'failed_reward' must be a finite number" in bad.output
 
 
 def test_a_variant_is_a_column_run_in_the_workers_with_its_own_options() -> None:
@@ -138,11 +152,11 @@ def test_a_variant_is_a_column_run_in_the_workers_with_its_own_options() -> None
     res: Any = bench("--quick", "--skip-missing", "--jobs", "2", "--json", "--no-ablations",
                      "--only", "rho1", "--only", "double-integrator",
                      "--variant", "same={}", "--variant", 'thesis={"kind": "carla"}',
-                     "--variant", 'fast={"alpha": 1.5, "alpha_end": 0.3}')
+                     "--variant", 'fast={"alpha": 1.5, "spread_end": 0.05}')
     assert res.exit_code == 0, res.output
     data = json.loads(res.output)
     assert data["settings"]["variants"]["fast"] == {"kind": "carla-budget", "alpha": 1.5,
-                                                    "alpha_end": 0.3}
+                                                    "spread_end": 0.05}
     for name in ("rho1", "double-integrator"):
         rows = data["problems"][name]["budgets"]["40"]
         assert rows["same"] == rows["default"]

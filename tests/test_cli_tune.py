@@ -61,6 +61,21 @@ def test_broken_profile_is_one_line_and_exit_2(lag_profile: Path, tmp_path: Path
     assert not (tmp_path / "run").exists()
 
 
+def test_a_removed_learner_option_is_one_line_and_exit_2(lag_profile: Path,
+                                                         tmp_path: Path) -> None:
+    # `schedule: false` is now `spread_end` equal to `spread`: a profile that still sets
+    # it is refused before anything is written, naming the option
+    doc = yaml.safe_load(lag_profile.read_text())
+    doc["learner"] = {"type": "carla-budget", "options": {"schedule": False}}
+    lag_profile.write_text(yaml.safe_dump(doc))
+    r = carlatune("dry-run", str(lag_profile), "--out", str(tmp_path / "run"))
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert "learner: carla-budget: unknown option 'schedule'" in r.stderr
+    assert "spread_end" in r.stderr  # among the known ones
+    assert not (tmp_path / "run").exists()
+
+
 def test_unknown_builtin_profile_suggests(tmp_path: Path) -> None:
     code, _, err = invoke("dry-run", "no-such-machine")
     assert code == 2 and "unknown profile 'no-such-machine'" in err

@@ -4,7 +4,6 @@ the budget schedule, the recommendation; and the hints of ESCARLA."""
 from __future__ import annotations
 
 import json
-import math
 from typing import Any
 
 import numpy as np
@@ -14,7 +13,7 @@ from hypothesis import strategies as st
 
 from carlatune.errors import UsageError
 from carlatune.learners import CARLA, ESCARLA, make_learner
-from carlatune.learners.budget import RULES, BudgetCARLA
+from carlatune.learners.budget import BudgetCARLA
 from carlatune.testfunctions import FIXED
 
 BOUNDS = {"kp": (0.0, 20.0)}
@@ -133,21 +132,10 @@ def test_spreading_rate_follows_the_budget_hint() -> None:
     assert isinstance(longer, BudgetCARLA)
     asks(longer, 10)
     assert longer.spread_now() > 0.1
-    fixed = BudgetCARLA(BOUNDS, seed=0, schedule=False)
-    asks(fixed, 10)
-    assert fixed.spread_now() == pytest.approx(0.2)
-
-
-def test_learning_rate_moves_from_alpha_to_alpha_end_over_the_budget() -> None:
-    learner = BudgetCARLA(BOUNDS, seed=0, hints={"trials": 41}, alpha=0.8, alpha_end=1.6)
-    assert learner.alpha_now() == pytest.approx(0.8)
-    asks(learner, 20)  # halfway: the geometric mean of the two
-    assert learner.alpha_now() == pytest.approx(math.sqrt(0.8 * 1.6))
-    asks(learner, 30)  # past the budget it stays at the end's
-    assert learner.alpha_now() == pytest.approx(1.6)
-    constant = BudgetCARLA(BOUNDS, seed=0, hints={"trials": 41}, alpha=0.8)
-    asks(constant, 30)
-    assert constant.alpha_now() == 0.8
+    # spread_end equal to spread: the spreading rate stays where it starts, exactly
+    fixed = BudgetCARLA(BOUNDS, seed=0, hints={"trials": 40}, spread=0.03, spread_end=0.03)
+    asks(fixed, 30)
+    assert fixed.spread_now() == 0.03
 
 
 def test_a_larger_learning_rate_puts_a_larger_bell_at_a_good_action() -> None:
@@ -159,9 +147,9 @@ def test_a_larger_learning_rate_puts_a_larger_bell_at_a_good_action() -> None:
             learner.tell(c, next(rewards))
         return float(learner.dens[0].max())
     # the same draws (same seed), the last trial told the best reward: the bell at it is
-    # alpha's share, so the peak grows with the learning rate of that trial
-    slow, fast = peak_after(), peak_after(alpha_end=1.9, trials=2)
-    assert fast > slow * 1.2
+    # alpha's share, so the peak grows with the learning rate
+    slow, fast = peak_after(), peak_after(alpha=1.9)
+    assert fast > slow * 1.1
 
 
 def test_bad_schedule_is_refused_by_name() -> None:
@@ -169,8 +157,10 @@ def test_bad_schedule_is_refused_by_name() -> None:
         BudgetCARLA(BOUNDS, seed=0, spread=0.1, spread_end=0.2)
     with pytest.raises(UsageError, match="settle"):
         BudgetCARLA(BOUNDS, seed=0, settle=0.0)
-    with pytest.raises(UsageError, match="alpha_end"):
-        BudgetCARLA(BOUNDS, seed=0, alpha_end=2.5)
+    with pytest.raises(UsageError, match="'alpha' must be a float in"):
+        BudgetCARLA(BOUNDS, seed=0, alpha=2.5)
+    with pytest.raises(UsageError, match="the trials hint must be an integer"):
+        make_learner("carla-budget", BOUNDS, seed=0, hints={"trials": 0})
     with pytest.raises(UsageError, match="baseline of 'kp' must be a number"):
         make_learner("carla-budget", BOUNDS, seed=0, hints={"baseline": {"kp": "fast"}})
 
@@ -217,7 +207,7 @@ def test_state_round_trip_keeps_hints_and_continues_exactly() -> None:
         c = a.ask()
         a.tell(c, float(rng.random()))
     b = BudgetCARLA.from_state(json.loads(json.dumps(a.state_dict())))
-    assert b.options["baseline"] == {"kp": 4.0} and b.options["trials"] == 60
+    assert b.baseline == {"kp": 4.0} and b.budget == 60
     for _ in range(10):
         ca, cb = a.ask(), b.ask()
         assert ca == cb
@@ -225,19 +215,6 @@ def test_state_round_trip_keeps_hints_and_continues_exactly() -> None:
         a.tell(ca, r)
         b.tell(cb, r)
     assert a.recommend() == b.recommend()
-
-
-def test_state_saved_before_the_warm_part_loads_and_draws_independently() -> None:
-    hints = {"baseline": {"kp": 4.0}, "trials": 60}
-    a = BudgetCARLA(BOUNDS, seed=9, hints=hints)
-    asks(a, 5, 0.2)
-    state = json.loads(json.dumps(a.state_dict()))
-    del state["warm"]
-    b = BudgetCARLA.from_state(state)
-    assert not any(w.any() for w in b.warm)
-    c = b.ask()
-    b.tell(c, 0.5)
-    assert 0.0 <= c["kp"] <= 20.0 and b.trials == a.trials + 1
 
 
 def test_escarla_phase_length_from_the_budget_unless_given() -> None:
@@ -257,21 +234,6 @@ def test_old_carla_state_without_best_trial_still_loads() -> None:
     del state["best"]
     b = CARLA.from_state(state)
     assert b.best is None and b.ask() == a.ask()
-
-
-def test_check_recommends_a_clearly_better_trial_over_the_mode() -> None:
-    xs = [5.0, 5.2, 4.8, 5.1, 4.9, 5.0, 5.05, 4.95, 2.0, 9.0]
-    rs = [0.5, 0.55, 0.5, 0.6, 0.5, 0.55, 0.6, 0.5, 0.1, 0.1]
-    on = BudgetCARLA(BOUNDS, seed=0, check=True)
-    off = BudgetCARLA(BOUNDS, seed=0)
-    for learner in (on, off):
-        _told(learner, xs, rs)
-        _told(learner, [15.0], [3.0])
-        # a policy peaked at kp 5 whatever the updates did: the rule alone is under test
-        f = np.exp(-0.5 * ((learner.centres - 0.25) / 0.02) ** 2) + 0.1
-        learner.dens = [f / f.mean()]
-    assert on.recommend()["kp"] == pytest.approx(15.0)
-    assert off.recommend()["kp"] == pytest.approx(5.0, abs=0.05)
 
 
 @settings(max_examples=40, deadline=None)
@@ -305,37 +267,41 @@ def test_escarla_phase_too_short_to_learn_keeps_its_best_trial_not_a_bound() -> 
     assert learner.recommend() == pytest.approx(best[0])
 
 
-def test_recommendation_rules_read_the_same_run_without_changing_its_draws() -> None:
-    fn = FIXED["rho5"]
-    reading = BudgetCARLA({"u": (0.0, 1.0)}, seed=4, trials=60)
-    plain = BudgetCARLA({"u": (0.0, 1.0)}, seed=4, trials=60)
-    noise = np.random.default_rng(0)
-    for k in range(60):
-        c = reading.ask()
-        assert c == plain.ask()
-        r = fn.sample(c["u"], noise, k)
-        reading.tell(c, r)
-        plain.tell(c, r)
-        recs = {rule: reading.recommend_by(rule)["u"] for rule in RULES}
-        assert all(0.0 <= v <= 1.0 for v in recs.values())
-    assert reading.recommend() == reading.recommend_by("mode") == plain.recommend()
-    with pytest.raises(UsageError, match="no recommendation rule 'median'"):
-        reading.recommend_by("median")
-    with pytest.raises(UsageError, match="'recommend'"):
-        BudgetCARLA(BOUNDS, seed=0, recommend="median")
+def test_a_failed_trial_is_penalized_in_full_and_kept_out_of_the_window() -> None:
+    """tell_failed: the action loses density as the worst reward would make it (s = -1),
+    the standardization window does not see the failure (it has no number), and a failed
+    trial is never recommended as the best one."""
+    learner = BudgetCARLA(BOUNDS, seed=0, hints={"trials": 40})
+    _told(learner, [2.0, 18.0, 6.0], [0.5, 0.6, 0.55])
+    window = list(learner.rewards.values)
+    at = np.array([10.0])
+    before = float(learner.density("kp", at)[0])
+    learner.pending, learner.pending_unit = {"kp": 10.0}, [0.5]
+    learner.tell_failed({"kp": 10.0})
+    assert learner.rewards.values == window and learner.trials == 4
+    assert float(learner.density("kp", at)[0]) < 0.5 * before
+    assert [x for x, _ in learner.seen] == [[0.1], [0.9], [0.3]]
+    # without the penalty, reward-inaction: a failure changes no density
+    plain = BudgetCARLA(BOUNDS, seed=0, penalty=False)
+    _told(plain, [2.0, 18.0, 6.0], [0.5, 0.6, 0.55])
+    dens = plain.dens[0].copy()
+    plain.pending, plain.pending_unit = {"kp": 10.0}, [0.5]
+    plain.tell_failed({"kp": 10.0})
+    assert np.array_equal(plain.dens[0], dens)
 
 
-def test_smoothed_and_local_rules_prefer_broad_mass_to_one_narrow_spike() -> None:
-    learner = BudgetCARLA(BOUNDS, seed=0)
-    near = [14.0 + 0.1 * k for k in range(-6, 6)]
-    _told(learner, [4.0, *near], [0.1, *([0.5, 0.6] * 6)])
-    c = learner.centres
-    # one tall narrow bell at kp 4 against a broad hill at kp 14: the mode takes the spike
-    f = 0.1 + 3.0 * np.exp(-0.5 * ((c - 0.2) / 0.002) ** 2) \
-        + 1.0 * np.exp(-0.5 * ((c - 0.7) / 0.05) ** 2)
-    learner.dens = [f / f.mean()]
-    assert learner.recommend_by("mode")["kp"] == pytest.approx(4.0, abs=0.05)
-    assert learner.recommend_by("smooth")["kp"] == pytest.approx(14.0, abs=0.3)
-    # the trials were near kp 14: the recent interval excludes the spike
-    assert learner.recommend_by("recent")["kp"] == pytest.approx(14.0, abs=0.3)
-    assert learner.recommend_by("recent-median")["kp"] == pytest.approx(14.0, abs=1.0)
+def test_carla_leaves_its_policy_as_it_is_after_a_failed_trial() -> None:
+    learner = CARLA(BOUNDS, seed=0, standardize=False)
+    asks(learner, 3, 0.5)
+    c = learner.ask()
+    cdf = learner.agents[0].mix.cdf(np.linspace(0.0, 1.0, 11))
+    learner.tell_failed(c)
+    assert np.array_equal(learner.agents[0].mix.cdf(np.linspace(0.0, 1.0, 11)), cdf)
+    assert learner.trials == 4 and learner.best is not None and learner.best[1] == 0.5
+
+
+def test_a_removed_option_is_refused_by_name() -> None:
+    for name in ("schedule", "alpha_end", "budget", "cells", "check", "recommend",
+                 "trials", "baseline"):
+        with pytest.raises(UsageError, match=f"carla-budget: unknown option '{name}'"):
+            BudgetCARLA(BOUNDS, seed=0, **{name: None})

@@ -89,6 +89,65 @@ def test_failed_trials_are_journaled_and_the_loop_goes_on(tmp_path: Path) -> Non
         assert math.isfinite(rec["reward"]) and rec["reward"] == min(before)
 
 
+class _Told(RandomSearch):
+    """RandomSearch that keeps how each trial was told: a reward, or failed."""
+
+    def __init__(self, bounds: Any, *, seed: int = 0) -> None:
+        super().__init__(bounds, seed=seed)
+        self.told: list[float | None] = []
+
+    def tell(self, candidate: Any, reward: float) -> None:
+        super().tell(candidate, reward)
+        self.told.append(reward)
+
+    def tell_failed(self, candidate: Any) -> None:
+        super().tell_failed(candidate)
+        self.told.append(None)
+
+
+def test_a_failed_trial_is_told_to_the_learner_as_failed_not_as_a_reward(
+        tmp_path: Path) -> None:
+    prof = profile()
+    run = RunDir.create(tmp_path / "run", prof.text, {})
+    learner = _Told(prof.bounds, seed=1)
+    with run, SimDriver(LagPlant(noise=0.01, fail_above=0.95), seed=5) as driver:
+        tuner = Tuner(prof, driver, learner, run, trials=15)
+        tuner.tune()
+    learn = tuner.learn_records()
+    assert any(r["status"] == "failed" for r in learn)
+    assert learner.told == [r["measured_reward"] if r["status"] == "ok" else None
+                            for r in learn]
+
+
+def test_resume_replays_failed_trials_as_failed_draw_for_draw(tmp_path: Path) -> None:
+    """carla-budget on a plant where high gains fail: a run resumed from its journal alone
+    (no checkpoint) retells the failures as failures and ends with the unbroken journal."""
+    from carlatune.learners import make_learner
+
+    prof = profile()
+
+    def run_it(path: Path, trials: int, resume: bool = False) -> Tuner:
+        run = RunDir.existing(path) if resume else RunDir.create(path, prof.text, {})
+        learner = make_learner("carla-budget", prof.bounds, seed=2,
+                               hints={"baseline": dict(prof.baseline), "trials": 12})
+        with run, SimDriver(LagPlant(noise=0.01, fail_above=0.9), seed=5) as driver:
+            tuner = Tuner(prof, driver, learner, run, trials=trials)
+            if resume:
+                tuner.load_previous()
+            tuner.tune()
+        return tuner
+
+    whole = run_it(tmp_path / "whole", 12)
+    assert any(r["status"] == "failed" for r in whole.learn_records())
+    run_it(tmp_path / "broken", 12)
+    path = tmp_path / "broken/journal.jsonl"
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(lines[:2 + 9]))  # before, baseline, 9 learning trials
+    (tmp_path / "broken/checkpoint.json").unlink()
+    run_it(tmp_path / "broken", 12, resume=True)
+    assert _journal(tmp_path / "broken") == _journal(tmp_path / "whole")
+
+
 def test_repeated_failures_end_the_run_and_restore(tmp_path: Path) -> None:
     text = LAG_PROFILE.replace("baseline: 1.0", "baseline: 0.2")
     with pytest.raises(DriverError, match="3 trials in a row failed"):

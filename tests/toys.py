@@ -117,6 +117,9 @@ class RandomSearch(Learner):
         if self.best is None or reward > self.best[0]:
             self.best = (reward, dict(candidate))
 
+    def tell_failed(self, candidate: Mapping[str, float]) -> None:
+        self.n += 1
+
     def recommend(self) -> Candidate:
         if self.best is None:
             return {k: (a + b) / 2 for k, (a, b) in self.bounds.items()}

@@ -28,8 +28,16 @@ noise-free expectation, or the mean of a few dry-run trials at the recommended v
 copy of the plant). The project's learners are run once per budget (their schedule depends
 on it); the peers, whose behaviour does not depend on the budget, run once for the largest
 budget and are read at each budget.
-With ``--rules`` the default learner's run is also read with every recommendation rule of
-``carla-budget`` (``rec=RULE`` rows: the same trials, another final answer).
+
+Failures. A machine's trial that fails or is aborted (the trial protocol's status) is told
+to every method as failed: the project's learners through ``tell_failed``, Optuna's
+samplers as ``state=FAIL``; pycma, which has no such state, is told the worst reward told
+so far. It is scored by the profile's ``reward.failed`` (or the worst reward measured), as
+the tuner journals it. With ``--aborts Q`` a test function's trial whose noise-free
+expectation lies in the lowest share ``Q`` of the function's range fails the same way (as
+a trial that leaves its envelope), scored by that expectation. A ``--variant`` with a
+``failed_reward`` key tells its learner that reward for a failed trial instead (how the
+tuner told failures before ``tell_failed``).
 
 Peers. TPE: ``TPESampler(seed)``; Optuna CMA-ES: ``CmaEsSampler(seed, x0)``; pycma:
 ``CMAEvolutionStrategy(x0, 0.25, bounds [0, 1])`` asked and told one solution at a time,
@@ -59,7 +67,6 @@ from carlatune.bench.learners import run_jobs, table
 from carlatune.bench.peers_machines import MachineEvaluator, reference_score
 from carlatune.errors import UsageError
 from carlatune.learners import make_learner
-from carlatune.learners.budget import RULES, BudgetCARLA
 from carlatune.names import suggest
 from carlatune.testfunctions import FIXED, RANDOM_KINDS, TestFunction, random_functions
 
@@ -71,15 +78,16 @@ OURS: dict[str, tuple[str, dict[str, Any]]] = {
     "-warm": ("carla-budget", {"warm_start": False}),
     "-together": ("carla-budget", {"warm_together": False}),
     "-penalty": ("carla-budget", {"penalty": False}),
-    "-schedule": ("carla-budget", {"schedule": False}),
+    # the spreading rate fixed at its initial value
+    "-schedule": ("carla-budget", {"spread_end": 0.2}),
     "-clip": ("carla-budget", {"clip_outliers": None}),
     "CARLA+": ("carla", {}),
     "ESCARLA": ("escarla", {}),
     # a machine's own learner and options, where its profile sets other than the default's
     "profile": ("", {}),
 }
-#: the default learner's final answer read with each other recommendation rule (--rules)
-REC_RULES = tuple(r for r in RULES if r != BudgetCARLA.OPTIONS["recommend"].default)
+#: the key of a --variant's JSON that tells its learner a reward for a failed trial
+FAILED_REWARD = "failed_reward"
 MACHINE_SEEDS = 10  # 5 left ratios near 1 on the wrong side (docs/performance.md)
 #: problem groups, as the issue names them
 GROUPS = {"rho1": "smooth", "rho2": "smooth", "rho3": "smooth", "rho4": "noisy",
@@ -123,8 +131,8 @@ class Evaluator(Protocol):
     bounds: dict[str, tuple[float, float]]
     baseline: dict[str, float] | None
 
-    def observe(self, cand: Mapping[str, float], k: int) -> tuple[float, float]:
-        """(reward told to the method, score of the trial)."""
+    def observe(self, cand: Mapping[str, float], k: int) -> tuple[float | None, float]:
+        """(reward told to the method, None for a failed trial; score of the trial)."""
 
     def score(self, cand: Mapping[str, float]) -> float:
         """Score of a recommendation."""
@@ -134,8 +142,12 @@ class Evaluator(Protocol):
 
 
 class FunctionEvaluator:
-    def __init__(self, fn: TestFunction, seed: int) -> None:
+    """A test function; with ``abort_below`` (an expectation) a trial whose noise-free
+    expectation is below it fails, as a trial that leaves its envelope."""
+
+    def __init__(self, fn: TestFunction, seed: int, abort_below: float | None = None) -> None:
         self.fn = fn
+        self.abort_below = abort_below
         self.names = ["u"] if fn.dim == 1 else ["u1", "u2"]
         self.bounds = {n: (0.0, 1.0) for n in self.names}
         self.baseline: dict[str, float] | None = None
@@ -144,9 +156,13 @@ class FunctionEvaluator:
     def _u(self, cand: Mapping[str, float]) -> Any:
         return cand["u"] if self.fn.dim == 1 else [cand[n] for n in self.names]
 
-    def observe(self, cand: Mapping[str, float], k: int) -> tuple[float, float]:
+    def observe(self, cand: Mapping[str, float], k: int) -> tuple[float | None, float]:
         u = self._u(cand)
-        return self.fn.sample(u, self.noise, k), float(self.fn.expected(u, k))
+        told = self.fn.sample(u, self.noise, k)  # drawn either way: the same noise stream
+        expected = float(self.fn.expected(u, k))
+        if self.abort_below is not None and expected < self.abort_below:
+            return None, expected
+        return told, expected
 
     def score(self, cand: Mapping[str, float]) -> float:
         return float(self.fn.expected(self._u(cand), 0))
@@ -155,13 +171,19 @@ class FunctionEvaluator:
         return None
 
 
-def evaluator(ref: ProblemRef, seed: int) -> Evaluator:
+def evaluator(ref: ProblemRef, seed: int, aborts: float = 0.0) -> Evaluator:
+    """The problem ``ref`` for ``seed``; on a test function, with ``aborts`` > 0, the
+    trials in the lowest share ``aborts`` of its range fail."""
+    if ref.family == "machine":
+        return MachineEvaluator(ref.name, seed)
+    below = None
+    if aborts > 0:
+        lo, hi = function_range(ref)
+        below = lo + aborts * (hi - lo)
     if ref.family == "fixed":
-        return FunctionEvaluator(FIXED[ref.name], seed)
-    if ref.family == "random":
-        return FunctionEvaluator(random_functions(ref.name, ref.count, ref.seed)[ref.index],
-                                 seed + 1000 * ref.index)
-    return MachineEvaluator(ref.name, seed)
+        return FunctionEvaluator(FIXED[ref.name], seed, below)
+    return FunctionEvaluator(random_functions(ref.name, ref.count, ref.seed)[ref.index],
+                             seed + 1000 * ref.index, below)
 
 
 def function_range(ref: ProblemRef) -> tuple[float, float]:
@@ -191,27 +213,27 @@ def learner_spec(label: str, ev: Evaluator, spec: Spec | None = None) -> Spec:
     return kind, dict(options)
 
 
-def run_ours(label: str, ref: ProblemRef, seed: int, budget: int,
-             rules: Sequence[str] = (), spec: Spec | None = None) -> Trace:
-    """One run of a project learner (``spec``, else the one :data:`OURS` names ``label``);
-    with ``rules`` (the default learner only) its final answer is also scored under each of
-    those recommendation rules."""
-    ev = evaluator(ref, seed)
+def run_ours(label: str, ref: ProblemRef, seed: int, budget: int, aborts: float = 0.0,
+             spec: Spec | None = None) -> Trace:
+    """One run of a project learner (``spec``, else the one :data:`OURS` names ``label``)."""
+    ev = evaluator(ref, seed, aborts)
     try:
         kind, options = learner_spec(label, ev, spec)
+        failed_reward = options.pop(FAILED_REWARD, None)
         hints = {"trials": budget, "baseline": ev.baseline}
         learner = make_learner(kind, ev.bounds, seed=seed, hints=hints, **options)
         scores = []
         for k in range(budget):
             cand = learner.ask()
             told, scored = ev.observe(cand, k)
-            learner.tell(cand, told)
+            if told is not None:
+                learner.tell(cand, told)
+            elif failed_reward is not None:
+                learner.tell(cand, float(failed_reward))
+            else:
+                learner.tell_failed(cand)
             scores.append(scored)
-        trace: Trace = {"scores": scores, "recommended": {budget: ev.score(learner.recommend())}}
-        if rules:
-            assert isinstance(learner, BudgetCARLA)
-            trace["by_rule"] = {r: ev.score(learner.recommend_by(r)) for r in rules}
-        return trace
+        return {"scores": scores, "recommended": {budget: ev.score(learner.recommend())}}
     finally:
         ev.close()
 
@@ -222,7 +244,8 @@ class Peer:
     def ask(self) -> list[float]:
         raise NotImplementedError
 
-    def tell(self, x: list[float], reward: float) -> None:
+    def tell(self, x: list[float], reward: float | None) -> None:
+        """Tell the reward of ``x``, None for a failed trial."""
         raise NotImplementedError
 
     def recommend(self) -> list[float]:
@@ -254,8 +277,13 @@ class OptunaPeer(Peer):
             self.trial = self.study.ask()
             return [self.trial.suggest_float(n, 0.0, 1.0) for n in self.names]
 
-    def tell(self, x: list[float], reward: float) -> None:
-        self.study.tell(self.trial, reward)
+    def tell(self, x: list[float], reward: float | None) -> None:
+        import optuna
+
+        if reward is None:
+            self.study.tell(self.trial, state=optuna.trial.TrialState.FAIL)
+        else:
+            self.study.tell(self.trial, reward)
 
     def recommend(self) -> list[float]:
         best = self.study.best_trial.params
@@ -271,13 +299,18 @@ class PycmaPeer(Peer):
                                                          "seed": seed + 1, "verbose": -9})
         self.queue: list[np.ndarray] = []
         self.told: list[tuple[np.ndarray, float]] = []
+        self.worst: float | None = None
 
     def ask(self) -> list[float]:
         if not self.queue:
             self.queue = list(self.es.ask())
         return [float(v) for v in self.queue.pop(0)]
 
-    def tell(self, x: list[float], reward: float) -> None:
+    def tell(self, x: list[float], reward: float | None) -> None:
+        if reward is None:
+            # pycma has no failed state: the worst reward told so far stands in
+            reward = 0.0 if self.worst is None else self.worst
+        self.worst = reward if self.worst is None else min(self.worst, reward)
         self.told.append((np.asarray(x), -reward))  # pycma minimizes
         if not self.queue:
             xs, fs = zip(*self.told, strict=True)
@@ -288,8 +321,9 @@ class PycmaPeer(Peer):
         return [float(v) for v in np.clip(self.es.result.xfavorite, 0.0, 1.0)]
 
 
-def run_peer(label: str, ref: ProblemRef, seed: int, budgets: Sequence[int]) -> Trace:
-    ev = evaluator(ref, seed)
+def run_peer(label: str, ref: ProblemRef, seed: int, budgets: Sequence[int],
+             aborts: float = 0.0) -> Trace:
+    ev = evaluator(ref, seed, aborts)
     try:
         names = list(ev.bounds)
         lows = np.array([ev.bounds[n][0] for n in names])
@@ -320,26 +354,21 @@ def run_peer(label: str, ref: ProblemRef, seed: int, budgets: Sequence[int]) -> 
         ev.close()
 
 
-# label, problem, seed, budgets, rules, and the learner of a --variant column (it travels
-# with the job: a worker process does not see the command line)
-Job = tuple[str, ProblemRef, int, tuple[int, ...], bool, Spec | None]
+# label, problem, seed, budgets, the share of aborted trials of a test function, and the
+# learner of a --variant column (it travels with the job: a worker process does not see
+# the command line)
+Job = tuple[str, ProblemRef, int, tuple[int, ...], float, Spec | None]
 Result = tuple[str, str, int, tuple[int, ...], Trace]
 
 
 def _job(job: Job) -> list[Result]:
-    """One job's results: one, or with ``rules`` one more per recommendation rule (same
-    trials, another final answer). Each trace carries the job's seconds."""
-    label, ref, seed, budgets, rules, spec = job
+    """One job's result; its trace carries the job's seconds."""
+    label, ref, seed, budgets, aborts, spec = job
     start = time.perf_counter()
-    trace = run_peer(label, ref, seed, budgets) if label in PEERS else \
-        run_ours(label, ref, seed, budgets[0], REC_RULES if rules else (), spec)
+    trace = run_peer(label, ref, seed, budgets, aborts) if label in PEERS else \
+        run_ours(label, ref, seed, budgets[0], aborts, spec)
     trace["seconds"] = time.perf_counter() - start
-    out: list[Result] = [(label, ref.label, seed, budgets, trace)]
-    for rule, score in trace.pop("by_rule", {}).items():
-        b = budgets[0]
-        out.append((f"rec={rule}", ref.label, seed, budgets,
-                    {"scores": trace["scores"], "recommended": {b: score}, "seconds": 0.0}))
-    return out
+    return [(label, ref.label, seed, budgets, trace)]
 
 
 # -- the run ----------------------------------------------------------------------------------
@@ -410,7 +439,7 @@ def _cost(job: Job) -> float:
 def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int, workers: int,
           machines: Sequence[str], ours: Sequence[str], peers: Sequence[str],
           machine_seeds: int | None = None, with_functions: bool = True,
-          only: Sequence[str] = (), rules: bool = False,
+          only: Sequence[str] = (), aborts: float = 0.0,
           variants: Mapping[str, Spec] | None = None) -> dict[str, Any]:
     """Every method of ``ours`` (labels of :data:`OURS` or of ``variants``) and ``peers`` on
     every problem, scored (:func:`summarize`)."""
@@ -423,10 +452,10 @@ def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int, workers
         for label in methods_for(ref, dim_of(ref), ours, peers):
             for s in range(seed, seed + n_seeds[ref.label]):
                 if label in PEERS:
-                    jobs.append((label, ref, s, tuple(budgets), False, None))
+                    jobs.append((label, ref, s, tuple(budgets), aborts, None))
                 else:
-                    jobs.extend((label, ref, s, (b,), rules and label == "default",
-                                 variants.get(label)) for b in budgets)
+                    jobs.extend((label, ref, s, (b,), aborts, variants.get(label))
+                                for b in budgets)
     jobs.sort(key=lambda j: -_cost(j))
     results = [r for batch in run_jobs(_job, jobs, workers) for r in batch]
     ranges: dict[str, tuple[float, float]] = {}
@@ -555,7 +584,7 @@ def parse_variants(texts: Sequence[str]) -> dict[str, Spec]:
     from carlatune.bench.machines import json_object
 
     out: dict[str, Spec] = {}
-    taken = {*OURS, *PEERS, *(f"rec={r}" for r in RULES)}
+    taken = {*OURS, *PEERS}
     for text in texts:
         label, sep, body = text.partition("=")
         label = label.strip()
@@ -565,8 +594,15 @@ def parse_variants(texts: Sequence[str]) -> dict[str, Spec]:
             raise UsageError(f"--variant: label {label!r} is already a column; pick another")
         options = json_object(f"--variant {label}", body) or {}
         kind = str(options.pop("kind", OURS["default"][0]))
+        failed = options.get(FAILED_REWARD)
+        if FAILED_REWARD in options and (isinstance(failed, bool) or
+                                         not isinstance(failed, int | float)
+                                         or not math.isfinite(failed)):
+            raise UsageError(f"--variant {label}: {FAILED_REWARD!r} must be a finite number, "
+                             f"got {failed!r}")
+        checked = {k: v for k, v in options.items() if k != FAILED_REWARD}
         try:
-            make_learner(kind, {"x": (0.0, 1.0), "y": (0.0, 1.0)}, seed=0, **options)
+            make_learner(kind, {"x": (0.0, 1.0), "y": (0.0, 1.0)}, seed=0, **checked)
         except UsageError as exc:
             raise UsageError(f"--variant {label}: {exc}") from None
         out[label] = (kind, options)
@@ -598,8 +634,9 @@ def _known_problems() -> list[str]:
               help="The dry runs of the built-in simulated profiles.")
 @click.option("--ablations/--no-ablations", default=True, show_default=True,
               help="Also the default learner with one idea switched off.")
-@click.option("--rules", is_flag=True,
-              help="Also score the default's final answer under each recommendation rule.")
+@click.option("--aborts", type=click.FloatRange(0.0, 1.0, max_open=True), default=0.0,
+              show_default=True, help="Fail a test function's trials in this lowest share "
+              "of its range (as trials that leave their envelope).")
 @click.option("--variant", "variant_texts", multiple=True, metavar="LABEL=JSON",
               help="Also the default learner with these options, as a column LABEL, e.g. "
               "'a1.1={\"alpha\": 1.1}' (a \"kind\" key names another learner; "
@@ -611,7 +648,7 @@ def _known_problems() -> list[str]:
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of tables.")
 def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: str,
             jobs: int, only: tuple[str, ...], no_functions: bool, machines: bool,
-            ablations: bool, rules: bool, variant_texts: tuple[str, ...],
+            ablations: bool, aborts: float, variant_texts: tuple[str, ...],
             skip_missing: bool, quick: bool, as_json: bool) -> None:
     """The default learner, CARLA+ and ESCARLA against Optuna (TPE, CMA-ES) and pycma."""
     try:
@@ -644,14 +681,14 @@ def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: 
     start = time.perf_counter()
     results = bench(seeds, functions, bset, seed, jobs, machine_names, ours, peers,
                     machine_seeds=machine_seeds, with_functions=with_functions, only=only,
-                    rules=rules, variants=variants)
+                    aborts=aborts, variants=variants)
     if not results:
         raise UsageError("nothing to run: --only names no problem that "
                          "--no-functions/--no-machines leave in")
     settings = {"seed": seed, "seeds": seeds, "machine_seeds": machine_seeds,
                 "functions": functions if with_functions else 0, "budgets": list(bset),
                 "jobs": jobs, "machines": [m for m in machine_names if m in results],
-                "peers": peers, "missing": missing, "rules": rules,
+                "peers": peers, "missing": missing, "aborts": aborts,
                 "variants": {k: {"kind": v[0], **v[1]} for k, v in variants.items()},
                 "seconds": round(time.perf_counter() - start, 1)}
     if as_json:

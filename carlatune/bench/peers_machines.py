@@ -95,22 +95,31 @@ class MachineEvaluator:
         self.measured: list[float] = []
 
     def _trial(self, driver: Any, cand: Mapping[str, float],
-               holding: dict[str, float] | None) -> tuple[float, dict[str, float]]:
+               holding: dict[str, float] | None) -> tuple[float | None, dict[str, float]]:
+        """The trial's reward (None: it failed or was aborted) and the values it set."""
         from carlatune.trial import OK, run_trial, written_values
 
         values = written_values(self.profile, cand)
         result = run_trial(driver, self.profile, values, holding)
         if result.status == OK and result.reward is not None:
             return float(result.reward), values
-        # the tuner's rule for a failed trial: the profile's penalty or the worst seen
-        if self.profile.reward.failed is not None:
-            return float(self.profile.reward.failed), values
-        return (min(self.measured) if self.measured else 0.0), values
+        return None, values
 
-    def observe(self, cand: Mapping[str, float], k: int) -> tuple[float, float]:
+    def _scored(self, reward: float | None) -> float:
+        # a failed trial is scored as the tuner journals it: the profile's reward.failed,
+        # or the worst reward measured
+        if reward is not None:
+            return reward
+        if self.profile.reward.failed is not None:
+            return float(self.profile.reward.failed)
+        return min(self.measured) if self.measured else 0.0
+
+    def observe(self, cand: Mapping[str, float], k: int) -> tuple[float | None, float]:
         r, self.holding = self._trial(self.driver, cand, self.holding)
-        self.measured.append(r)
-        return r, r
+        scored = self._scored(r)
+        if r is not None:
+            self.measured.append(r)
+        return r, scored
 
     def score(self, cand: Mapping[str, float]) -> float:
         """Mean reward of the candidate held for a few trials, on a copy of the plant."""
@@ -119,7 +128,7 @@ class MachineEvaluator:
         total = 0.0
         for _ in range(VERIFY_TRIALS):
             r, holding = self._trial(driver, cand, holding)
-            total += r
+            total += self._scored(r)
         return total / VERIFY_TRIALS
 
     def reference(self) -> dict[str, float] | None:

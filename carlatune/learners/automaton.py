@@ -201,6 +201,14 @@ class Automaton:
         delta = scaled * self.opt["alpha"] * mass_lam * _SQRT_2PI  # eq 5.6
         self.mix.add(action, lam, delta)
 
+    def fail(self, action: float) -> None:
+        """A trial of ``action`` that gave no reward: reward-inaction's answer to the worst
+        outcome, no reinforcement. The action still counts among the recent ones (it is
+        what the policy drew); the rewards' window does not see it (it has no number)."""
+        self.tells += 1
+        self.actions.push(action)
+        self.last_scaled = 0.0
+
     # -- state -----------------------------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:

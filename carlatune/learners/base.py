@@ -2,8 +2,12 @@
 
 A learner does no I/O. The tuning loop asks it for a candidate (a mapping from parameter
 name to a value in engineering units), runs the trial, and tells it the reward (a finite
-float, larger is better). ``state_dict()`` is JSON-serializable and exact: a learner
-rebuilt with ``from_state`` draws the same samples as the original would have.
+float, larger is better), or, for a trial that ended without one (failed or aborted), that
+it failed, as optuna's ``tell(trial, state=FAIL)``: no reward is invented for it, and each
+learner decides what a failure means to its policy. ``state_dict()`` is JSON-serializable
+and exact: a learner rebuilt with ``from_state`` draws the same samples as the original
+would have. :func:`carlatune.learners.check.check_learner` checks a learner against this
+contract.
 """
 
 from __future__ import annotations
@@ -34,6 +38,11 @@ class Learner(ABC):
     @abstractmethod
     def tell(self, candidate: Mapping[str, float], reward: float) -> None:
         """Report the reward of a candidate returned by :meth:`ask`."""
+
+    @abstractmethod
+    def tell_failed(self, candidate: Mapping[str, float]) -> None:
+        """Report that the trial of a candidate returned by :meth:`ask` gave no reward (it
+        failed or was aborted). It answers the ask as :meth:`tell` does."""
 
     @abstractmethod
     def recommend(self) -> Candidate:

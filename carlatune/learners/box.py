@@ -20,8 +20,10 @@ from carlatune.learners.space import Space
 
 #: 2: the bounds are a list of [name, low, high] in the profile's order (a mapping came
 #: back in sorted order from JSON written with sorted keys, and with it the densities of one
-#: parameter under the name of another)
-STATE_VERSION = 2
+#: parameter under the name of another); 3: carla-budget keeps the loop's hints apart from
+#: its options (an older checkpoint is a cache: the tuner rebuilds the learner from the
+#: journal)
+STATE_VERSION = 3
 
 
 def check_state(kind: str, state: Mapping[str, Any]) -> None:
@@ -67,12 +69,13 @@ class BoxLearner(Learner):
         return {n: by_name[n] for n in self.space.names}
 
     @classmethod
-    def restore_common(cls, state: Mapping[str, Any]) -> Self:
-        """A learner built from ``state``'s bounds and options with its random stream,
+    def restore_common(cls, state: Mapping[str, Any], **arguments: Any) -> Self:
+        """A learner built from ``state``'s bounds and options (and the constructor's other
+        ``arguments``, the hints of a learner that takes them) with its random stream,
         pending candidate and trial count restored; the subclass restores the rest."""
         check_state(cls.kind, state)
         learner = cls({str(n): (lo, hi) for n, lo, hi in state["bounds"]}, seed=0,
-                      **state["options"])
+                      **arguments, **state["options"])
         learner.rng = rng_from_json(state["rng"])
         pending = state["pending"]
         learner.pending = None if pending is None else \

@@ -82,6 +82,15 @@ class CALA(BoxLearner):
         self.pending_unit = None
         self.trials += 1
 
+    def tell_failed(self, candidate: Mapping[str, float]) -> None:
+        """A trial without a reward gives no half of a pair: the policy stays as it is and
+        the same half is asked again (the mean once more, or a new sample against the
+        mean's reward already measured)."""
+        check_told(self.kind, self.pending, candidate)
+        self.pending = None
+        self.pending_unit = None
+        self.trials += 1
+
     def recommend(self) -> Candidate:
         return {n: self.space.from_unit(i, m)
                 for i, (n, m) in enumerate(zip(self.space.names, self.mu, strict=True))}

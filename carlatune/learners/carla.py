@@ -59,6 +59,17 @@ class CARLA(BoxLearner):
         self.pending_unit = None
         self.trials += 1
 
+    def tell_failed(self, candidate: Mapping[str, float]) -> None:
+        """A trial without a reward leaves every policy as it is (CARLA's reward-inaction
+        rule gives the worst outcome no reinforcement) and is never the best trial."""
+        check_told(self.kind, self.pending, candidate)
+        assert self.pending_unit is not None
+        for agent, x in zip(self.agents, self.pending_unit, strict=True):
+            agent.fail(x)
+        self.pending = None
+        self.pending_unit = None
+        self.trials += 1
+
     def recommend(self) -> Candidate:
         """The mode of each parameter's policy; while every policy is still nearly flat
         (peak below FLAT_PEAK times the uniform's) the best trial so far, and the midpoint

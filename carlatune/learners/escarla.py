@@ -264,6 +264,20 @@ class ESCARLA(BoxLearner):
         if converged or (limit is not None and self.phase_trials >= limit):
             self._end_phase(converged)
 
+    def tell_failed(self, candidate: Mapping[str, float]) -> None:
+        """A trial without a reward: each agent's CARLA gets no reinforcement (as
+        :meth:`CARLA.tell_failed`), and the phase does not count it (not in its covariance
+        window, its average reward nor toward ``max_phase_trials``): a phase is judged by
+        the rewards it measured."""
+        check_told(self.kind, self.pending, candidate)
+        self.pending = None
+        self.trials += 1
+        if self.pending_unit is None:  # exploiting the selected phase
+            return
+        for agent, v in zip(self.agents, self.pending_unit, strict=True):
+            agent.carla.fail(v)
+        self.pending_unit = None
+
     def _end_phase(self, converged: bool) -> None:
         names = self.space.names
         action: dict[str, float] = {}

@@ -95,11 +95,12 @@ class HOO(BoxLearner):
         self.children[parent][side] = leaf
         path = [*self.pending_path[:-1], leaf]
         self.trials += 1
-        k = self.trials
-        v1, rho = self.options["v1"], self.options["rho"]
         for node in path:
             self.count[node] += 1
             self.mean[node] += (value - self.mean[node]) / self.count[node]
+        # the root's count: the rewards told (a failed trial adds no node and no count)
+        k = self.count[0]
+        v1, rho = self.options["v1"], self.options["rho"]
         for node in reversed(path):
             u = (self.mean[node] + math.sqrt(2.0 * math.log(k) / self.count[node])
                  + v1 * rho ** self.depth[node])
@@ -108,6 +109,15 @@ class HOO(BoxLearner):
         self.pending = None
         self.pending_path = None
         self.pending_unit = None
+
+    def tell_failed(self, candidate: Mapping[str, float]) -> None:
+        """A trial without a reward adds no node and changes no bound: the tree is the
+        rewards' (the next ask walks to the same cell and draws another point in it)."""
+        check_told(self.kind, self.pending, candidate)
+        self.pending = None
+        self.pending_path = None
+        self.pending_unit = None
+        self.trials += 1
 
     def recommend(self) -> Candidate:
         """Centre of the deepest node along the path of the most visited children."""
