@@ -157,9 +157,9 @@ PROFILE = Field("object", "A tuning job on one machine.", fields={
                     fields={
         "terms": Field("list", "Weighted metric terms, summed.", required=True,
                        min_items=1, values=TERM),
-        "failed": _num("Reward told to the learner for a failed or aborted trial "
-                       "(`null`: the worst reward seen so far).", nullable=True,
-                       default=None),
+        "failed": _num("Reward journaled (and plotted) for a failed or aborted trial, "
+                       "which the learner is told failed (`null`: the worst reward seen "
+                       "so far).", nullable=True, default=None),
     }),
     "learner": Field("object", "The learner and its options.", default={}, fields={
         "type": _str("carla-budget (the default), carla, escarla, cala, hoo "
