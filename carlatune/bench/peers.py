@@ -50,6 +50,7 @@ back to random sampling), so 1-D problems get a second, ignored coordinate for t
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import json
 import logging
@@ -186,6 +187,7 @@ def evaluator(ref: ProblemRef, seed: int, aborts: float = 0.0) -> Evaluator:
                              seed + 1000 * ref.index, below)
 
 
+@functools.cache
 def function_range(ref: ProblemRef) -> tuple[float, float]:
     """(lo, hi) of a test function's expectation over its domain."""
     fn = (FIXED[ref.name] if ref.family == "fixed"
