@@ -33,13 +33,13 @@ reward:
     - {metric: final, signal: dp_left, weight: -1.0}
     - {metric: final, signal: dp_right, weight: -1.0}
 learner:
-  # the default learner with a fixed spreading rate (no schedule: the optimum drifts, so the
-  # exploration must not die out) and a learning rate of 1.0, which moves the policy fast
-  # enough to follow the drift (docs/machines/wire-winder.md); the thesis's settings are
+  # the default learner with a fixed spreading rate (spread_end = spread: the optimum
+  # drifts, so the exploration must not die out) and a learning rate of 1.0, which moves the
+  # policy fast enough to follow the drift (docs/machines/wire-winder.md); the thesis's settings are
   # type: carla, options {spread_min: 0.02, bias: up}
   type: carla-budget
   options:
-    schedule: false
+    spread_end: 0.03
     spread: 0.03
     alpha: 1.0
 stop:
