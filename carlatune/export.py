@@ -32,7 +32,7 @@ import yaml
 
 from carlatune import __version__
 from carlatune.errors import UsageError
-from carlatune.journal import read_run_journal
+from carlatune.journal import Kind, RestoreRecord, Status, TrialRecord, read_run_journal
 from carlatune.profile import Profile, parse_profile, profile_hash
 from carlatune.rundir import RunDir
 from carlatune.yamlload import read_yaml
@@ -77,34 +77,32 @@ def gains(run: RunDir) -> dict[str, Any]:
     profile = run_profile(run)
     meta = run.meta()
     records = read_run_journal(run.journal_path)
-    by_kind: dict[str, list[dict[str, Any]]] = {}
-    for r in records:
-        by_kind.setdefault(r["kind"], []).append(r)
-    learn = by_kind.get("learn", [])
+    trials = [r for r in records if isinstance(r, TrialRecord)]
+    learn = [r for r in trials if r.kind == Kind.LEARN]
     ckpt = run.read_json("checkpoint.json") or {}
-    verify = by_kind.get("verify", [])
+    verify = [r for r in trials if r.kind == Kind.VERIFY]
     if verify:
-        recommended = verify[-1]["candidate"]
+        recommended = verify[-1].candidate
     elif "recommended" in ckpt:
         recommended = ckpt["recommended"]
     else:
         raise UsageError(f"{run.path}: no trial completed yet, nothing to export")
     baseline = meta.get("baseline") or profile.baseline
-    measured = [r for r in learn if r["measured_reward"] is not None]
-    best = max(measured, key=lambda r: r["measured_reward"]) if measured else None
+    measured = [(r.measured_reward, r) for r in learn if r.measured_reward is not None]
+    best = max(measured, key=lambda m: m[0])[1] if measured else None
 
-    def trial_summary(r: dict[str, Any] | None) -> dict[str, Any] | None:
+    def trial_summary(r: TrialRecord | None) -> dict[str, Any] | None:
         if r is None:
             return None
-        return {"trial": r["trial"], "reward": r["measured_reward"], "status": r["status"],
-                "values": r["candidate"], "metrics": r["metrics"]}
+        return {"trial": r.trial, "reward": r.measured_reward, "status": r.status.value,
+                "values": r.candidate, "metrics": r.metrics}
 
-    base_rec = by_kind.get("baseline", [None])[0]
-    base_reward = base_rec["measured_reward"] if base_rec else None
+    base_rec = next((r for r in trials if r.kind == Kind.BASELINE), None)
+    base_reward = base_rec.measured_reward if base_rec else None
     tuned = {name: float(recommended[name]) for name in profile.parameters}
     recommends, why = TUNED, "the learner's recommendation, not verified"
     if verify:
-        v_reward = verify[-1]["measured_reward"]
+        v_reward = verify[-1].measured_reward
         scores = f"the verification trial scored {_score(v_reward)}, the baseline " \
                  f"{_score(base_reward)}"
         if beats_baseline(v_reward, base_reward):
@@ -113,7 +111,7 @@ def gains(run: RunDir) -> dict[str, Any]:
             recommends, why = BASELINE, scores
     values = ({name: float(baseline[name]) for name in profile.parameters}
               if recommends == BASELINE else tuned)
-    restore = by_kind.get("restore", [])
+    restore = [r for r in records if isinstance(r, RestoreRecord)]
     writes = written(profile, values, baseline)
     state = run_state(profile, int(meta.get("trials", 0)), len(learn), bool(verify),
                       bool(restore), ckpt.get("convergence"))
@@ -122,13 +120,13 @@ def gains(run: RunDir) -> dict[str, Any]:
         "profile": {"name": profile.name, "machine": profile.machine,
                     "hash": profile_hash(profile), "source": meta.get("profile_source", "")},
         "tool": {"name": "carlatune", "version": __version__},
-        "date": records[-1].get("ended", "") if records else "",
+        "date": records[-1].ended if records else "",
         "run": {"dir": str(run.path), "mode": meta.get("mode", ""), "seed": meta.get("seed"),
-                "trials": len(learn), "failed": sum(1 for r in learn if r["status"] != "ok"),
+                "trials": len(learn), "failed": sum(1 for r in learn if r.status != Status.OK),
                 "learner": profile.learner.type,
                 "convergence": ckpt.get("convergence"),
                 "state": state, "finished": state != UNFINISHED,
-                "restored": bool(restore) and restore[-1]["status"] == "ok",
+                "restored": bool(restore) and restore[-1].status == Status.OK,
                 "recommends": recommends, "recommendation": f"{recommends} ({why})"},
         "parameters": {
             name: {"value": values[name], "unit": p.unit,

@@ -27,6 +27,8 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, TextIO
 
+from carlatune.journal import Kind, TrialRecord
+
 if TYPE_CHECKING:
     from carlatune.tuner import Tuner
 
@@ -63,31 +65,30 @@ class Progress:
         self._capturing = False
         self._captured: list[tuple[logging.StreamHandler[Any], Any]] = []
 
-    def trials_left(self, rec: dict[str, Any], tuner: Tuner) -> int:
-        if rec["kind"] == "verify":
+    def trials_left(self, rec: TrialRecord, tuner: Tuner) -> int:
+        if rec.kind == Kind.VERIFY:
             return 0
         verify = 1 if tuner.profile.stop.verify else 0
         return max(self.total - tuner.learned, 0) + verify
 
-    def line(self, rec: dict[str, Any], tuner: Tuner) -> str:
+    def line(self, rec: TrialRecord, tuner: Tuner) -> str:
         done = tuner.learned
         filled = int(self.WIDTH * done / max(self.total, 1))
         bar = "#" * filled + "-" * (self.WIDTH - filled)
-        label = {"baseline": "baseline", "verify": "verify"}.get(rec["kind"],
-                                                                   f"{done}/{self.total}")
+        label = rec.kind.value if rec.kind != Kind.LEARN else f"{done}/{self.total}"
         wide = max(len("baseline"), 2 * len(str(self.total)) + 1)
         elapsed = self.clock() - self.started
         left = elapsed / max(self.shown, 1) * self.trials_left(rec, tuner)
         stop = tuner.profile.stop.convergence
         conv = "" if stop is None else f"  conv {tuner.learner.convergence():4.2f}/{stop:g}"
-        reward = rec["measured_reward"]
-        shown = f"{reward:8.4g}" if reward is not None else f"{rec['status']:>8}"
+        reward = rec.measured_reward
+        shown = f"{reward:8.4g}" if reward is not None else f"{rec.status.value:>8}"
         best = f"{tuner.best_seen:8.4g}" if tuner.best_seen is not None else ""
         # how far, then how good: on a narrow terminal the end is cut
         return (f"[{bar}] {label:>{wide}}  {clock_text(elapsed)} elapsed, "
                 f"{clock_text(left)} left{conv}  reward {shown}  best {best}").rstrip()
 
-    def __call__(self, rec: dict[str, Any], tuner: Tuner) -> None:
+    def __call__(self, rec: TrialRecord, tuner: Tuner) -> None:
         if not self.enabled:
             return
         self.shown += 1

@@ -34,7 +34,15 @@ import numpy as np
 from carlatune import __version__
 from carlatune.errors import CarlatuneError, UsageError
 from carlatune.export import gains, run_profile
-from carlatune.journal import read_journal, read_run_journal
+from carlatune.journal import (
+    BeforeRecord,
+    Kind,
+    Record,
+    Status,
+    TrialRecord,
+    read_journal,
+    read_run_journal,
+)
 from carlatune.learners import learner_class
 from carlatune.learners.base import Learner
 from carlatune.profile import Profile
@@ -47,7 +55,6 @@ PLOT_EXTRA_HINT = "pip install 'carlatune[plot]'"
 DPI = 110
 #: points on which a density is drawn
 DENSITY_POINTS = 801
-OK = "ok"
 
 
 def _figure_class() -> type[Figure]:
@@ -67,7 +74,7 @@ class RunData:
     path: Path
     profile: Profile
     meta: dict[str, Any]
-    records: list[dict[str, Any]]
+    records: list[Record]
     #: policy.jsonl, one entry per journal index (the last line of an index counts)
     policy: list[dict[str, Any]]
     checkpoint: dict[str, Any] | None
@@ -76,12 +83,12 @@ class RunData:
     summary: dict[str, Any]
     notes: list[str] = field(default_factory=list)
 
-    def of_kind(self, kind: str) -> list[dict[str, Any]]:
-        return [r for r in self.records if r.get("kind") == kind]
+    def of_kind(self, kind: Kind) -> list[TrialRecord]:
+        return [r for r in self.records if isinstance(r, TrialRecord) and r.kind == kind]
 
     @property
-    def learn(self) -> list[dict[str, Any]]:
-        return self.of_kind("learn")
+    def learn(self) -> list[TrialRecord]:
+        return self.of_kind(Kind.LEARN)
 
     @property
     def baseline_values(self) -> dict[str, float]:
@@ -100,9 +107,10 @@ def load_run(path: Path) -> RunData:
     profile = run_profile(run)
     records = read_run_journal(run.journal_path)
     ckpt = run.read_json("checkpoint.json")
-    if not any(r.get("kind") == "verify" for r in records) and not ckpt:
+    trials = [r for r in records if isinstance(r, TrialRecord)]
+    if not any(r.kind == Kind.VERIFY for r in trials) and not ckpt:
         raise UsageError(f"{path}: no learning trial completed yet, nothing to report")
-    learn_indices = {r["index"] for r in records if r.get("kind") == "learn"}
+    learn_indices = {r.index for r in trials if r.kind == Kind.LEARN}
     by_index: dict[int, dict[str, Any]] = {}
     for line in read_journal(run.path / "policy.jsonl"):
         # lines past the journal belong to trials the journal does not hold (a torn run)
@@ -160,8 +168,7 @@ def _png(fig: Figure) -> bytes:
     return buf.getvalue()
 
 
-def _reward(record: Mapping[str, Any], key: str) -> float:
-    value = record.get(key)
+def _reward(value: float | None) -> float:
     return float(value) if value is not None else math.nan
 
 
@@ -169,10 +176,10 @@ def plot_reward(data: RunData) -> Figure:
     learn = data.learn
     fig = _new_figure(8.0, 4.5)
     ax = fig.add_subplot()
-    trials = np.array([r["trial"] for r in learn], dtype=float)
-    ok = np.array([r["status"] == OK for r in learn], dtype=bool)
-    measured = np.array([_reward(r, "measured_reward") for r in learn])
-    told = np.array([_reward(r, "reward") for r in learn])
+    trials = np.array([r.trial for r in learn], dtype=float)
+    ok = np.array([r.status == Status.OK for r in learn], dtype=bool)
+    measured = np.array([_reward(r.measured_reward) for r in learn])
+    told = np.array([_reward(r.reward) for r in learn])
     if ok.any():
         ax.plot(trials[ok], measured[ok], "o", ms=4, color="C0", label="learning trial")
     if (~ok).any():
@@ -182,13 +189,13 @@ def plot_reward(data: RunData) -> Figure:
     if len(learn):
         running = np.fmax.accumulate(np.where(ok, measured, np.nan))
         ax.step(trials, running, where="post", color="C1", lw=1.5, label="running best")
-    base = data.of_kind("baseline")
-    if base and base[0]["measured_reward"] is not None:
-        r = float(base[0]["measured_reward"])
+    base = data.of_kind(Kind.BASELINE)
+    if base and base[0].measured_reward is not None:
+        r = float(base[0].measured_reward)
         ax.axhline(r, color="C2", ls="--", lw=1.2, label=f"baseline ({r:.4g})")
-    verify = data.of_kind("verify")
-    if verify and verify[-1]["measured_reward"] is not None:
-        r = float(verify[-1]["measured_reward"])
+    verify = data.of_kind(Kind.VERIFY)
+    if verify and verify[-1].measured_reward is not None:
+        r = float(verify[-1].measured_reward)
         ax.plot([len(learn) + 1], [r], "*", ms=14, color="C4", mec="k",
                 label=f"verification, recommended ({r:.4g})")
     ax.set_xlabel("trial")
@@ -204,11 +211,11 @@ def plot_parameters(data: RunData) -> Figure:
     learn = data.learn
     fig = _new_figure(8.0, 1.0 + 2.4 * len(params))
     axes = fig.subplots(len(params), 1, sharex=True, squeeze=False)[:, 0]
-    trials = np.array([r["trial"] for r in learn], dtype=float)
-    ok = np.array([r["status"] == OK for r in learn], dtype=bool)
+    trials = np.array([r.trial for r in learn], dtype=float)
+    ok = np.array([r.status == Status.OK for r in learn], dtype=bool)
     stats = [(line["trial"], line["policy"]) for line in data.policy if line.get("policy")]
     for ax, p in zip(axes, params, strict=True):
-        values = np.array([float(r["candidate"][p.name]) for r in learn])
+        values = np.array([float(r.candidate[p.name]) for r in learn])
         if ok.any():
             ax.plot(trials[ok], values[ok], "+", color="C0", ms=7, label="sampled")
         if (~ok).any():
@@ -328,21 +335,21 @@ def plot_phases(data: RunData, records: list[dict[str, Any]]) -> Figure:
     return fig
 
 
-def response_trials(data: RunData) -> list[tuple[str, dict[str, Any]]]:
+def response_trials(data: RunData) -> list[tuple[str, TrialRecord]]:
     """(label, record) of the trials to compare: the baseline, and the verification trial
     or, on a run that has none yet, its best learning trial."""
-    out: list[tuple[str, dict[str, Any]]] = []
-    base = data.of_kind("baseline")
+    out: list[tuple[str, TrialRecord]] = []
+    base = data.of_kind(Kind.BASELINE)
     if base:
         out.append(("baseline", base[0]))
-    verify = data.of_kind("verify")
+    verify = data.of_kind(Kind.VERIFY)
     if verify:
         out.append(("verification (recommended)", verify[-1]))
     else:
-        measured = [r for r in data.learn if r["measured_reward"] is not None]
+        measured = [(r.measured_reward, r) for r in data.learn if r.measured_reward is not None]
         if measured:
-            best = max(measured, key=lambda r: r["measured_reward"])
-            out.append((f"best learning trial {best['trial']} (no verification trial)", best))
+            best = max(measured, key=lambda m: m[0])[1]
+            out.append((f"best learning trial {best.trial} (no verification trial)", best))
     return out
 
 
@@ -374,7 +381,7 @@ def response_traces(data: RunData) -> list[tuple[str, dict[str, np.ndarray]]]:
     run = RunDir(data.path)
     out = []
     for label, rec in response_trials(data):
-        sig = run.load_signals(int(rec["index"]))
+        sig = run.load_signals(rec.index)
         if sig is not None and len(sig.get("t", ())):
             out.append((label, sig))
     return out
@@ -453,14 +460,22 @@ def _measured_rows(data: RunData) -> list[tuple[Any, ...]]:
 def _journal_rows(data: RunData) -> list[tuple[Any, ...]]:
     rows: list[tuple[Any, ...]] = []
     for r in data.records:
-        values = r.get("candidate") or r.get("written")
-        if r.get("kind") == "before":  # what the machine held, as [channel, value] pairs
-            values = dict(r.get("values") or [])
-        rows.append((r.get("index", ""), r.get("kind"), r.get("trial", ""), r.get("status"),
-                     r.get("measured_reward"), r.get("reward"),
-                     _values(values), _values(r.get("metrics")),
-                     r.get("duration"), r.get("error") or "", r.get("ended", "")))
+        if isinstance(r, TrialRecord):
+            rows.append((r.index, r.kind.value, r.trial, r.status.value, r.measured_reward,
+                         r.reward, _values(r.candidate or r.written), _values(r.metrics),
+                         r.duration, r.error or "", r.ended))
+        elif isinstance(r, BeforeRecord):  # what the machine held
+            rows.append(("", r.kind.value, "", None, None, None, _values(r.values),
+                         "", None, "", r.ended))
+        else:
+            rows.append(("", r.kind.value, "", r.status.value, None, None,
+                         _values(r.written), "", None, r.error or "", r.ended))
     return rows
+
+
+def _failed(record: Record) -> bool:
+    """A journal line drawn as failed: a trial or restore attempt that was not ok."""
+    return not isinstance(record, BeforeRecord) and record.status != Status.OK
 
 
 _CSS = """
@@ -503,8 +518,7 @@ def render_html(data: RunData, images: Mapping[str, tuple[str, bytes]]) -> str:
               _table(("#", "kind", "trial", "status", "measured reward", "told reward",
                       "values", "metrics", "duration [s]", "error", "ended"),
                      _journal_rows(data), cls="journal",
-                     row_class=lambda i: "" if data.records[i].get("status") == OK
-                     or data.records[i].get("kind") == "before" else "failed"),
+                     row_class=lambda i: "failed" if _failed(data.records[i]) else ""),
               "</body></html>"]
     return "\n".join(parts) + "\n"
 

@@ -228,7 +228,7 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None, *,
     address it recorded); ``address`` overrides that record for this command only
     (``apply --url ...``: the machine has moved since). ``command``: what the machine's
     lock says it is held for."""
-    from carlatune.journal import read_run_journal
+    from carlatune.journal import LEARN, TrialRecord, read_run_journal
     from carlatune.preflight import preflight
     from carlatune.rundir import RunDir
 
@@ -246,7 +246,8 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None, *,
     with referenced.recording(run.copies()):
         driver = build_driver(profile, mode, seed, model["sim"] if model else None)
     preflight(profile, driver)
-    done = sum(r.get("kind") == "learn" for r in read_run_journal(run.journal_path, warn=False))
+    done = sum(isinstance(r, TrialRecord) and r.kind == LEARN
+               for r in read_run_journal(run.journal_path, warn=False))
     return Plan(profile, mode, seed, int(meta["trials"]), driver,
                 build_learner(profile, seed, int(meta["trials"])),
                 run_path, meta, done=done, command=command)

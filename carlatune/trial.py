@@ -21,10 +21,11 @@ import numpy as np
 from carlatune.derived import derivation
 from carlatune.drivers.base import Driver, machine_seconds
 from carlatune.errors import DriverError, SafetyStop, is_link_failure
+from carlatune.journal import Status
 from carlatune.metrics import METRICS, Sample, gaussian
 from carlatune.profile.model import Profile, Term
 
-OK, FAILED, ABORTED = "ok", "failed", "aborted"
+OK, FAILED, ABORTED = Status.OK, Status.FAILED, Status.ABORTED
 #: a sample taken within this many seconds of its place on the grid is stamped with the
 #: grid's time: a simulated plant's virtual clock sums its steps in floating point, and its
 #: samples, taken exactly on the grid, keep exact times (and an excitation at 2 s its
@@ -34,7 +35,7 @@ ON_GRID = 1e-6
 
 @dataclass
 class TrialResult:
-    status: str
+    status: Status
     reward: float | None
     metrics: dict[str, float] = field(default_factory=dict)
     error: str | None = None

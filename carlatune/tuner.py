@@ -29,7 +29,19 @@ from typing import Any
 
 from carlatune.drivers.base import Clock, Driver, WallClock
 from carlatune.errors import CarlatuneError, DriverError, SafetyStop, UsageError
-from carlatune.journal import BASELINE, BEFORE, LEARN, RESTORE, VERIFY, append, read_run_journal
+from carlatune.journal import (
+    BASELINE,
+    LEARN,
+    VERIFY,
+    BeforeRecord,
+    Kind,
+    Record,
+    RestoreRecord,
+    TrialRecord,
+    append,
+    append_record,
+    read_run_journal,
+)
 from carlatune.learners.base import Learner
 from carlatune.owner import Owner
 from carlatune.profile.model import Profile
@@ -40,7 +52,7 @@ from carlatune.trial import ABORTED, FAILED, OK, TrialResult, run_trial, written
 
 log = logging.getLogger("carlatune.tuner")
 
-#: the kinds of journal line are carlatune.journal's, which checks their order
+#: the kinds of journal line are carlatune.journal's records, which checks their order
 TRIALS = (BASELINE, LEARN, VERIFY)
 #: the wait after the n-th failure in a row, of a restore attempt or of a trial on the link
 #: to the machine: BACKOFF seconds, doubling up to BACKOFF_MAX (0.5, 1, 2, 4, 5, 5, ... s);
@@ -93,7 +105,7 @@ class Summary:
                 "recommends": "baseline" if self.lost_to_baseline else "tuned"}
 
 
-ProgressFn = Callable[[dict[str, Any], "Tuner"], None]
+ProgressFn = Callable[[TrialRecord, "Tuner"], None]
 
 
 def policy_due(trial: int, budget: int) -> bool:
@@ -128,7 +140,7 @@ class Tuner:
         self.run = run
         self.trials = trials
         self.progress = progress
-        self.records: list[dict[str, Any]] = []
+        self.records: list[TrialRecord] = []
         #: learning trials among the records, kept as they are added: the loop asks for it
         #: several times a trial, and counting the records each time made long runs
         #: quadratic
@@ -162,19 +174,19 @@ class Tuner:
                                     if profile.safety.owner is not None else None)
 
     # -- bookkeeping -------------------------------------------------------------------------
-    def learn_records(self) -> list[dict[str, Any]]:
-        return [r for r in self.records if r["kind"] == LEARN]
+    def learn_records(self) -> list[TrialRecord]:
+        return [r for r in self.records if r.kind == LEARN]
 
-    def _record(self, kind: str, number: int, candidate: dict[str, float],
+    def _record(self, kind: Kind, number: int, candidate: dict[str, float],
                 written: dict[str, float], result: TrialResult, told: float | None,
-                started: str) -> dict[str, Any]:
-        rec = {"index": len(self.records), "kind": kind, "trial": number,
-               "candidate": candidate, "written": written, "status": result.status,
-               "measured_reward": result.reward, "reward": told, "metrics": result.metrics,
-               "error": result.error, "duration": result.duration, "started": started,
-               "ended": _now()}
+                started: str) -> TrialRecord:
+        rec = TrialRecord(index=len(self.records), kind=kind, trial=number,
+                          candidate=candidate, written=written, status=result.status,
+                          measured_reward=result.reward, reward=told,
+                          metrics=result.metrics, error=result.error,
+                          duration=result.duration, started=started, ended=_now())
         self.run.save_signals(len(self.records), result.signals)
-        append(self.run.journal_path, rec)
+        append_record(self.run.journal_path, rec)
         self.records.append(rec)
         if kind == LEARN:
             self.learned += 1
@@ -183,8 +195,8 @@ class Tuner:
     def penalty(self) -> float:
         if self.profile.reward.failed is not None:
             return self.profile.reward.failed
-        measured = [r["measured_reward"] for r in self.records
-                    if r["measured_reward"] is not None]
+        measured = [r.measured_reward for r in self.records
+                    if r.measured_reward is not None]
         return min(measured) if measured else 0.0
 
     def _checkpoint_due(self, *, force: bool = False) -> None:
@@ -207,11 +219,11 @@ class Tuner:
     def load_previous(self) -> None:
         """Read the journal and bring learner (and a simulated plant) up to date."""
         everything = read_run_journal(self.run.journal_path, repair=True)
-        self.records = [r for r in everything if r["kind"] in TRIALS]
+        self.records = [r for r in everything if isinstance(r, TrialRecord)]
         self.learned = len(self.learn_records())
-        before = [r for r in everything if r["kind"] == BEFORE]
+        before = [r for r in everything if isinstance(r, BeforeRecord)]
         if before:
-            self.before = Before.from_record(before[0])
+            self.before = Before(dict(before[0].values), before[0].read)
         elif self.records:
             # the first line of every journal with trials in it: without it nothing says
             # what to put back
@@ -221,19 +233,21 @@ class Tuner:
         told = self._restore_learner()
         for rec in self.learn_records()[told:]:
             cand = self.learner.ask()
-            if cand != rec["candidate"]:
-                raise UsageError(f"{self.run.path}: journal trial {rec['trial']} does not "
+            if cand != rec.candidate:
+                raise UsageError(f"{self.run.path}: journal trial {rec.trial} does not "
                                  "match the learner's checkpoint (was the run edited?)")
-            self.learner.tell(cand, float(rec["reward"]))
+            # a learning trial's line always holds the reward told (journal.TrialRecord)
+            assert rec.reward is not None
+            self.learner.tell(cand, float(rec.reward))
         if self.driver.kind == "sim":
             self._replay(everything)
-        moved = [r for r in everything if r["kind"] != BEFORE]
+        moved = [r for r in everything if not isinstance(r, BeforeRecord)]
         if moved:
-            self.holding = dict(moved[-1]["written"])
+            self.holding = dict(moved[-1].written)
         elif self.before is not None:
             self.holding = dict(self.before.values)
-        measured = [r["measured_reward"] for r in self.learn_records()
-                    if r["measured_reward"] is not None]
+        measured = [r.measured_reward for r in self.learn_records()
+                    if r.measured_reward is not None]
         self.best_seen = max(measured) if measured else None
 
     def _restore_learner(self) -> int:
@@ -260,26 +274,26 @@ class Tuner:
         self.learner = learner
         return told
 
-    def _replay(self, everything: list[dict[str, Any]]) -> None:
+    def _replay(self, everything: list[Record]) -> None:
         """A simulated plant continues from the state the journaled trials left it in."""
         previous: dict[str, float] | None = None
         for rec in everything:
-            if rec["kind"] == BEFORE:
-                previous = dict(Before.from_record(rec).values)
+            if isinstance(rec, BeforeRecord):
+                previous = dict(rec.values)
                 continue
-            if rec["kind"] == RESTORE:
-                self.driver.write(rec["written"])
-                previous = rec["written"]
+            if isinstance(rec, RestoreRecord):
+                self.driver.write(rec.written)
+                previous = rec.written
                 continue
-            result = run_trial(self.driver, self.profile, rec["written"], previous)
-            previous = rec["written"]
-            if result.reward != rec["measured_reward"]:
+            result = run_trial(self.driver, self.profile, rec.written, previous)
+            previous = rec.written
+            if result.reward != rec.measured_reward:
                 log.warning("replay of trial %s gave reward %s, journal says %s: the plant "
-                            "is not deterministic for this seed", rec["index"], result.reward,
-                            rec["measured_reward"])
+                            "is not deterministic for this seed", rec.index, result.reward,
+                            rec.measured_reward)
 
     # -- the loop ------------------------------------------------------------------------------
-    def _one(self, kind: str, number: int, candidate: dict[str, float]) -> dict[str, Any]:
+    def _one(self, kind: Kind, number: int, candidate: dict[str, float]) -> TrialRecord:
         started = _now()
         written = written_values(self.profile, candidate)
         # self.holding follows the ramp as it goes: a trial cut short by a signal leaves
@@ -302,7 +316,7 @@ class Tuner:
             # from the trial line so that a trial is never held up by its statistics
             if policy_due(number, self.trials):
                 append(self.run.path / "policy.jsonl",
-                       {"index": rec["index"], "trial": number,
+                       {"index": rec.index, "trial": number,
                         "convergence": self.learner.convergence(),
                         "policy": self.learner.policy()}, durable=False)
             if result.reward is not None:
@@ -334,8 +348,8 @@ class Tuner:
         except DriverError as err:
             raise type(err)(f"before the first write, reading what the machine holds "
                             f"failed: {err}; nothing was written") from err
-        append(self.run.journal_path, {"kind": BEFORE, **self.before.record(),
-                                       "ended": _now()})
+        append_record(self.run.journal_path,
+                      BeforeRecord(dict(self.before.values), self.before.read, _now()))
         self.holding = dict(self.before.values)
 
     def _claim(self) -> None:
@@ -357,10 +371,10 @@ class Tuner:
             if self.before is None:
                 self._capture_before()
             self._claim()
-            if not any(r["kind"] == BASELINE for r in self.records):
+            if not any(r.kind == BASELINE for r in self.records):
                 rec = self._one(BASELINE, 0, self.profile.baseline)
-                if rec["status"] != OK:
-                    raise SafetyStop(f"the baseline trial {rec['status']}: {rec['error']}; "
+                if rec.status != OK:
+                    raise SafetyStop(f"the baseline trial {rec.status.value}: {rec.error}; "
                                      "not tuning a machine whose known-good settings do not "
                                      "complete a trial")
             consecutive = 0
@@ -371,17 +385,17 @@ class Tuner:
                     stopped_by = "convergence"
                     break
                 rec = self._one(LEARN, self.learned + 1, self.learner.ask())
-                if rec["status"] == ABORTED and self.profile.safety.on_abort == "stop":
-                    raise SafetyStop(f"trial {rec['trial']} aborted: {rec['error']}")
+                if rec.status == ABORTED and self.profile.safety.on_abort == "stop":
+                    raise SafetyStop(f"trial {rec.trial} aborted: {rec.error}")
                 # an aborted trial is a bad candidate; a failed one a machine in trouble
-                consecutive = consecutive + 1 if rec["status"] == FAILED else 0
+                consecutive = consecutive + 1 if rec.status == FAILED else 0
                 if consecutive >= self.profile.safety.max_failures:
                     raise DriverError(f"{consecutive} trial{'s' * (consecutive > 1)} in a "
-                                      f"row failed; last: {rec['error']}")
-                if rec["status"] == FAILED and self._link_failed:
+                                      f"row failed; last: {rec.error}")
+                if rec.status == FAILED and self._link_failed:
                     self._wait_out(consecutive)
             self._checkpoint_due(force=True)
-            if stop.verify and not any(r["kind"] == VERIFY for r in self.records):
+            if stop.verify and not any(r.kind == VERIFY for r in self.records):
                 self._one(VERIFY, self.learned, self.learner.recommend())
         except CarlatuneError as err:
             if self.before is None:  # refused or failed before anything was written
@@ -494,11 +508,10 @@ class Tuner:
                 error = "driver was not open"
         except Exception as err:  # the outcome is journaled and reported, never raised
             error = str(err)
-        append(self.run.journal_path, {"kind": RESTORE, "written": values,
-                                       "status": OK if ok else "failed", "error": error,
-                                       "verified": verified, "unverified": unverified,
-                                       "not_put_back": missing, "attempt": attempt,
-                                       "ended": _now()})
+        append_record(self.run.journal_path, RestoreRecord(
+            written=values, status=OK if ok else FAILED, error=error, verified=verified,
+            unverified=tuple(unverified), not_put_back=tuple(missing), attempt=attempt,
+            ended=_now()))
         self._restore_error = error
         self._unverified = unverified if ok else []
         self._not_put_back = [] if ok else missing
@@ -506,14 +519,14 @@ class Tuner:
         return ok
 
     def summary(self, stopped_by: str, restored: bool) -> Summary:
-        verify = [r for r in self.records if r["kind"] == VERIFY]
-        base = [r for r in self.records if r["kind"] == BASELINE]
+        verify = [r for r in self.records if r.kind == VERIFY]
+        base = [r for r in self.records if r.kind == BASELINE]
         return Summary(
             run_dir=str(self.run.path), trials=self.learned,
             best=self.learner.recommend(),
-            best_reward=verify[-1]["measured_reward"] if verify else self.best_seen,
-            baseline_reward=base[0]["measured_reward"] if base else None,
-            failed=sum(1 for r in self.learn_records() if r["status"] != OK),
+            best_reward=verify[-1].measured_reward if verify else self.best_seen,
+            baseline_reward=base[0].measured_reward if base else None,
+            failed=sum(1 for r in self.learn_records() if r.status != OK),
             stopped_by=stopped_by, restored=restored, unverified=list(self._unverified),
             not_put_back=[] if restored else list(self._not_put_back),
             restore_failure=None if restored else self.not_put_back(),

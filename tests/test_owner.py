@@ -15,6 +15,7 @@ from click.testing import CliRunner
 from carlatune import session
 from carlatune.cli import main
 from carlatune.errors import ProfileError, SafetyStop
+from carlatune.journal import Kind, TrialRecord
 from carlatune.profile import parse_profile
 from tests.served import journal, profile_copy, serving
 from tests.served_machine import Run, operator
@@ -90,8 +91,8 @@ def test_a_token_overwritten_mid_run_stops_it_with_everything_put_back(tmp_path:
         plan = session.plan(toy(tmp_path, url, served), mode=session.RUN,
                             out=tmp_path / "run")
 
-        def intruder(rec: dict[str, Any], _tuner: object) -> None:
-            if rec["kind"] == "learn" and rec["trial"] == 2:
+        def intruder(rec: TrialRecord, _tuner: object) -> None:
+            if rec.kind == Kind.LEARN and rec.trial == 2:
                 register(url, 10, 4242)  # another program writes the spare register
 
         with pytest.raises(SafetyStop, match=r"another program wrote owner: it holds "

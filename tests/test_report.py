@@ -5,7 +5,7 @@ import json
 import logging
 import shutil
 import sys
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +15,7 @@ from click.testing import CliRunner
 from numpy.typing import NDArray
 
 from carlatune.cli import main
-from carlatune.journal import read_journal
+from carlatune.journal import Kind, Status, TrialRecord, read_journal
 from carlatune.learners.registry import LEARNERS
 from carlatune.profile import parse_profile
 from carlatune.report import (
@@ -190,7 +190,7 @@ def test_a_torn_signals_file_leaves_its_trace_out_of_the_response(
     run = tmp_path / "run"
     shutil.copytree(density_report[0], run)
     data = load_run(run)
-    baseline_index = next(r["index"] for r in data.records if r["kind"] == "baseline")
+    baseline_index = next(r.index for r in data.of_kind(Kind.BASELINE))
     target = run / "signals" / f"{baseline_index:04d}.npz"
     target.write_bytes(target.read_bytes()[:40])
     with caplog.at_level(logging.WARNING, logger="carlatune.rundir"):
@@ -229,7 +229,7 @@ def test_failed_trials_are_marked_apart(tmp_path: Path, toy_learners: None) -> N
         "plant: toy-lag", "plant: toy-lag\n    options: {fail_above: 0.94}")
     run = dry_run(tmp_path, text, trials=12)
     data = load_run(run)
-    failed = [r for r in data.learn if r["status"] != "ok"]
+    failed = [r for r in data.learn if r.status != Status.OK]
     assert failed and len(failed) < len(data.learn)
     labels = [line.get_label() for line in plot_reward(data).axes[0].get_lines()]
     assert "failed / aborted (penalty told)" in labels and "learning trial" in labels
@@ -243,7 +243,7 @@ def _interrupted_run(path: Path, after: int) -> Path:
     prof = parse_profile(LAG_PROFILE, source=Path("lag.yaml"))
     run = RunDir.create(path, prof.text, {"mode": "dry-run", "seed": 1, "trials": 50})
 
-    def stop(rec: Mapping[str, object], tuner: Tuner) -> None:
+    def stop(rec: TrialRecord, tuner: Tuner) -> None:
         if len(tuner.learn_records()) >= after:
             raise KeyboardInterrupt
 

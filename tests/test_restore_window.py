@@ -16,7 +16,7 @@ import pytest
 from carlatune.drivers.sim.driver import SimDriver
 
 from carlatune.errors import DriverError, LinkError
-from carlatune.journal import read_journal
+from carlatune.journal import TrialRecord, read_journal
 from carlatune.profile import parse_profile
 from carlatune.rundir import RunDir
 from carlatune.signals import Interrupted, interrupting
@@ -68,8 +68,8 @@ def tune(tmp_path: Path, driver: Outage, *, trials: int, after: str, outage: flo
     prof = parse_profile(text, source=Path("lag.yaml"))
     kind, number = after.split() if " " in after else (after, None)
 
-    def hook(rec: dict[str, object], tuner: Tuner) -> None:
-        if rec["kind"] == kind and (number is None or rec["trial"] == int(number)):
+    def hook(rec: TrialRecord, tuner: Tuner) -> None:
+        if rec.kind == kind and (number is None or rec.trial == int(number)):
             driver.down_for(outage)
 
     run_dir = RunDir.create(tmp_path / "run", prof.text, {})
@@ -148,8 +148,8 @@ def test_trials_failing_on_the_link_are_spread_over_a_short_outage(
     learn = tuner.learn_records()
     # trial 3 fails at once, trial 4 half a second later, trial 5 (1.5 s) runs: two
     # failures of max_failures 3, and the run goes on to its budget
-    assert [r["status"] for r in learn] == ["ok", "ok", "failed", "failed", *["ok"] * 4]
-    assert all("Connection refused" in r["error"] for r in learn[2:4])
+    assert [r.status for r in learn] == ["ok", "ok", "failed", "failed", *["ok"] * 4]
+    assert all("Connection refused" in str(r.error) for r in learn[2:4])
     waits = [m for m in caplog.messages if "the next trial in" in m]
     assert waits == ["the link to the machine failed (1 of 3 trials in a row); the next "
                      "trial in 0.5 s",
@@ -211,8 +211,8 @@ def ramped_run(tmp_path: Path, d: Ramped, *, interrupt_after: int) -> None:
     """Tune; SIGTERM after the learning trial ``interrupt_after``: the restore starts."""
     prof = parse_profile(RAMPED, source=Path("lag.yaml"))
 
-    def hook(rec: dict[str, object], tuner: Tuner) -> None:
-        if rec["kind"] == "learn" and rec["trial"] == interrupt_after:
+    def hook(rec: TrialRecord, tuner: Tuner) -> None:
+        if rec.kind == "learn" and rec.trial == interrupt_after:
             d.restoring = True
             os.kill(os.getpid(), signal.SIGTERM)
 
@@ -253,7 +253,7 @@ def test_outside_the_command_a_signal_during_the_restore_is_delivered_after_it(
     with run_dir, d, pytest.raises(KeyboardInterrupt):
         tuner = Tuner(prof, d, RandomSearch(prof.bounds, seed=2), run_dir, trials=1)
         d.restoring = False
-        tuner.progress = lambda rec, t: setattr(d, "restoring", rec["kind"] == "verify")
+        tuner.progress = lambda rec, t: setattr(d, "restoring", rec.kind == "verify")
         tuner.tune()
     last = read_journal(tmp_path / "run" / "journal.jsonl")[-1]
     assert last["kind"] == "restore" and last["status"] == "ok" and last["verified"] is True

@@ -18,7 +18,7 @@ from typing import Any
 
 import pytest
 
-from carlatune.journal import read_journal
+from carlatune.journal import TrialRecord, read_journal
 from carlatune.profile import load_profile
 from carlatune.profile.load import builtin_names
 from carlatune.rundir import RunDir
@@ -44,7 +44,7 @@ def _run_with_snapshots(name: str, seed: int, out: Path, at: list[int]
     copies: dict[int, Path] = {}
     checkpoints: list[str | None] = [None]
 
-    def snapshot(rec: dict[str, Any], tuner: Tuner) -> None:
+    def snapshot(rec: TrialRecord, tuner: Tuner) -> None:
         tuner.checkpoint()  # the checkpoint as of now: one of the states a crash can keep
         checkpoints.append((run.path / "checkpoint.json").read_text())
         lines = len(read_journal(run.journal_path)) - 1  # the 'before' line not counted

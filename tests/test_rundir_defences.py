@@ -20,7 +20,7 @@ from click.testing import CliRunner
 
 from carlatune.cli import main
 from carlatune.errors import RunLocked, UsageError
-from carlatune.journal import read_journal, read_run_journal
+from carlatune.journal import Record, read_journal, read_run_journal
 from carlatune.rundir import NAME_BYTES, RunDir, default_path, dir_name
 from tests.clihelp import ROOT, carlatune
 from tests.toys import LAG_PROFILE
@@ -59,8 +59,9 @@ def invoke(*args: str) -> tuple[int, str, str]:
     return r.exit_code, r.stdout, r.stderr
 
 
-def strip(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    return [{k: v for k, v in r.items() if k not in ("started", "ended")} for r in records]
+def strip(records: list[Record]) -> list[dict[str, Any]]:
+    return [{k: v for k, v in r.to_json().items() if k not in ("started", "ended")}
+            for r in records]
 
 
 def _wait(what: str, done: Any) -> None:

@@ -11,7 +11,7 @@ from carlatune.drivers.base import Channel, Driver, ScaledClock, WallClock, mach
 from carlatune.drivers.sim.driver import SimDriver
 
 from carlatune.errors import DriverError, SafetyStop, UsageError
-from carlatune.journal import read_journal
+from carlatune.journal import Kind, Record, read_journal
 from carlatune.profile import parse_profile
 from carlatune.profile.model import Profile
 from carlatune.rundir import RunDir
@@ -63,8 +63,8 @@ def test_max_step_turns_a_big_move_into_a_ramp(tmp_path: Path) -> None:
     assert max(abs(b - a) for a, b in itertools.pairwise(kp)) <= 0.5 + 1e-9
     assert 1.0 in kp[:6]
     # every trial still ran its own candidate
-    assert [r["written"]["kp"] for r in tuner.records] == [
-        r["candidate"]["kp"] for r in tuner.records]
+    assert [r.written["kp"] for r in tuner.records] == [
+        r.candidate["kp"] for r in tuner.records]
     assert kp[-1] == 3.2
 
 
@@ -73,9 +73,9 @@ def test_envelope_aborts_the_trial_writes_the_abort_command_and_goes_on(tmp_path
         "stop:", "safety:\n  abort_writes: {setpoint: 0.0}\nstop:")
     d = Recording()
     tuner = run(tmp_path, text, d, trials=12)
-    aborted = [r for r in tuner.learn_records() if r["status"] == "aborted"]
+    aborted = [r for r in tuner.learn_records() if r.status == "aborted"]
     assert aborted and len(tuner.learn_records()) == 12
-    assert all("rose above its envelope 0.9" in r["error"] for r in aborted)
+    assert all("rose above its envelope 0.9" in str(r.error) for r in aborted)
     assert {"setpoint": 0.0} in d.writes
 
 
@@ -239,10 +239,10 @@ def test_a_set_that_fails_part_way_is_put_back_whole_before_anything_runs(
         tmp_path: Path) -> None:
     d = Torn(fail=3, holds=OPERATOR)
     tuner = run(tmp_path, TWO_GAINS, d, trials=4)
-    failed = [r for r in tuner.records if r["status"] == "failed"]
-    assert len(failed) == 1 and "previous values were written back whole" in failed[0]["error"]
-    i = d.writes.index({"kp": failed[0]["written"]["kp"]})  # the torn set's first half
-    before = tuner.records[failed[0]["index"] - 1]["written"]
+    failed = [r for r in tuner.records if r.status == "failed"]
+    assert len(failed) == 1 and "previous values were written back whole" in str(failed[0].error)
+    i = d.writes.index({"kp": failed[0].written["kp"]})  # the torn set's first half
+    before = tuner.records[failed[0].index - 1].written
     assert d.writes[i + 1] == before  # then the whole previous set, before anything else
     assert {c: d._latched[c] for c in OPERATOR} == OPERATOR
 
@@ -284,14 +284,14 @@ def test_a_signal_just_after_the_values_are_journaled_still_puts_them_back(
     here Ctrl-C lands as the 'before' line is written, before any trial."""
     import carlatune.tuner as tuner_module
 
-    real = tuner_module.append
+    real = tuner_module.append_record
 
-    def append_then_interrupt(path: Path, record: dict[str, object], **kw: bool) -> None:
-        real(path, record, **kw)
-        if record.get("kind") == "before":
+    def append_then_interrupt(path: Path, record: Record) -> None:
+        real(path, record)
+        if record.kind == Kind.BEFORE:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(tuner_module, "append", append_then_interrupt)
+    monkeypatch.setattr(tuner_module, "append_record", append_then_interrupt)
     d = Recording(holds=OPERATOR)
     with pytest.raises(KeyboardInterrupt):
         run(tmp_path, LAG_PROFILE, d)

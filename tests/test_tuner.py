@@ -6,13 +6,12 @@ import json
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import pytest
 from carlatune.drivers.sim.driver import SimDriver
 
 from carlatune.errors import DriverError, RunLocked, SafetyStop
-from carlatune.journal import read_journal
+from carlatune.journal import TrialRecord, read_journal
 from carlatune.profile import parse_profile
 from carlatune.profile.model import Profile
 from carlatune.rundir import RunDir
@@ -80,13 +79,14 @@ def test_failed_trials_are_journaled_and_the_loop_goes_on(tmp_path: Path) -> Non
     # readings above 0.95 are NaN: high gains fail, low gains succeed
     tuner = tune(tmp_path / "run", trials=15, plant=LagPlant(fail_above=0.95))
     learn = tuner.learn_records()
-    failed = [r for r in learn if r["status"] == "failed"]
+    failed = [r for r in learn if r.status == "failed"]
     assert failed and len(failed) < len(learn)
-    assert all("non-finite" in r["error"] for r in failed)
+    assert all("non-finite" in str(r.error) for r in failed)
     for rec in failed:  # told the worst reward measured before it
-        before = [r["measured_reward"] for r in tuner.records[: rec["index"]]
-                  if r["measured_reward"] is not None]
-        assert math.isfinite(rec["reward"]) and rec["reward"] == min(before)
+        before = [r.measured_reward for r in tuner.records[: rec.index]
+                  if r.measured_reward is not None]
+        assert rec.reward is not None and math.isfinite(rec.reward)
+        assert rec.reward == min(before)
 
 
 def test_repeated_failures_end_the_run_and_restore(tmp_path: Path) -> None:
@@ -148,10 +148,10 @@ def _counted_tune(path: Path, wall: Callable[[], float], trials: int = 10,
                   stop_after: int | None = None) -> list[int]:
     counter = _Counting()
 
-    def progress(rec: dict[str, Any], tuner: Tuner) -> None:
-        if rec["kind"] == "baseline":  # before any learning trial
+    def progress(rec: TrialRecord, tuner: Tuner) -> None:
+        if rec.kind == "baseline":  # before any learning trial
             counter.wrap(tuner)
-        if rec["kind"] == "learn" and rec["trial"] == stop_after:
+        if rec.kind == "learn" and rec.trial == stop_after:
             raise KeyboardInterrupt  # as a Ctrl-C between two trials
 
     with contextlib.suppress(KeyboardInterrupt):

@@ -43,6 +43,7 @@ from carlatune.bench.learners import table
 from carlatune.drivers.sim.driver import SimDriver
 from carlatune.drivers.sim.plant import Plant
 from carlatune.errors import UsageError
+from carlatune.journal import TrialRecord
 from carlatune.profile import Profile, load_profile
 from carlatune.session import DRY_RUN, build_driver, build_learner, execute, plan
 from carlatune.trial import run_trial, written_values
@@ -405,20 +406,20 @@ def run_case(name: str, seed: int, trials: int,
     obs = Observed(seed=seed)
     policy_at = set(case.policy_at)
 
-    def watch(rec: dict[str, Any], tuner: Tuner) -> None:
-        if rec["kind"] == LEARN:
-            reward = rec["measured_reward"]
+    def watch(rec: TrialRecord, tuner: Tuner) -> None:
+        if rec.kind == LEARN:
+            reward = rec.measured_reward
             obs.rewards.append(math.nan if reward is None else float(reward))
-            obs.candidates.append(dict(rec["candidate"]))
-            if rec["trial"] % RECOMMEND_EVERY == 0:
-                obs.recommended[rec["trial"]] = tuner.learner.recommend()
+            obs.candidates.append(dict(rec.candidate))
+            if rec.trial % RECOMMEND_EVERY == 0:
+                obs.recommended[rec.trial] = tuner.learner.recommend()
             if case.channels:
                 obs.readings.append(dict(tuner.driver.read(list(case.channels))))
-            if rec["trial"] in policy_at:
-                obs.policy[rec["trial"]] = tuner.learner.policy()
-        elif rec["kind"] == VERIFY:
-            obs.verify_reward = rec["measured_reward"]
-            obs.verify_candidate = dict(rec["candidate"])
+            if rec.trial in policy_at:
+                obs.policy[rec.trial] = tuner.learner.policy()
+        elif rec.kind == VERIFY:
+            obs.verify_reward = rec.measured_reward
+            obs.verify_candidate = dict(rec.candidate)
 
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="carlatune-bench-") as tmp:
