@@ -12,7 +12,7 @@ import pytest
 from carlatune.drivers.sim.driver import SimDriver
 
 from carlatune.errors import DriverError, RunLocked, SafetyStop
-from carlatune.journal import read_journal
+from carlatune.journal import TrialRecord, read_journal
 from carlatune.profile import parse_profile
 from carlatune.profile.model import Profile
 from carlatune.rundir import RunDir
@@ -80,13 +80,14 @@ def test_failed_trials_are_journaled_and_the_loop_goes_on(tmp_path: Path) -> Non
     # readings above 0.95 are NaN: high gains fail, low gains succeed
     tuner = tune(tmp_path / "run", trials=15, plant=LagPlant(fail_above=0.95))
     learn = tuner.learn_records()
-    failed = [r for r in learn if r["status"] == "failed"]
+    failed = [r for r in learn if r.status == "failed"]
     assert failed and len(failed) < len(learn)
-    assert all("non-finite" in r["error"] for r in failed)
+    assert all("non-finite" in str(r.error) for r in failed)
     for rec in failed:  # told the worst reward measured before it
-        before = [r["measured_reward"] for r in tuner.records[: rec["index"]]
-                  if r["measured_reward"] is not None]
-        assert math.isfinite(rec["reward"]) and rec["reward"] == min(before)
+        before = [r.measured_reward for r in tuner.records[: rec.index]
+                  if r.measured_reward is not None]
+        assert rec.reward is not None and math.isfinite(rec.reward)
+        assert rec.reward == min(before)
 
 
 class _Told(RandomSearch):
@@ -114,9 +115,8 @@ def test_a_failed_trial_is_told_to_the_learner_as_failed_not_as_a_reward(
         tuner = Tuner(prof, driver, learner, run, trials=15)
         tuner.tune()
     learn = tuner.learn_records()
-    assert any(r["status"] == "failed" for r in learn)
-    assert learner.told == [r["measured_reward"] if r["status"] == "ok" else None
-                            for r in learn]
+    assert any(r.status == "failed" for r in learn)
+    assert learner.told == [r.measured_reward if r.status == "ok" else None for r in learn]
 
 
 def test_resume_replays_failed_trials_as_failed_draw_for_draw(tmp_path: Path) -> None:
@@ -138,7 +138,7 @@ def test_resume_replays_failed_trials_as_failed_draw_for_draw(tmp_path: Path) ->
         return tuner
 
     whole = run_it(tmp_path / "whole", 12)
-    assert any(r["status"] == "failed" for r in whole.learn_records())
+    assert any(r.status == "failed" for r in whole.learn_records())
     run_it(tmp_path / "broken", 12)
     path = tmp_path / "broken/journal.jsonl"
     lines = path.read_text().splitlines(keepends=True)
@@ -207,10 +207,10 @@ def _counted_tune(path: Path, wall: Callable[[], float], trials: int = 10,
                   stop_after: int | None = None) -> list[int]:
     counter = _Counting()
 
-    def progress(rec: dict[str, Any], tuner: Tuner) -> None:
-        if rec["kind"] == "baseline":  # before any learning trial
+    def progress(rec: TrialRecord, tuner: Tuner) -> None:
+        if rec.kind == "baseline":  # before any learning trial
             counter.wrap(tuner)
-        if rec["kind"] == "learn" and rec["trial"] == stop_after:
+        if rec.kind == "learn" and rec.trial == stop_after:
             raise KeyboardInterrupt  # as a Ctrl-C between two trials
 
     with contextlib.suppress(KeyboardInterrupt):
