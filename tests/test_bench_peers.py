@@ -224,14 +224,101 @@ def test_missing_peers_fail_with_one_line_or_are_skipped_with_a_note(
     res: Any = bench("--quick", "--jobs", "1", "--no-machines")
     assert res.exit_code == 2
     assert res.stderr.strip().splitlines() == [
-        "carlatune: error: the peers need optuna, cmaes and cma: pip install "
-        "'carlatune[peers]' (or run with --skip-missing)"]
+        "carlatune: error: the peers need optuna, cmaes, cma, nevergrad, fcmaes and "
+        "scikit-optimize: pip install 'carlatune[peers]' (or run with --skip-missing)"]
     res = bench("--quick", "--jobs", "1", "--no-machines", "--skip-missing")
     assert res.exit_code == 0, res.output
-    assert "note: left out (not installed): TPE, optuna-CMA, pycma" in res.output
+    assert "note: left out (not installed): TPE, optuna-CMA, pycma, NGOpt, OnePlusOne, " \
+        "GP-BO" in res.output
     assert "no peer installed" in res.output
 
 
 def test_bad_budgets_are_refused_by_name() -> None:
     res: Any = bench("--budgets", "50,x")
     assert res.exit_code == 2 and "--budgets" in res.stderr
+
+
+class Recording:
+    """A problem that keeps every candidate it is asked to run."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.bounds = inner.bounds
+        self.baseline = inner.baseline
+        self.asked: list[dict[str, float]] = []
+
+    def observe(self, cand: Any, k: int) -> tuple[float, float]:
+        self.asked.append(dict(cand))
+        return self.inner.observe(cand, k)
+
+    def score(self, cand: Any) -> float:
+        return self.inner.score(cand)
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+NEW_PEERS = ("NGOpt", "OnePlusOne", "GP-BO")
+
+
+@pytest.mark.parametrize("label", NEW_PEERS)
+@pytest.mark.parametrize("name", ["double-integrator", "linear-motor"])
+def test_a_new_peer_starts_at_the_baseline_and_stays_in_the_bounds(
+        label: str, name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    if not peers.peers_available()[label]:
+        pytest.skip(f"{label}: its library is not installed (the peers extra)")
+    made: list[Recording] = []
+    real = peers.evaluator
+
+    def recording(ref: ProblemRef, seed: int) -> Recording:
+        made.append(Recording(real(ref, seed)))
+        return made[-1]
+
+    monkeypatch.setattr(peers, "evaluator", recording)
+    # one and two parameters; GP-BO past its 10 initial points, so its model asks too
+    trace = peers.run_peer(label, ProblemRef("machine", name), 3, (6, 12))
+    (ev,) = made
+    assert len(ev.asked) == 12 and len(trace["scores"]) == 12
+    assert set(trace["recommended"]) == {6, 12}
+    assert ev.baseline is not None and ev.asked[0] == pytest.approx(ev.baseline)
+    for cand in ev.asked:
+        assert set(cand) == set(ev.bounds)
+        for n, v in cand.items():
+            lo, hi = ev.bounds[n]
+            assert lo <= v <= hi
+    assert len({tuple(sorted(c.items())) for c in ev.asked}) > 6   # it moves
+
+
+def test_ngopt_runs_once_per_budget_and_the_others_once() -> None:
+    have = peers.peers_available()
+    if not all(have[p] for p in NEW_PEERS):
+        pytest.skip("nevergrad, fcmaes or scikit-optimize is not installed (the peers extra)")
+    # a 1-D noisy function, 2-D game: NGOpt picks from the budget, so each budget is a run
+    res: Any = bench("--quick", "--jobs", "1", "--json", "--no-ablations", "--only", "rho4",
+                     "--only", "rho12")
+    assert res.exit_code == 0, res.output
+    probs = json.loads(res.output)["problems"]
+    for name in ("rho4", "rho12"):
+        for budget in ("20", "40"):
+            rows = probs[name]["budgets"][budget]
+            for label in NEW_PEERS:
+                assert 0.0 <= rows[label]["final"] <= 1.0
+                assert rows[label]["runs"] == 1
+            assert rows["default"]["ratio"] is not None
+    jobs = [j for j in _jobs_of(["NGOpt", "GP-BO"]) if j[1].name == "rho4"]
+    assert sorted(j[3] for j in jobs if j[0] == "NGOpt") == [(20,), (40,)]
+    assert [j[3] for j in jobs if j[0] == "GP-BO"] == [(20, 40)]
+
+
+def _jobs_of(labels: list[str]) -> list[Any]:
+    """The jobs that bench() would hand the workers, caught at run_jobs."""
+    caught: list[Any] = []
+
+    def catch(fn: Any, jobs: Any, workers: int) -> list[Any]:
+        caught.extend(jobs)
+        return []
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(peers, "run_jobs", catch)
+        peers.bench(1, 1, (20, 40), 0, 1, [], [], labels, only=("rho4",))
+    return caught

@@ -1,4 +1,4 @@
-"""``carlatune bench peers``: the project's learners against Optuna and pycma, same problems.
+"""``carlatune bench peers``: the project's learners against black-box optimizers, same problems.
 
 Problems: the thesis's rho1-rho8, ``--functions`` random functions of each of rho9-rho12
 (seeded), and a dry run of every built-in profile whose machine has a simulated plant
@@ -9,8 +9,9 @@ Methods: the default learner (``carla-budget``) and its ablations (one idea swit
 each), ``--variant LABEL=JSON`` columns (the default learner with other options, or
 another learner), the thesis's CARLA+, on problems with several parameters ESCARLA (its
 phases from the budget hint), and on a machine whose profile sets another learner or
-other options that learner (``profile``), against Optuna's TPE and CMA-ES samplers and
-pycma's CMA-ES (optional: ``pip install 'carlatune[peers]'``). Every method sees the same
+other options that learner (``profile``), against Optuna's TPE and CMA-ES samplers,
+pycma's CMA-ES, nevergrad's NGOpt and OnePlusOne and scikit-optimize's GP-BO (optional:
+``pip install 'carlatune[peers]'``). Every method sees the same
 problems with the same seeds (learner seed, noise stream, plant seed) in one run.
 
 Scoring. Rewards are normalized to [0, 1] per problem: ``(r - lo) / (hi - lo)``. For a test
@@ -38,6 +39,8 @@ baseline (machines) every method starts from it: the learners' warm start, CMA-E
 first TPE trial enqueued at it; without one (test functions) the CMA-ES start at the
 centre. Neither CMA-ES runs in one dimension (pycma refuses it; Optuna's sampler falls
 back to random sampling), so 1-D problems get a second, ignored coordinate for them.
+NGOpt, OnePlusOne and GP-BO: :mod:`carlatune.bench.peers_nevergrad_gp` (NGOpt picks its
+optimizer from the budget, so it runs once per budget, as the learners do).
 """
 
 from __future__ import annotations
@@ -57,6 +60,7 @@ import numpy as np
 
 from carlatune.bench.learners import run_jobs, table
 from carlatune.bench.peers_machines import MachineEvaluator, reference_score
+from carlatune.bench.peers_nevergrad_gp import BUDGETED, GPPeer, NevergradPeer, make_peer
 from carlatune.errors import UsageError
 from carlatune.learners import make_learner
 from carlatune.learners.budget import RULES, BudgetCARLA
@@ -64,7 +68,7 @@ from carlatune.names import suggest
 from carlatune.testfunctions import FIXED, RANDOM_KINDS, TestFunction, random_functions
 
 BUDGETS = (50, 100, 300)
-PEERS = ("TPE", "optuna-CMA", "pycma")
+PEERS = ("TPE", "optuna-CMA", "pycma", "NGOpt", "OnePlusOne", "GP-BO")
 #: the project's learners: label -> (kind, options); ablations switch off one idea each
 OURS: dict[str, tuple[str, dict[str, Any]]] = {
     "default": ("carla-budget", {}),
@@ -86,14 +90,17 @@ GROUPS = {"rho1": "smooth", "rho2": "smooth", "rho3": "smooth", "rho4": "noisy",
           "rho5": "noisy", "rho6": "noisy", "rho7": "game", "rho8": "game", "rho9": "smooth",
           "rho10": "noisy", "rho11": "noisy", "rho12": "game"}
 
-MISSING = ("the peers need optuna, cmaes and cma: pip install 'carlatune[peers]' "
-           "(or run with --skip-missing)")
+MISSING = ("the peers need optuna, cmaes, cma, nevergrad, fcmaes and scikit-optimize: "
+           "pip install 'carlatune[peers]' (or run with --skip-missing)")
 
 
 def peers_available() -> dict[str, bool]:
-    have = {m: importlib.util.find_spec(m) is not None for m in ("optuna", "cmaes", "cma")}
+    have = {m: importlib.util.find_spec(m) is not None
+            for m in ("optuna", "cmaes", "cma", "nevergrad", "fcmaes", "skopt")}
+    # NGOpt's choice on a noisy problem in one dimension runs fcmaes's CMA-ES
     return {"TPE": have["optuna"], "optuna-CMA": have["optuna"] and have["cmaes"],
-            "pycma": have["cma"]}
+            "pycma": have["cma"], "NGOpt": have["nevergrad"] and have["fcmaes"],
+            "OnePlusOne": have["nevergrad"], "GP-BO": have["skopt"]}
 
 
 # -- problems ---------------------------------------------------------------------------------
@@ -296,12 +303,16 @@ def run_peer(label: str, ref: ProblemRef, seed: int, budgets: Sequence[int]) -> 
         spans = np.array([ev.bounds[n][1] - ev.bounds[n][0] for n in names])
         x0 = None if ev.baseline is None else \
             [float((ev.baseline[n] - lows[i]) / spans[i]) for i, n in enumerate(names)]
-        pad = 1 if len(names) == 1 and label != "TPE" else 0
+        pad = 1 if len(names) == 1 and label in ("optuna-CMA", "pycma") else 0
         if pad and x0 is not None:
             x0 = [*x0, 0.5]
         dim = len(names) + pad
-        peer: Peer = PycmaPeer(dim, seed, x0) if label == "pycma" else \
-            OptunaPeer(label, dim, seed, x0)
+        peer: Peer | NevergradPeer | GPPeer
+        if label in ("NGOpt", "OnePlusOne", "GP-BO"):
+            peer = make_peer(label, dim, seed, x0, max(budgets))
+        else:
+            peer = PycmaPeer(dim, seed, x0) if label == "pycma" else \
+                OptunaPeer(label, dim, seed, x0)
 
         def cand(x: list[float]) -> dict[str, float]:
             return {n: float(lows[i] + spans[i] * min(1.0, max(0.0, x[i])))
@@ -404,7 +415,8 @@ def dim_of(ref: ProblemRef) -> int:
 def _cost(job: Job) -> float:
     """A job's rough cost, to start the longest first (so two workers finish together)."""
     label, ref, _, budgets, _, _ = job
-    return max(budgets) * (3 if ref.family == "machine" else 1) * (4 if label == "TPE" else 1)
+    return max(budgets) * (3 if ref.family == "machine" else 1) * \
+        (4 if label in ("TPE", "GP-BO") else 1)
 
 
 def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int, workers: int,
@@ -422,7 +434,9 @@ def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int, workers
     for ref in refs:
         for label in methods_for(ref, dim_of(ref), ours, peers):
             for s in range(seed, seed + n_seeds[ref.label]):
-                if label in PEERS:
+                if label in BUDGETED:
+                    jobs.extend((label, ref, s, (b,), False, None) for b in budgets)
+                elif label in PEERS:
                     jobs.append((label, ref, s, tuple(budgets), False, None))
                 else:
                     jobs.extend((label, ref, s, (b,), rules and label == "default",
@@ -495,7 +509,7 @@ def summarize(refs: Sequence[ProblemRef], results: Sequence[Any],
         entry = out.setdefault(prob, {"group": group[prob], "budgets": {}, "seconds": 0.0})
         # a peer's one run serves every budget: count its time once
         entry["seconds"] += float(np.sum(a["seconds"])) if label not in PEERS or \
-            b == max(budgets) else 0.0
+            label in BUDGETED or b == max(budgets) else 0.0
         entry["budgets"].setdefault(str(b), {})[label] = {
             "cumulative": float(np.mean(a["cum"])), "final": float(np.mean(a["final"])),
             "runs": len(a["cum"])}
@@ -516,6 +530,8 @@ def render(results: Mapping[str, Any], budgets: Sequence[int], settings: Mapping
     for entry in results.values():
         for rows in entry["budgets"].values():
             methods += [m for m in rows if m not in methods]
+    # the peers first, in one order whichever job finished first
+    methods = [p for p in PEERS if p in methods] + [m for m in methods if m not in PEERS]
     for b in budgets:
         title = (f"Budget {b}: mean cumulative regret (ratio to the best peer) / "
                  "final regret of the recommendation")
@@ -613,7 +629,8 @@ def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: 
             jobs: int, only: tuple[str, ...], no_functions: bool, machines: bool,
             ablations: bool, rules: bool, variant_texts: tuple[str, ...],
             skip_missing: bool, quick: bool, as_json: bool) -> None:
-    """The default learner, CARLA+ and ESCARLA against Optuna (TPE, CMA-ES) and pycma."""
+    """The default learner, CARLA+ and ESCARLA against Optuna (TPE, CMA-ES), pycma,
+    nevergrad (NGOpt, OnePlusOne) and scikit-optimize (GP-BO)."""
     try:
         bset = tuple(sorted({int(b) for b in budgets.split(",") if b.strip()}))
     except ValueError:

@@ -1,0 +1,155 @@
+"""Nevergrad's NGOpt and OnePlusOne, and scikit-optimize's GP-BO: peers of ``bench peers``.
+
+Each works, as the other peers do, in unit coordinates ([0, 1] per parameter) and maximizes
+(nevergrad and scikit-optimize minimize: they are told ``-reward``).
+
+Nevergrad (:class:`NevergradPeer`): ``ng.p.Array(init=x0, lower=0, upper=1)`` (its sigma
+then is a sixth of the range) with ``function.deterministic = False``, which is how
+nevergrad is told that the function is noisy (its own noisy benchmarks do the same); NGOpt
+picks its optimizer from that, the dimension and the budget, so it gets the budget of the
+run (and runs once per budget: :data:`BUDGETED`). It is told noisy on every problem, the
+noise-free test functions included: a machine's reward is a measurement, the other peers
+are not told either, and nevergrad 1.0.12's noise-free choice for 100 trials or more
+(``MetaModel``) fails on numpy 2.4. The baseline, where there is one, is the prior's
+centre and the first trial (``suggest``); the recommendation is nevergrad's
+``recommend()`` (the best point by its pessimistic estimate under noise).
+
+GP-BO (:class:`GPPeer`): ``skopt.Optimizer`` with its GP (Matern 5/2 with a white-noise
+term, ``normalize_y``), expected improvement, ``n_initial_points=10`` (the baseline, where
+there is one, told as the first of them). Stock, a step costs seconds at 100-300 points;
+the cheap configuration: the acquisition minimized over ``GP_POINTS`` sampled points
+(``acq_optimizer="sampling"``) instead of L-BFGS from 10000 samples, only the latest
+model kept, and the kernel's hyperparameters refitted (marginal likelihood, two restarts)
+every ``GP_REFIT`` trials, the kernel held fixed in between. It recommends the told point
+of best posterior mean (the best told reward before the first model).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+
+#: the peers of this module, by label
+LABELS = ("NGOpt", "OnePlusOne", "GP-BO")
+#: peers whose behaviour depends on the budget they are given: run once per budget
+BUDGETED = ("NGOpt",)
+#: GP-BO: sampled points the acquisition is minimized over, trials between hyperparameter fits
+GP_POINTS = 1000
+GP_REFIT = 20
+GP_INITIAL = 10
+
+
+class NevergradPeer:
+    """NGOpt or OnePlusOne told ``-reward``, started at ``x0`` where there is one."""
+
+    def __init__(self, name: str, dim: int, seed: int, x0: list[float] | None,
+                 budget: int) -> None:
+        import nevergrad as ng
+
+        init = np.full(dim, 0.5) if x0 is None else np.asarray(x0, dtype=float)
+        param = ng.p.Array(init=init, lower=0.0, upper=1.0)
+        param.function.deterministic = False
+        param.random_state = np.random.RandomState(seed)
+        self.opt = ng.optimizers.registry[name](parametrization=param, budget=budget,
+                                                num_workers=1)
+        if x0 is not None:
+            self.opt.suggest(init)
+        self.asked: Any = None
+
+    def ask(self) -> list[float]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            self.asked = self.opt.ask()
+        return [float(v) for v in self.asked.value]
+
+    def tell(self, x: list[float], reward: float) -> None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            self.opt.tell(self.asked, -reward)
+
+    def recommend(self) -> list[float]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return [float(v) for v in np.clip(self.opt.recommend().value, 0.0, 1.0)]
+
+
+class GPPeer:
+    """scikit-optimize's ``Optimizer`` (GP, EI) in its cheap configuration (module doc)."""
+
+    def __init__(self, dim: int, seed: int, x0: list[float] | None) -> None:
+        from skopt import Optimizer
+        from skopt.space import Space
+        from skopt.utils import cook_estimator
+
+        from carlatune.bench.fast_gp import FastStdGP
+
+        space = Space([(0.0, 1.0)] * dim)
+        # the estimator skopt builds for "GP", built here to hold its kernel between refits
+        cooked = cook_estimator("GP", space=space.dimensions, random_state=seed)
+        gp = FastStdGP(**cooked.get_params(deep=False))
+        self.opt = Optimizer(space.dimensions, base_estimator=gp, acq_func="EI",
+                             acq_optimizer="sampling", n_initial_points=GP_INITIAL,
+                             acq_optimizer_kwargs={"n_points": GP_POINTS},
+                             model_queue_size=1, random_state=seed)
+        self.first = None if x0 is None else [float(v) for v in x0]
+        self.told = 0
+
+    def ask(self) -> list[float]:
+        if self.first is not None and self.told == 0:
+            return list(self.first)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return [float(v) for v in self.opt.ask()]
+
+    def tell(self, x: list[float], reward: float) -> None:
+        from sklearn.base import clone
+        from threadpoolctl import threadpool_limits
+
+        est = self.opt.base_estimator_
+        refit = self.told % GP_REFIT == 0 or not self.opt.models
+        # between refits the GP keeps the last fitted kernel (noise level included) as is
+        est.set_params(optimizer="fmin_l_bfgs_b" if refit else None)
+        # one BLAS thread: the bench's worker processes are the parallelism, and threads
+        # fighting over the cores made a fit several times slower
+        with warnings.catch_warnings(), threadpool_limits(1):
+            warnings.simplefilter("ignore")
+            self.opt.tell([min(1.0, max(0.0, v)) for v in x], -reward)
+        self.told += 1
+        if refit and self.opt.models:
+            model = self.opt.models[-1]
+            # the next search starts from these hyperparameters: skopt's restarts from
+            # random ones are left to the first fit
+            est.set_params(kernel=_with_noise(clone(model.kernel_), model.noise_),
+                           n_restarts_optimizer=0)
+
+    def recommend(self) -> list[float]:
+        xs = np.asarray(self.opt.Xi, dtype=float)
+        if not self.opt.models:
+            return [float(v) for v in xs[int(np.argmin(self.opt.yi))]]
+        mean = self.opt.models[-1].predict(self.opt.space.transform(self.opt.Xi))
+        return [float(v) for v in xs[int(np.argmin(mean))]]
+
+
+def _with_noise(kernel: Any, noise: float | None) -> Any:
+    """A fitted skopt kernel with its white-noise term put back (skopt zeroes it after a
+    fit, for prediction), so that a fit without hyperparameter search keeps the noise."""
+    from skopt.learning.gaussian_process.gpr import _param_for_white_kernel_in_Sum
+    from skopt.learning.gaussian_process.kernels import WhiteKernel
+
+    present, name = _param_for_white_kernel_in_Sum(kernel)
+    if present and noise is not None:
+        kernel.set_params(**{name: WhiteKernel(noise_level=max(noise, 1e-10))})
+    return kernel
+
+
+def make_peer(label: str, dim: int, seed: int, x0: list[float] | None,
+              budget: int) -> NevergradPeer | GPPeer:
+    if label == "GP-BO":
+        return GPPeer(dim, seed, x0)
+    return NevergradPeer(label, dim, seed, x0, budget)
+
+
+__all__ = ["BUDGETED", "GP_POINTS", "GP_REFIT", "LABELS", "GPPeer", "NevergradPeer",
+           "make_peer"]
