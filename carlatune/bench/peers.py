@@ -60,7 +60,7 @@ import numpy as np
 
 from carlatune.bench.learners import run_jobs, table
 from carlatune.bench.peers_machines import MachineEvaluator, reference_score
-from carlatune.bench.peers_nevergrad_gp import BUDGETED, GPPeer, NevergradPeer, make_peer
+from carlatune.bench.peers_nevergrad_gp import BUDGETED, LABELS, GPPeer, NevergradPeer, make_peer
 from carlatune.errors import UsageError
 from carlatune.learners import make_learner
 from carlatune.learners.budget import RULES, BudgetCARLA
@@ -308,7 +308,7 @@ def run_peer(label: str, ref: ProblemRef, seed: int, budgets: Sequence[int]) -> 
             x0 = [*x0, 0.5]
         dim = len(names) + pad
         peer: Peer | NevergradPeer | GPPeer
-        if label in ("NGOpt", "OnePlusOne", "GP-BO"):
+        if label in LABELS:
             peer = make_peer(label, dim, seed, x0, max(budgets))
         else:
             peer = PycmaPeer(dim, seed, x0) if label == "pycma" else \
