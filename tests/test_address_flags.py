@@ -128,8 +128,10 @@ def test_run_reaches_the_flagged_address_and_resume_uses_it(tmp_path: Path) -> N
         assert journal(run_dir)[1]["status"] == "ok"  # the baseline reached the machine
         out = run("resume", str(run_dir), "--yes", "--json", "--quiet")
     assert out.returncode == 0, out.stderr
-    # the confirmation names the address the flags gave, not the profile's
-    assert f"({url}, device 7)" in out.stderr.splitlines()[0]
+    # the confirmation names the address the flags gave, not the profile's (after the
+    # warning that the killed run's machine lock was taken over)
+    first = next(line for line in out.stderr.splitlines() if line.startswith("profile "))
+    assert f"({url}, device 7)" in first
     result = summary(out)
     assert result["failed"] == 0 and result["restored"] is True
     kinds = [r["kind"] for r in journal(run_dir)]

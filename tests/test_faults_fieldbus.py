@@ -140,7 +140,7 @@ def test_values_the_device_refuses_fail_their_trials_and_the_run_goes_on(
     data = yaml.safe_load(profile.read_text())
     data["driver"]["modbus"]["map"] = str(tmp_path / "map.yaml")
     data["parameters"]["stroke"]["high"] = 2.0
-    data["safety"] = {"max_failures": 50}
+    data.setdefault("safety", {})["max_failures"] = 50
     profile.write_text(yaml.safe_dump(data))
     with serving("linear-motor", "--modbus", url, "--time-scale", "20",
                  log=tmp_path / "serve.log"):

@@ -6,8 +6,8 @@ from __future__ import annotations
 import os
 import re
 import subprocess
+import sys
 import tempfile
-import threading
 from pathlib import Path
 
 import pytest
@@ -24,23 +24,35 @@ LAUGHS = "".join(
     for a, b in zip("abcdefghi", ["", *"abcdefgh"], strict=True))
 
 
+#: runs the command and writes its peak resident memory (kB, from wait4) to the file named
+#: first. A launcher of its own, because Linux carries a process's peak across fork and exec:
+#: a command started straight from this test process would report the test process's peak
+#: (hundreds of MB late in a suite), not its own
+LAUNCH = """
+import os, subprocess, sys, threading
+proc = subprocess.Popen(sys.argv[2:])
+watchdog = threading.Timer(120.0, proc.kill)  # only a hung command reaches it: the code says
+watchdog.start()
+_, status, usage = os.wait4(proc.pid, 0)
+watchdog.cancel()
+with open(sys.argv[1], "w") as out:
+    out.write(str(usage.ru_maxrss))
+sys.exit(os.waitstatus_to_exitcode(status))
+"""
+
+
 def _run(*args: str) -> tuple[int, str, int]:
-    """The command's exit code, its stderr, and its peak resident memory in kB (this child's
-    own, from wait4: the memory bound is counted, not timed)."""
+    """The command's exit code, its stderr, and its peak resident memory in kB (its own,
+    from wait4 in a small launcher: the memory bound is counted, not timed)."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    with tempfile.TemporaryFile("w+") as err:
-        proc = subprocess.Popen(command(*args), stdout=subprocess.DEVNULL, stderr=err,
-                                text=True, env=env)
-        # a bound only a hung command reaches: kill it, and the exit code says so
-        watchdog = threading.Timer(120.0, proc.kill)
-        watchdog.start()
-        try:
-            _, status, usage = os.wait4(proc.pid, 0)
-        finally:
-            watchdog.cancel()
-        proc.returncode = os.waitstatus_to_exitcode(status)
-        err.seek(0)
-        return proc.returncode, err.read(), usage.ru_maxrss
+    with tempfile.TemporaryDirectory() as tmp:
+        peak = Path(tmp) / "maxrss"
+        err = Path(tmp) / "stderr"
+        with err.open("w") as stderr:
+            code = subprocess.run([sys.executable, "-c", LAUNCH, str(peak), *command(*args)],
+                                  stdout=subprocess.DEVNULL, stderr=stderr, env=env,
+                                  timeout=300).returncode
+        return code, err.read_text(), int(peak.read_text())
 
 
 def _hostile_profiles(tmp: Path) -> dict[str, tuple[Path, str]]:
