@@ -1,0 +1,145 @@
+"""A recorded experiment and the checks that refuse data no model can be fitted to.
+
+The record is what one trial recorded: sample times ``t`` (a uniform grid, as the trial
+samples), the controller output ``u`` and the process value ``pv``. An open-loop fit of pv
+on u needs only those, whether the loop was open (an output bump) or closed (a set-point
+step with the drive's own PID running, u recorded): the controller's part is in u.
+
+Refused, each with one line naming what is wrong:
+
+- too few samples, or samples not on a uniform grid;
+- u that does not move (nothing excites the process);
+- u or pv at a limit for more than one sample (the process was not driven as recorded:
+  a saturated output, a transmitter at the end of its range);
+- a response no larger than the noise (``noise larger than the step``), or none at all.
+
+A record too short for the dead time it shows is refused after the fit
+(:mod:`carlatune.identify.fit`), when that dead time is known.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from carlatune.errors import UsageError
+
+Array = NDArray[np.float64]
+
+#: fewest samples a record may have
+MIN_SAMPLES = 20
+#: samples a value may sit at a limit (one reading there is a peak touching it)
+AT_LIMIT_SAMPLES = 2
+#: a response must exceed this many standard deviations of the noise
+RESPONSE_OVER_NOISE = 4.0
+
+
+class BadData(UsageError):
+    """An experiment's record that no model can be fitted to: exit 2, no model written."""
+
+
+@dataclass(frozen=True)
+class Record:
+    t: Array
+    u: Array
+    pv: Array
+    #: the size of the step that excited the loop (pv units; None: taken from pv)
+    step: float | None = None
+    #: the controller output's limits, the process value's range (None: not known)
+    u_limits: tuple[float, float] | None = None
+    pv_limits: tuple[float, float] | None = None
+    #: the times the trial wrote to the drive (a set-point step): u may jump just after
+    jumps: tuple[float, ...] = ()
+
+    @property
+    def period(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    @property
+    def span(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def first_move(self) -> float:
+        """The time u first leaves its initial level (beyond its own noise)."""
+        u = self.u
+        band = max(4.0 * noise_of(u), 1e-9 * max(1.0, float(np.max(np.abs(u)))))
+        moved = np.nonzero(np.abs(u - u[0]) > band)[0]
+        return float(self.t[moved[0]]) if moved.size else math.inf
+
+
+def noise_of(y: Array) -> float:
+    """The standard deviation of white noise on ``y``, from its second differences (which
+    a smooth response barely moves): the median absolute one, scaled as for a normal
+    distribution (``d2`` of white noise has variance ``6 sigma^2``)."""
+    if len(y) < 3:
+        return 0.0
+    d2 = y[2:] - 2.0 * y[1:-1] + y[:-2]
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+
+
+def excursion(record: Record) -> float:
+    """How far pv moved from where it started (its first samples' median)."""
+    pv = record.pv
+    start = float(np.median(pv[:max(3, min(10, len(pv) // 10))]))
+    return float(np.max(np.abs(pv - start)))
+
+
+def step_size(record: Record) -> float:
+    """The step the fit's error is a fraction of: the experiment's, else pv's excursion."""
+    return abs(record.step) if record.step else excursion(record)
+
+
+def _at_limit(name: str, y: Array, t: Array, limits: tuple[float, float] | None) -> None:
+    if limits is None:
+        return
+    low, high = limits
+    tol = 1e-6 * max(1.0, high - low)
+    for value, side, mask in ((high, "high", y >= high - tol), (low, "low", y <= low + tol)):
+        run = longest_run(mask)
+        if run >= AT_LIMIT_SAMPLES:
+            at = float(t[int(np.argmax(mask))])
+            raise BadData(f"{name} sat at its {side} limit {value:g} for {run} samples (from "
+                          f"t = {at:g} s): the process was not driven as recorded; "
+                          "make the step smaller or move the operating point away from "
+                          "the limit")
+
+
+def longest_run(mask: NDArray[np.bool_]) -> int:
+    best = n = 0
+    for m in mask:
+        n = n + 1 if m else 0
+        best = max(best, n)
+    return best
+
+
+def check(record: Record) -> None:
+    """Refuse a record no model can be fitted to (:class:`BadData`)."""
+    t, u, pv = record.t, record.u, record.pv
+    n = len(t)
+    if not (len(u) == n == len(pv)):
+        raise BadData(f"the record's t, u and pv differ in length ({n}, {len(u)}, "
+                      f"{len(pv)})")
+    if n < MIN_SAMPLES:
+        raise BadData(f"the record has {n} samples; a fit needs at least {MIN_SAMPLES} "
+                      "(a longer recording or a higher sample rate)")
+    if not all(np.all(np.isfinite(a)) for a in (t, u, pv)):
+        raise BadData("the record holds non-finite values")
+    dt = np.diff(t)
+    if not (dt.min() > 0 and np.allclose(dt, dt[0], rtol=1e-3, atol=1e-9)):
+        raise BadData("the record's samples are not on a uniform grid")
+    _at_limit("the controller output u", u, t, record.u_limits)
+    _at_limit("the process value pv", pv, t, record.pv_limits)
+    sigma, moved = noise_of(pv), excursion(record)
+    if moved <= RESPONSE_OVER_NOISE * sigma or moved == 0.0:
+        if sigma >= moved / RESPONSE_OVER_NOISE and sigma > 0:
+            raise BadData(f"the noise on pv (standard deviation {sigma:.3g}) is larger than "
+                          f"the step's response ({moved:.3g} at most, less than "
+                          f"{RESPONSE_OVER_NOISE:g} times the noise): make the step larger")
+        raise BadData(f"no response: pv moved by {moved:.3g} at most while u moved by "
+                      f"{float(np.ptp(u)):.3g}: check that pv and u are this loop's")
+    if not math.isfinite(record.first_move()):
+        raise BadData(f"the controller output did not move (it stayed at {u[0]:g}): "
+                      "nothing excited the process")
