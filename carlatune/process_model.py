@@ -16,6 +16,7 @@ profile's own channel names::
     L: 0.5
     noise: 0.1              # optional keys: OPTIONS below
     channels: {kp: P_GAIN}  # optional: role -> the profile's channel name
+    fit: {...}              # optional, read by no plant: what `identify` found (RECORDS)
 
 Each kind needs its parameters (:data:`PARAMETERS`, an integrating model's lag ``T`` is
 optional); the other keys are the plant's options of the same names. The channels the
@@ -63,6 +64,9 @@ NUMBERS = ("noise", "umin", "umax", "N", "setpoint", "bias", "dt")
 WORDS: dict[str, tuple[str, ...]] = {"form": FORMS, "derivative": DERIVATIVES}
 OPTIONS = (*NUMBERS, *WORDS)
 FILE_SUFFIXES = (".yaml", ".yml")
+#: a model file's sections that no plant reads: what ``carlatune identify`` found (the
+#: fit, the rules' gains; :mod:`carlatune.identify.modelfile`)
+RECORDS = ("fit", "rules", "best_rule")
 PLANT = "process"
 
 
@@ -143,7 +147,7 @@ def _from_file(path: Path) -> ProcessModel:
     where = _Where(str(path), lines)
     if not isinstance(data, Mapping):
         raise where.error(None, "a model file is a mapping (kind: fopdt, K: ..., ...)")
-    values = dict(data)
+    values = {k: v for k, v in data.items() if k not in RECORDS}
     kind = values.pop("kind", None)
     if not isinstance(kind, str):
         raise where.error("kind", f"required: one of {', '.join(MODELS)}")

@@ -92,7 +92,7 @@ def _loop(**kwargs: Any) -> Record:
 def test_no_response_is_refused() -> None:
     record = _loop()
     flat = dataclasses.replace(record, pv=np.full_like(record.pv, 50.0))
-    with pytest.raises(BadData, match="no response: pv moved by 0"):
+    with pytest.raises(BadData, match=r"no response: pv.s level changed by 0 "):
         identify(flat)
 
 

@@ -17,6 +17,11 @@ COMMANDS: Registry = {
     "run": ("carlatune.commands.tune:run", "Tune PROFILE on the real machine."),
     "resume": ("carlatune.commands.tune:resume",
                "Continue an interrupted run exactly where it stopped."),
+    "identify": ("carlatune.commands.identify:identify",
+                 "Identify PROFILE's loop: one set-point step on the drive's own gains, "
+                 "recorded; a FOPDT, SOPDT or integrating model fitted to pv on u; the "
+                 "model file, and the gains of the SIMC, lambda and AMIGO rules with their "
+                 "predicted reward."),
     "export": ("carlatune.commands.export:export_command",
                "Write the tuned-gains file of a run: values with units, baseline, measured "
                "metrics of the recommended, best and baseline trials, provenance."),

@@ -15,7 +15,9 @@ white make them optimistic), the RMS error and that error as a fraction of the s
 The choice between the models: the least Bayesian information criterion,
 ``n ln(RSS / n) + p ln(n)`` (``p`` the fitted parameters, offsets included), so that a
 model with more parameters is chosen only when it fits better than its extra parameters
-alone would make it (a second lag of nothing, fitted to the noise, is not).
+alone would make it (a second lag of nothing, fitted to the noise, is not). A SOPDT fit
+whose second lag is shorter than half a sample period is not a candidate: the samples
+cannot tell that lag from dead time, and the FOPDT fit is the same model.
 """
 
 from __future__ import annotations
@@ -67,6 +69,9 @@ class Fit:
     #: the noise on pv (standard deviation, estimated from the record)
     noise: float
     samples: int
+    #: the output the response is a deviation from (its level before the step; fitted for
+    #: an integrating model: the output that holds the level still)
+    u0: float
     #: the model's pv on the record's samples
     fitted: Array = field(repr=False, compare=False)
 
@@ -203,7 +208,7 @@ def fit_model(kind: str, record: Record) -> Fit:
     rms = math.sqrt(rss / n)
     bic = n * math.log(max(rss, 1e-300) / n) + p * math.log(n)
     fit = Fit(kind, values, errs, rms, rms / step_size(record), bic, noise_of(record.pv), n,
-              record.pv + resid)
+              values.get("u0", u0), record.pv + resid)
     return fit
 
 
@@ -252,7 +257,9 @@ def identify(record: Record, kinds: Sequence[str] = KINDS) -> Identification:
     fits: dict[str, Fit] = {}
     for kind in kinds:
         fits[kind] = fit_model(kind, record)
-    chosen = min(fits, key=lambda k: fits[k].bic)
+    candidates = [k for k, f in fits.items()
+                  if not (k == "sopdt" and f.parameters["T2"] < record.period / 2)]
+    chosen = min(candidates or fits, key=lambda k: fits[k].bic)
     refuse_poor(fits[chosen], record)
     return Identification(fits, chosen)
 

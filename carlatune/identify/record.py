@@ -34,7 +34,9 @@ MIN_SAMPLES = 20
 #: samples a value may sit at a limit (one reading there is a peak touching it)
 AT_LIMIT_SAMPLES = 2
 #: a response must exceed this many standard deviations of the noise
-RESPONSE_OVER_NOISE = 4.0
+RESPONSE_OVER_NOISE = 2.0
+#: a change of pv below this many of its standard errors is no response at all
+SIGNIFICANT = 4.0
 
 
 class BadData(UsageError):
@@ -80,11 +82,28 @@ def noise_of(y: Array) -> float:
     return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
 
 
+def _head(record: Record) -> int:
+    """Samples at the start that show the level before the step."""
+    before = int(np.searchsorted(record.t, record.first_move()))
+    return max(3, min(before, len(record.t) // 4)) if before > 0 else 3
+
+
 def excursion(record: Record) -> float:
     """How far pv moved from where it started (its first samples' median)."""
     pv = record.pv
-    start = float(np.median(pv[:max(3, min(10, len(pv) // 10))]))
+    start = float(np.median(pv[:_head(record)]))
     return float(np.max(np.abs(pv - start)))
+
+
+def response(record: Record) -> tuple[float, float]:
+    """pv's change from its level before the step to its level over the record's last
+    quarter (medians), and the standard error of that change under pv's noise."""
+    pv, head = record.pv, _head(record)
+    tail = max(3, len(pv) // 4)
+    change = abs(float(np.median(pv[-tail:]) - np.median(pv[:head])))
+    # a median's standard error is about 1.25 sigma / sqrt(n)
+    error = 1.25 * noise_of(pv) * math.sqrt(1.0 / head + 1.0 / tail)
+    return change, error
 
 
 def step_size(record: Record) -> float:
@@ -132,14 +151,20 @@ def check(record: Record) -> None:
         raise BadData("the record's samples are not on a uniform grid")
     _at_limit("the controller output u", u, t, record.u_limits)
     _at_limit("the process value pv", pv, t, record.pv_limits)
-    sigma, moved = noise_of(pv), excursion(record)
-    if moved <= RESPONSE_OVER_NOISE * sigma or moved == 0.0:
-        if sigma >= moved / RESPONSE_OVER_NOISE and sigma > 0:
-            raise BadData(f"the noise on pv (standard deviation {sigma:.3g}) is larger than "
-                          f"the step's response ({moved:.3g} at most, less than "
-                          f"{RESPONSE_OVER_NOISE:g} times the noise): make the step larger")
-        raise BadData(f"no response: pv moved by {moved:.3g} at most while u moved by "
-                      f"{float(np.ptp(u)):.3g}: check that pv and u are this loop's")
+    sigma = noise_of(pv)
+    if record.step and abs(record.step) <= RESPONSE_OVER_NOISE * sigma:
+        raise BadData(f"the noise on pv (standard deviation {sigma:.3g}) is larger than "
+                      f"the step's response (a step of {abs(record.step):.3g}, less than "
+                      f"{RESPONSE_OVER_NOISE:g} times the noise): make the step larger")
+    change, error = response(record)
+    if change <= SIGNIFICANT * error or excursion(record) == 0.0:
+        raise BadData(f"no response: pv's level changed by {change:.3g} (noise "
+                      f"{sigma:.3g}) while u moved by {float(np.ptp(u)):.3g}: check that pv "
+                      "and u are this loop's")
+    if change <= RESPONSE_OVER_NOISE * sigma:
+        raise BadData(f"the noise on pv (standard deviation {sigma:.3g}) is larger than "
+                      f"the step's response (a change of {change:.3g}, less than "
+                      f"{RESPONSE_OVER_NOISE:g} times the noise): make the step larger")
     if not math.isfinite(record.first_move()):
         raise BadData(f"the controller output did not move (it stayed at {u[0]:g}): "
                       "nothing excited the process")

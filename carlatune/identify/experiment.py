@@ -1,0 +1,279 @@
+"""``carlatune identify PROFILE``: one experiment on the machine, and the model fitted to it.
+
+The experiment is a trial of the profile, driven as a run drives its trials (the same
+driver, preflight, confirmation, envelopes, watchdog and put-back on every way out,
+:class:`carlatune.tuner.Tuner`): what the drive holds is read and journaled first; the
+drive keeps its own gains (they are written back as read: nothing about the loop
+changes); after ``settle`` the recording starts, and at ``at`` seconds the set-point is
+stepped (to the value of the profile's first excitation step, or by ``--step`` from what
+the drive holds) and held for the rest of the recording; then every written channel is put
+back. The controller output ``u`` is recorded, so the model is an open-loop fit of pv on
+u (:mod:`carlatune.identify.fit`), whatever the gains did.
+
+The experiment's record stays in a run-like folder (profile copy, meta.json with
+``command: identify``, journal, signals); the model, its fit and the rules' gains go to
+``model.yaml`` there or to ``--out FILE.yaml`` (:mod:`carlatune.identify.modelfile`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from carlatune import __version__
+from carlatune.address import flag_of, override
+from carlatune.drivers import referenced
+from carlatune.errors import CarlatuneError, SafetyStop, UsageError
+from carlatune.process_model import ProcessModel, channel_roles, parse_model, plant_config
+from carlatune.profile import Profile, load_profile, profile_hash
+from carlatune.profile.model import Excitation
+from carlatune.session import DRY_RUN, build_driver, plant_seed
+
+if TYPE_CHECKING:
+    from carlatune.drivers.base import Driver
+    from carlatune.identify.fit import Identification
+    from carlatune.identify.predict import RuleResult
+    from carlatune.identify.record import Record
+
+#: fewest samples recorded before the step (the levels the fit starts from)
+SAMPLES_BEFORE = 10
+MODEL_FILE = "model.yaml"
+#: the signals the experiment needs, by the process plant's role names
+NEEDED = ("pv", "u")
+
+
+@dataclass
+class Plan:
+    """The experiment, built and checked, with nothing opened or written yet."""
+
+    profile: Profile
+    mode: str
+    seed: int
+    driver: Driver
+    run_path: Path
+    meta: dict[str, Any]
+    #: role -> channel (kp, ki, kd, sp, pv, u, ...)
+    roles: dict[str, str]
+    #: role -> the profile's signal recording it (pv, u)
+    signals: dict[str, str]
+    #: the set-point: to this value (the profile's first step), or by ``step`` from what
+    #: the drive holds
+    target: float | None
+    step: float | None
+    at: float
+    duration: float
+    kinds: tuple[str, ...]
+    files: Mapping[str, referenced.Referenced] = field(default_factory=dict)
+    model_out: Path | None = None
+
+    @property
+    def sp(self) -> str:
+        return self.roles["sp"]
+
+    def step_text(self) -> str:
+        if self.target is not None:
+            return f"{self.sp} = {self.target:g}"
+        assert self.step is not None
+        return f"{self.sp} stepped by {self.step:+g} from what the drive holds"
+
+
+def _first_step(profile: Profile, sp: str) -> Excitation | None:
+    steps = [x for x in sorted(profile.trial.excitation, key=lambda x: x.at) if sp in x.write]
+    return steps[0] if steps else None
+
+
+def plan(profile_ref: str | Path, *, mode: str, seed: int | None = None,
+         out: Path | None = None, model: str | None = None,
+         address: Mapping[str, Any] | None = None, step: float | None = None,
+         duration: float | None = None, kinds: Sequence[str] | None = None) -> Plan:
+    from carlatune.identify.response import KINDS
+    from carlatune.preflight import preflight
+
+    profile = load_profile(profile_ref)
+    if profile.trial.start is not None:
+        raise profile.error(("trial", "start"), "identify steps the set-point of a drive "
+                            "that runs its own PID: its profile has `trial.start: null` "
+                            f"(this one starts trials on {profile.trial.start!r})")
+    if address:
+        if mode == DRY_RUN:
+            raise UsageError(f"{', '.join(map(flag_of, address))}: a dry run opens no bus: "
+                             "its plant is simulated")
+        profile = override(profile, address)
+        address = {k: profile.driver_config[k] for k in address}
+    parsed = parse_model(model) if model is not None else None
+    roles = channel_roles(parsed or ProcessModel("fopdt", {}), profile)
+    signals = _signals(profile, roles)
+    if "sp" not in roles:
+        raise profile.error(("trial", "excitation"), "identify steps the set-point: no "
+                            "excitation writes one (name it with a step, e.g. "
+                            "`{at: 2.0, write: {sp: 60.0}}`)")
+    first = _first_step(profile, roles["sp"])
+    if step is not None:
+        if not (math.isfinite(step) and step != 0):
+            raise UsageError(f"--step must be a finite number other than 0, got {step:g}")
+        target = None
+    elif first is not None:
+        target = float(first.write[roles["sp"]])
+    else:  # pragma: no cover - channel_roles names sp only from an excitation
+        raise UsageError("--step: the profile steps no set-point; give the step's size")
+    rate = profile.trial.sample_rate
+    at = max(first.at if first is not None else 0.0, SAMPLES_BEFORE / rate)
+    length = profile.trial.duration if duration is None else duration
+    if not (math.isfinite(length) and length > at + 20.0 / rate):
+        raise UsageError(f"--duration: {length:g} s leaves too little after the step at "
+                         f"{at:g} s (at least {20.0 / rate:g} s, 20 samples)")
+    chosen = tuple(kinds) if kinds else KINDS
+    seed = profile.seed if seed is None else seed
+    simulated = plant_config(parsed, profile) if parsed is not None else None
+    with referenced.recording() as files:
+        driver = build_driver(profile, mode, seed, simulated)
+    preflight(profile, driver)
+    model_out = out if out is not None and out.suffix in (".yaml", ".yml") else None
+    run_path = out if out is not None and model_out is None else _default_dir(profile)
+    meta: dict[str, Any] = {
+        "command": "identify", "mode": mode, "seed": seed, "plant_seed": plant_seed(seed),
+        "trials": 0, "profile_name": profile.name, "profile_source": str(profile.source),
+        "profile_hash": profile_hash(profile), "version": __version__,
+        "address": dict(address) if address else None,
+        "experiment": {"set_point": roles["sp"], "to": target, "step": step, "at": at,
+                       "duration": length, "models": list(chosen)},
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
+    if parsed is not None and simulated is not None:
+        from carlatune.process_model import meta_record
+
+        meta["model"] = meta_record(parsed, simulated)
+    return Plan(profile, mode, seed, driver, run_path, meta, roles, signals, target, step,
+                at, length, chosen, dict(files), model_out)
+
+
+def _signals(profile: Profile, roles: Mapping[str, str]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for role in NEEDED:
+        channel = roles.get(role)
+        names = [s.name for s in profile.signals.values() if s.read == channel]
+        if channel is None or not names:
+            what = "process value" if role == "pv" else "controller output"
+            raise profile.error(("signals",), f"identify fits the process value on the "
+                                f"controller output: the profile records no {what} "
+                                f"({role}); add a signal that reads it")
+        out[role] = names[0]
+    return out
+
+
+def _default_dir(profile: Profile) -> Path:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path("runs") / f"{profile.name}-identify-{stamp}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
+
+
+# -- the experiment --------------------------------------------------------------------------
+def experiment_profile(p: Plan, held: Mapping[str, float]) -> Profile:
+    """The profile of the one trial: the gains as the drive holds them (``held``, by
+    channel), the set-point step as the only excitation, no end condition, no reward
+    terms (nothing is learned), no verification."""
+    profile = p.profile
+    params = {n: dataclasses.replace(q, baseline=float(held.get(q.write, q.baseline)))
+              if q.write is not None else q for n, q in profile.parameters.items()}
+    target = p.target if p.target is not None else held[p.sp] + (p.step or 0.0)
+    trial = dataclasses.replace(profile.trial, duration=p.duration, end_when=(),
+                                excitation=(Excitation(p.at, {p.sp: float(target)}),))
+    return dataclasses.replace(
+        profile, parameters=params, trial=trial,
+        reward=dataclasses.replace(profile.reward, terms=()),
+        stop=dataclasses.replace(profile.stop, trials=0, convergence=None, verify=False))
+
+
+def _held(p: Plan) -> dict[str, float]:
+    """What the drive holds on the gains' and the set-point's channels, where the medium
+    can tell (else the profile's values, as a run would put back)."""
+    from carlatune.restore import profile_values
+
+    channels = [c for c in (*(q.write for q in p.profile.parameters.values()), p.sp)
+                if c is not None]
+    readable = [c for c in channels if p.driver.reads_back(c)]
+    held = dict(profile_values(p.profile))
+    held.update(p.driver.read_back(readable) or {} if readable else {})
+    return held
+
+
+@dataclass
+class Outcome:
+    run_path: Path
+    record: Record
+    held: dict[str, float]
+    restored: bool
+    unverified: list[str]
+    identification: Identification | None = None
+    model: ProcessModel | None = None
+    rules: list[RuleResult] = field(default_factory=list)
+    model_path: Path | None = None
+
+
+def execute(p: Plan) -> Outcome:
+    """Run the experiment (the driver is opened here), fit, and write the model file. A
+    record no model fits raises :class:`~carlatune.identify.record.BadData` after the
+    values were put back, with no model written."""
+    from carlatune.identify.fit import identify
+    from carlatune.identify.modelfile import model_of, write_model
+    from carlatune.identify.predict import rule_results
+    from carlatune.rundir import RunDir
+    from carlatune.session import build_learner
+    from carlatune.tuner import Tuner
+
+    run = RunDir.create(p.run_path, p.profile.text, p.meta, p.files)
+    with run, p.driver:
+        held = _held(p)
+        profile = experiment_profile(p, held)
+        tuner = Tuner(profile, p.driver, build_learner(profile, p.seed, 1), run, trials=0)
+        try:
+            summary = tuner.tune()
+        except (SafetyStop, CarlatuneError) as err:
+            if isinstance(err, UsageError):
+                raise
+            raise type(err)(f"the identification experiment: {err}") from err
+        if not summary.restored:
+            raise SafetyStop(summary.restore_failure or "the values from before the "
+                             "experiment could not be put back: check the machine now")
+        signals = run.load_signals(0)
+    assert signals is not None
+    record = _record(p, profile, signals, held)
+    outcome = Outcome(p.run_path, record, held, summary.restored, summary.unverified)
+    try:
+        outcome.identification = identify(record, p.kinds)
+    except UsageError as err:
+        raise type(err)(f"{err} (the experiment's record: {p.run_path})") from err
+    outcome.model = model_of(outcome.identification, p, record, held[p.sp])
+    outcome.rules = rule_results(p.profile, outcome.model)
+    target = p.model_out if p.model_out is not None else p.run_path / MODEL_FILE
+    write_model(target, outcome, p)
+    outcome.model_path = target
+    return outcome
+
+
+def _record(p: Plan, profile: Profile, signals: Mapping[str, Any],
+            held: Mapping[str, float]) -> Record:
+    import numpy as np
+
+    from carlatune.identify.record import Record
+
+    def limits(channel: str) -> tuple[float, float] | None:
+        ch = p.driver.outputs.get(channel)
+        if ch is None or not (math.isfinite(ch.low) and math.isfinite(ch.high)):
+            return None
+        return float(ch.low), float(ch.high)
+
+    target = profile.trial.excitation[0].write[p.sp]
+    return Record(np.asarray(signals["t"], dtype=float),
+                  np.asarray(signals[p.signals["u"]], dtype=float),
+                  np.asarray(signals[p.signals["pv"]], dtype=float),
+                  step=float(target - held[p.sp]), u_limits=limits(p.roles["u"]),
+                  pv_limits=limits(p.roles["pv"]), jumps=(p.at,))

@@ -1,0 +1,89 @@
+"""``carlatune identify`` end to end on a Modbus drive: the served generic plant
+(``carlatune serve pid-loop-sim``, its own process) and a drive behind pymodbus' own server
+that carlatune did not make (tests/thirdparty_drive.py). Each identified model is within
+15 % of the process the drive simulates, and the drive holds what it held before."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from carlatune.cli import main
+from carlatune.identify.rules import apply_rule
+from carlatune.process_model import parse_model
+from tests import thirdparty_drive
+from tests.served import journal, profile_copy, run, serving, summary
+from tests.toy_plant import free_port
+
+pytestmark = pytest.mark.slow
+THIRDPARTY = Path(__file__).parent / "data" / "thirdparty"
+#: pid-loop-sim's process
+SIM = {"K": 2.0, "T1": 5.0, "T2": 1.0, "L": 0.5}
+TIME_SCALE = 10.0   # the experiment's 52 machine seconds in about 5 s
+
+
+@pytest.mark.timeout(120)
+def test_identify_the_served_generic_plant_through_the_modbus_template(tmp_path: Path
+                                                                        ) -> None:
+    url = f"tcp://127.0.0.1:{free_port()}"
+    profile = profile_copy("pid-loop", tmp_path, url=url, time_scale=TIME_SCALE)
+    data = yaml.safe_load(profile.read_text())
+    # its 2 machine seconds are 0.2 s of wall time, which a loaded computer can miss
+    del data["safety"]["watchdog"]
+    profile.write_text(yaml.safe_dump(data, sort_keys=False))
+    with serving("pid-loop-sim", "--modbus", url, "--time-scale", str(TIME_SCALE),
+                 "--seed", "3", log=tmp_path / "serve.log"):
+        out = run("identify", str(profile), "--yes", "--json", "--out",
+                  str(tmp_path / "id"))
+    assert out.returncode == 0, out.stderr
+    result = summary(out)
+    assert result["kind"] == "sopdt"
+    assert result["parameters"] == pytest.approx(SIM, rel=0.15)
+    want = apply_rule("simc", "sopdt", SIM).parallel()
+    assert result["rules"]["simc"]["values"] == pytest.approx(want, rel=0.15)
+    lines = journal(tmp_path / "id")
+    assert [r["kind"] for r in lines] == ["before", "baseline", "restore"]
+    assert dict(lines[0]["values"]) == {"kp": 1.0, "ki": pytest.approx(0.1), "kd": 0.0,
+                                        "sp": 50.0}
+    assert lines[-1]["verified"] is True
+    assert parse_model(result["model_file"]).kind == "sopdt"
+
+
+def _tank(tmp_path: Path, port: int, time_scale: float) -> Path:
+    data: dict[str, Any] = yaml.safe_load((THIRDPARTY / "tank.yaml").read_text())
+    data["driver"]["modbus"].update(url=f"tcp://127.0.0.1:{port}", time_scale=time_scale)
+    shutil.copy(THIRDPARTY / "tank.modbus.yaml", tmp_path / "tank.modbus.yaml")
+    path = tmp_path / "tank.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+@pytest.mark.timeout(120)
+def test_identify_a_third_party_drive(tmp_path: Path) -> None:
+    port = free_port()
+    profile = _tank(tmp_path, port, TIME_SCALE)
+    with thirdparty_drive.running(port, time_scale=TIME_SCALE) as drive:
+        before = drive.holding()
+        r = CliRunner().invoke(main, ["identify", str(profile), "--yes", "--json",
+                                      "--duration", "40", "--out", str(tmp_path / "id")])
+        after = drive.holding()
+    assert r.exit_code == 0, r.stderr
+    result = json.loads(r.stdout.splitlines()[-1])
+    loop = thirdparty_drive.Loop()
+    true = {"K": loop.gain, "T": loop.time_constant, "L": loop.dead_time}
+    assert result["kind"] == "fopdt"
+    assert result["parameters"] == pytest.approx(true, rel=0.15)
+    # the step: the profile's first (to 60 %) from the operator's 45 %, on the operator's
+    # gains, which the drive holds again afterwards, with its set-point
+    assert result["step"] == pytest.approx(15.0)
+    assert {k: result["held"][k] for k in ("kp", "ki", "kd")} == pytest.approx(
+        {k: thirdparty_drive.OPERATOR[k] for k in ("kp", "ki", "kd")})
+    assert after == before
+    lines = journal(tmp_path / "id")
+    assert [x["kind"] for x in lines] == ["before", "baseline", "restore"]
