@@ -90,13 +90,15 @@ def build_driver(profile: Profile, mode: str, seed: int,
         raise UsageError(f"{profile.source}: {err}") from err
 
 
-def build_learner(profile: Profile, seed: int, trials: int | None = None) -> Learner:
-    """The profile's learner, told what the loop knows (its hints): the baseline values and
-    the trial budget (``trials``, the profile's ``stop.trials`` when not given). Learners
-    use them only where their options say so; see docs/algorithms.md."""
+def build_learner(profile: Profile, seed: int, trials: int | None = None,
+                  start: Mapping[str, float] | None = None) -> Learner:
+    """The profile's learner, told what the loop knows (its hints): the baseline values
+    (or ``start``, where the search is to start: ``--start``) and the trial budget
+    (``trials``, the profile's ``stop.trials`` when not given). Learners use them only
+    where their options say so; see docs/algorithms.md."""
     from carlatune.learners import make_learner
 
-    hints = {"baseline": dict(profile.baseline),
+    hints = {"baseline": dict(start if start is not None else profile.baseline),
              "trials": profile.stop.trials if trials is None else trials}
     try:
         return make_learner(profile.learner.type, profile.bounds, seed=seed, hints=hints,
@@ -142,11 +144,15 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
          seed: int | None = None, out: Path | None = None,
          baseline: Mapping[str, float] | None = None,
          baseline_from: Callable[[Profile], Mapping[str, float]] | None = None,
-         model: str | None = None, address: Mapping[str, Any] | None = None) -> Plan:
+         model: str | None = None, address: Mapping[str, Any] | None = None,
+         start_from: Callable[[Profile], tuple[Mapping[str, float], Mapping[str, Any]]]
+         | None = None) -> Plan:
     """``model``: a process model (SPEC or file, :mod:`carlatune.process_model`) a dry run
     simulates under the profile's channel names, recorded in meta.json for ``resume``.
     ``address``: the command line's override of the driver section
-    (:mod:`carlatune.address`), recorded in meta.json for ``resume`` and ``apply``."""
+    (:mod:`carlatune.address`), recorded in meta.json for ``resume`` and ``apply``.
+    ``start_from``: the learner's starting values for the profile and their record
+    (``--start``, :mod:`carlatune.identify.start`), recorded in meta.json (``start``)."""
     profile = load_profile(profile_ref)
     if address:
         if mode == DRY_RUN:
@@ -172,13 +178,24 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
     from carlatune.preflight import preflight
 
     preflight(profile, driver)
-    learner = build_learner(profile, seed, trials)
+    start, started = None, None
+    if start_from is not None:
+        from carlatune.identify.start import takes_a_start
+
+        if not takes_a_start(profile):
+            raise UsageError(f"--start: {profile.source}: the learner "
+                             f"{profile.learner.type!r} does not start where it is told "
+                             "(carla-budget does, with warm_start and no baseline option)")
+        values, record = start_from(profile)
+        start, started = dict(values), dict(record)
+    learner = build_learner(profile, seed, trials, start)
     run_path = out if out is not None else default_run_dir(profile)
     meta = {"mode": mode, "seed": seed, "plant_seed": plant_seed(seed), "trials": trials,
             "profile_name": profile.name, "profile_source": str(profile.source),
             "profile_hash": profile_hash(profile), "version": __version__,
             "baseline": profile.baseline if baseline else None,
             "address": dict(address) if address else None,
+            **({"start": started} if started is not None else {}),
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
     if simulated is not None:
         meta["model"] = process_model.meta_record(parsed, simulated)
@@ -218,8 +235,9 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None) -> Pla
         driver = build_driver(profile, mode, seed, model["sim"] if model else None)
     preflight(profile, driver)
     done = sum(r.get("kind") == "learn" for r in read_journal(run.journal_path, warn=False))
+    start = (meta.get("start") or {}).get("values")
     return Plan(profile, mode, seed, int(meta["trials"]), driver,
-                build_learner(profile, seed, int(meta["trials"])),
+                build_learner(profile, seed, int(meta["trials"]), start),
                 run_path, meta, done=done)
 
 

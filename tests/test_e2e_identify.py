@@ -87,3 +87,29 @@ def test_identify_a_third_party_drive(tmp_path: Path) -> None:
     assert after == before
     lines = journal(tmp_path / "id")
     assert [x["kind"] for x in lines] == ["before", "baseline", "restore"]
+
+
+@pytest.mark.timeout(180)
+def test_identify_then_tune_from_the_rule_on_a_third_party_drive(tmp_path: Path) -> None:
+    """The commissioning sequence on the drive: identify, then tune from the best
+    predicted rule's gains; the drive ends on what it held before either."""
+    port = free_port()
+    profile = _tank(tmp_path, port, TIME_SCALE)
+    with thirdparty_drive.running(port, time_scale=TIME_SCALE) as drive:
+        before = drive.holding()
+        r = CliRunner().invoke(main, ["identify", str(profile), "--yes", "--duration", "40",
+                                      "--out", str(tmp_path / "model.yaml")])
+        assert r.exit_code == 0, r.stderr
+        r = CliRunner().invoke(main, ["run", str(profile), "--yes", "--json", "--quiet",
+                                      "--start", str(tmp_path / "model.yaml"),
+                                      "--trials", "2", "--out", str(tmp_path / "run")])
+        after = drive.holding()
+    assert r.exit_code == 0, r.stderr
+    assert "the search starts from the " in r.stderr
+    meta = json.loads((tmp_path / "run" / "meta.json").read_text())
+    assert meta["start"]["rule"] in ("simc", "lambda", "amigo-pi", "amigo-pid")
+    lines = journal(tmp_path / "run")
+    assert lines[1]["kind"] == "baseline"
+    assert lines[1]["candidate"] == {"kp": 1.0, "ki": 0.1, "kd": 0.0}   # the profile's
+    assert lines[-1]["written"] == dict(lines[0]["values"])            # the drive's
+    assert after == before

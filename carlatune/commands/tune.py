@@ -33,12 +33,36 @@ def _options(f: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--baseline", "baseline_file", type=click.Path(path_type=Path,
                      dir_okay=False), default=None,
                      help="Start from the values of a gains file (a yaml export)."),
+        click.option("--start", "start_file", type=click.Path(path_type=Path,
+                     dir_okay=False), default=None,
+                     help="Start the search from a model file's rule gains (carlatune "
+                          "identify) or a gains file's values; the baseline trial still "
+                          "measures the baseline."),
+        click.option("--start-rule", type=click.Choice(START_RULES), default=None,
+                     help="With a model file: the rule whose gains start the search "
+                          "(default: the best predicted)."),
         click.option("--json", "as_json", is_flag=True,
                      help="Print a final JSON object on stdout."),
         click.option("--quiet", "-q", is_flag=True, help="No progress line."),
     ]):
         f = option(f)
     return f
+
+
+#: the rules --start-rule names (carlatune.identify.rules.FAMILIES)
+START_RULES = ("simc", "lambda", "amigo", "amigo-pi", "amigo-pid")
+
+
+def _start_from(path: Path | None, rule: str | None) -> Callable[[Any], Any] | None:
+    if path is None:
+        if rule is not None:
+            from carlatune.errors import UsageError
+
+            raise UsageError(f"--start-rule {rule}: give the model file with --start")
+        return None
+    from carlatune.identify.start import start_from
+
+    return lambda profile: start_from(path, profile, rule)
 
 
 def _baseline_from(path: Path | None) -> Callable[[Any], Any] | None:
@@ -108,12 +132,14 @@ def _run(plan: session.Plan, quiet: bool, as_json: bool, resume: bool = False) -
                    "of its machine: fopdt:K=2,T=5,L=0.5, sopdt:K=2,T1=5,T2=1,L=0.5, "
                    "integrating:K=0.1,L=1, or a model file (docs/profiles.md).")
 def dry_run(profile: str, trials: int | None, seed: int | None, out: Path | None,
-            baseline_file: Path | None, as_json: bool, quiet: bool,
-            model: str | None) -> None:
+            baseline_file: Path | None, start_file: Path | None, start_rule: str | None,
+            as_json: bool, quiet: bool, model: str | None) -> None:
     """Tune PROFILE (a built-in name or a file) against its simulated plant, in simulated
     time. Never opens a real bus."""
     plan = session.plan(profile, mode=session.DRY_RUN, trials=trials, seed=seed, out=out,
-                        baseline_from=_baseline_from(baseline_file), model=model)
+                        baseline_from=_baseline_from(baseline_file), model=model,
+                        start_from=_start_from(start_file, start_rule))
+    _started(plan)
     _run(plan, quiet, as_json)
 
 
@@ -123,15 +149,31 @@ def dry_run(profile: str, trials: int | None, seed: int | None, out: Path | None
 @click.option("--yes", "-y", is_flag=True, help="Do not ask before the first write.")
 @addressing.options
 def run(profile: str, trials: int | None, seed: int | None, out: Path | None,
-        baseline_file: Path | None, as_json: bool, quiet: bool, yes: bool,
-        **flags: Any) -> None:
+        baseline_file: Path | None, start_file: Path | None, start_rule: str | None,
+        as_json: bool, quiet: bool, yes: bool, **flags: Any) -> None:
     """Tune PROFILE on the real machine. Shows what will be written where and asks first.
     The address flags override the profile's driver section."""
     plan = session.plan(profile, mode=session.RUN, trials=trials, seed=seed, out=out,
                         baseline_from=_baseline_from(baseline_file),
-                        address=addressing.given(**flags))
+                        address=addressing.given(**flags),
+                        start_from=_start_from(start_file, start_rule))
+    _started(plan)
     _confirm(plan, yes)
     _run(plan, quiet, as_json)
+
+
+def _started(plan: session.Plan) -> None:
+    """Where the search starts, when --start moved it (on stderr, before anything runs)."""
+    start = plan.meta.get("start")
+    if not start:
+        return
+    values = ", ".join(f"{n} = {v:.4g}" for n, v in start["values"].items())
+    what = (f"the {start['rule']} rule's gains for the model in {start['file']} (predicted "
+            f"reward {start['predicted']:.4g})" if "rule" in start
+            else f"the values of {start['file']}")
+    clipped = "".join(f"; {n} clipped from {a:.4g} to {b:.4g}"
+                      for n, (a, b) in start.get("clipped", {}).items())
+    click.echo(f"the search starts from {what}: {values}{clipped}", file=sys.stderr)
 
 
 def _confirm(plan: session.Plan, yes: bool) -> None:

@@ -236,10 +236,14 @@ def execute(p: Plan) -> Outcome:
         tuner = Tuner(profile, p.driver, build_learner(profile, p.seed, 1), run, trials=0)
         try:
             summary = tuner.tune()
-        except (SafetyStop, CarlatuneError) as err:
+        except CarlatuneError as err:
             if isinstance(err, UsageError):
                 raise
-            raise type(err)(f"the identification experiment: {err}") from err
+            try:
+                reworded = type(err)(f"the identification experiment: {err}")
+            except TypeError:  # an error class that takes more than its message
+                raise err from None
+            raise reworded from err
         if not summary.restored:
             raise SafetyStop(summary.restore_failure or "the values from before the "
                              "experiment could not be put back: check the machine now")
