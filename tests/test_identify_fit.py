@@ -139,3 +139,16 @@ def test_too_few_samples_are_refused() -> None:
     record = _loop(duration=3.0)
     with pytest.raises(BadData, match="16 samples; a fit needs at least 20"):
         identify(record)
+
+
+def test_a_loop_not_at_rest_before_the_step_is_refused() -> None:
+    """The record of a loop still answering an earlier step: pv and u drifting before the
+    step, which a fit from rest would take for part of its response."""
+    kind, true, gains = LOOPS["fopdt lag-dominant"]
+    early = closed_loop(kind, true, gains, at=2.0, duration=80.0)
+    # start the record 6 s after an earlier step, 8 s before the one it is of
+    cut = early.t >= 6.0
+    late = Record(early.t[cut] - 6.0, early.u[cut], early.pv[cut], step=10.0, jumps=(8.0,))
+    with pytest.raises(BadData, match="not at rest before the step: the controller output u "
+                                      "moved by"):
+        identify(late)

@@ -11,7 +11,9 @@ Refused, each with one line naming what is wrong:
 - u that does not move (nothing excites the process);
 - u or pv at a limit for more than one sample (the process was not driven as recorded:
   a saturated output, a transmitter at the end of its range);
-- a response no larger than the noise (``noise larger than the step``), or none at all.
+- a response no larger than the noise (``noise larger than the step``), or none at all;
+- a loop not at rest before the step (u or pv drifting: the previous step has not died
+  away), which the fit, starting from rest, would take for the step's response.
 
 A record too short for the dead time it shows is refused after the fit
 (:mod:`carlatune.identify.fit`), when that dead time is known.
@@ -37,6 +39,9 @@ AT_LIMIT_SAMPLES = 2
 RESPONSE_OVER_NOISE = 2.0
 #: a change of pv below this many of its standard errors is no response at all
 SIGNIFICANT = 4.0
+#: before the step, u and pv may drift by at most this fraction of their change over the
+#: record (and beyond their noise): the fit takes the loop to be at rest when it starts
+AT_REST = 0.1
 
 
 class BadData(UsageError):
@@ -134,6 +139,22 @@ def longest_run(mask: NDArray[np.bool_]) -> int:
     return best
 
 
+def _at_rest(record: Record) -> None:
+    if not record.jumps:
+        return
+    before = record.t < record.jumps[0] - 1e-9 * record.period
+    if before.sum() < 6:
+        return
+    for name, y in (("the controller output u", record.u), ("the process value pv", record.pv)):
+        head = y[before]
+        drift = abs(float(np.median(head[-3:]) - np.median(head[:3])))
+        if drift > AT_REST * float(np.ptp(y)) and drift > RESPONSE_OVER_NOISE * 2 * noise_of(y):
+            raise BadData(f"the loop was not at rest before the step: {name} moved by "
+                          f"{drift:.3g} in the {record.jumps[0] - record.t[0]:g} s before it "
+                          "(a previous change still dying away); let it settle longer "
+                          "(trial.settle) and identify again")
+
+
 def check(record: Record) -> None:
     """Refuse a record no model can be fitted to (:class:`BadData`)."""
     t, u, pv = record.t, record.u, record.pv
@@ -149,6 +170,7 @@ def check(record: Record) -> None:
     dt = np.diff(t)
     if not (dt.min() > 0 and np.allclose(dt, dt[0], rtol=1e-3, atol=1e-9)):
         raise BadData("the record's samples are not on a uniform grid")
+    _at_rest(record)
     _at_limit("the controller output u", u, t, record.u_limits)
     _at_limit("the process value pv", pv, t, record.pv_limits)
     sigma = noise_of(pv)
