@@ -10,6 +10,8 @@ from __future__ import annotations
 BENCHES: dict[str, tuple[str, str]] = {
     "learners": ("carlatune.bench.learners", "CARLA variants, ESCARLA and baselines on the "
                  "thesis test functions; speed of the mixture form"),
+    "loops": ("carlatune.bench.loops", "Generic process loops tuned at 20, 50, 100 trials, "
+              "against the optimum of their criterion, the best rule and the baseline"),
     "machines": ("carlatune.bench.machines", "Dry runs of every simulated machine over seeds"),
     "io": ("carlatune.bench.io", "Sampling rate and jitter over Modbus TCP on loopback"),
     "peers": ("carlatune.bench.peers", "The default learner against Optuna and CMA-ES"),
