@@ -49,7 +49,8 @@ def heavy(modules: list[str]) -> list[str]:
 
 @pytest.mark.parametrize("args", [(), ("--help",), ("dry-run", "lineer-motor"),
                                   ("run", "no-such-profile"), ("dry-run", "--help"),
-                                  ("profiles", "show", "lineer-motor"), ("bench", "--help")])
+                                  ("profiles", "show", "lineer-motor"), ("bench", "--help"),
+                                  ("identify", "no-such-profile"), ("identify", "--help")])
 def test_answering_imports_nothing_heavy(args: tuple[str, ...]) -> None:
     code, modules = loaded(*args)
     assert code in (None, 0, 2)

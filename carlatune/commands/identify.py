@@ -6,15 +6,17 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from carlatune import session
 from carlatune.commands import addressing
 from carlatune.commands.confirm import confirm_write
-from carlatune.identify.experiment import Outcome, Plan, execute, plan
 from carlatune.signals import interrupting
+
+if TYPE_CHECKING:
+    from carlatune.identify.experiment import Outcome, Plan
 
 KINDS = ("fopdt", "sopdt", "integrating")
 
@@ -51,6 +53,7 @@ def identify(profile: str, dry: bool, model: str | None, step: float | None,
     of the SIMC, lambda and AMIGO rules with their predicted reward. Shows what will be
     written where and asks first."""
     from carlatune.errors import UsageError
+    from carlatune.identify.experiment import execute, plan
 
     if model is not None and not dry:
         raise UsageError("--model: only a dry run (--dry-run) simulates a process model")

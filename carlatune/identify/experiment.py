@@ -29,7 +29,6 @@ from carlatune import __version__
 from carlatune.address import flag_of, override
 from carlatune.drivers import referenced
 from carlatune.errors import CarlatuneError, SafetyStop, UsageError
-from carlatune.process_model import ProcessModel, channel_roles, parse_model, plant_config
 from carlatune.profile import Profile, load_profile, profile_hash
 from carlatune.profile.model import Excitation
 from carlatune.session import DRY_RUN, build_driver, plant_seed
@@ -39,6 +38,7 @@ if TYPE_CHECKING:
     from carlatune.identify.fit import Identification
     from carlatune.identify.predict import RuleResult
     from carlatune.identify.record import Record
+    from carlatune.process_model import ProcessModel
 
 #: fewest samples recorded before the step (the levels the fit starts from)
 SAMPLES_BEFORE = 10
@@ -91,10 +91,14 @@ def plan(profile_ref: str | Path, *, mode: str, seed: int | None = None,
          out: Path | None = None, model: str | None = None,
          address: Mapping[str, Any] | None = None, step: float | None = None,
          duration: float | None = None, kinds: Sequence[str] | None = None) -> Plan:
+    """The experiment on ``profile_ref``'s machine (``mode``: run or dry run, ``model``: a
+    process model a dry run simulates), checked, with nothing opened or written."""
+    profile = load_profile(profile_ref)
+    # numpy and scipy load only once the profile is known good (docs/performance.md)
     from carlatune.identify.response import KINDS
     from carlatune.preflight import preflight
+    from carlatune.process_model import ProcessModel, channel_roles, parse_model, plant_config
 
-    profile = load_profile(profile_ref)
     if profile.trial.start is not None:
         raise profile.error(("trial", "start"), "identify steps the set-point of a drive "
                             "that runs its own PID: its profile has `trial.start: null` "
@@ -119,8 +123,9 @@ def plan(profile_ref: str | Path, *, mode: str, seed: int | None = None,
         target = None
     elif first is not None:
         target = float(first.write[roles["sp"]])
-    else:  # pragma: no cover - channel_roles names sp only from an excitation
-        raise UsageError("--step: the profile steps no set-point; give the step's size")
+    else:
+        raise UsageError(f"{profile.source}: no excitation steps the set-point "
+                         f"{roles['sp']!r}: give the step's size with --step")
     rate = profile.trial.sample_rate
     at = max(first.at if first is not None else 0.0, SAMPLES_BEFORE / rate)
     length = profile.trial.duration if duration is None else duration
