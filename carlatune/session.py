@@ -224,6 +224,10 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None) -> Pla
 
     run = RunDir.existing(run_path)
     meta = run.meta()
+    if meta.get("command") == "identify":
+        raise UsageError(f"{run_path}: the record of an identification experiment "
+                         "(carlatune identify), not of a tuning run: nothing to resume or "
+                         "apply; its model is model.yaml there, or the file --out named")
     profile = with_baseline(_run_profile(run, meta), meta.get("baseline"))
     seed, mode = int(meta["seed"]), str(meta["mode"])
     if address and mode == DRY_RUN:

@@ -136,3 +136,11 @@ def test_model_without_dry_run_is_refused() -> None:
     code, _, err = invoke("identify", "pid-loop", "--model", "fopdt:K=1,T=2,L=1")
     assert code == 2
     assert "--model: only a dry run" in err
+
+
+def test_the_experiments_folder_is_not_a_run_to_resume_or_apply(tmp_path: Path) -> None:
+    identified(tmp_path, "pid-loop")
+    for command in (("resume",), ("apply", "--force")):
+        code, _, err = invoke(*command, str(tmp_path / "id"), "--yes")
+        assert code == 2
+        assert "the record of an identification experiment" in err
