@@ -5,7 +5,6 @@
     CarlatuneError                 exit 1  (anything not listed below)
      +-- UsageError                exit 2  bad input: profile, option, file, run directory
      |    +-- ProfileError         exit 2  a profile that does not load or validate
-     +-- NotBuiltError             exit 3  a command or option that is not built yet
      +-- DriverError               exit 4  the medium failed: connection, timeout, protocol
      |    +-- LinkError            exit 4  the link failed: connection refused or lost, bus
      |         |                           error (an outage, which may pass)
@@ -13,6 +12,7 @@
      +-- SafetyStop                exit 5  an envelope, watchdog or limit ended the run, or
      |                                     the values from before the run were not put back
      +-- RunLocked                 exit 6  another process holds the run directory
+     +-- MachineLocked             exit 6  another process works on the same machine
 
     SIGINT (Ctrl-C), SIGTERM,      exit 130 once the values from before the run are put
     SIGHUP, SIGQUIT                         back (5 if they could not be)
@@ -25,6 +25,8 @@ from __future__ import annotations
 
 EXIT_OK = 0
 EXIT_INTERRUPTED = 130
+#: the reader of the output went away (``carlatune profiles list | head``): 128 + SIGPIPE
+EXIT_PIPE_CLOSED = 141
 
 
 class CarlatuneError(Exception):
@@ -39,6 +41,10 @@ class UsageError(CarlatuneError, ValueError):
     exit_code = 2
 
 
+#: what str.splitlines splits on: none of it may reach a one-line message
+_LINE_BREAKS = frozenset("\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029")
+
+
 class ProfileError(UsageError):
     """A profile that does not load or validate. The message names the file, line and key."""
 
@@ -51,13 +57,10 @@ class ProfileError(UsageError):
         if path is not None:
             where = path + (f":{line}" if line is not None else "") + ": "
         what = f"{key}: " if key else ""
-        super().__init__(f"{where}{what}{message}")
-
-
-class NotBuiltError(CarlatuneError):
-    """A command or feature that exists in the interface but is not built yet."""
-
-    exit_code = 3
+        # one line, whatever a file's keys and values hold (a quoted "a\nb" key)
+        text = f"{where}{what}{message}"
+        super().__init__("".join(repr(c)[1:-1] if c in _LINE_BREAKS else c for c in text)
+                         if any(c in _LINE_BREAKS for c in text) else text)
 
 
 class DriverError(CarlatuneError):
@@ -99,13 +102,21 @@ class RunLocked(CarlatuneError):
     exit_code = 6
 
 
+class MachineLocked(CarlatuneError):
+    """Another process holds the lock on the machine (carlatune.machinelock): it is being
+    tuned, resumed or applied to from this host."""
+
+    exit_code = 6
+
+
 EXIT_CODES: dict[str, int] = {
     "ok": EXIT_OK,
     "error": CarlatuneError.exit_code,
     "bad input": UsageError.exit_code,
-    "not built": NotBuiltError.exit_code,
     "driver": DriverError.exit_code,
     "safety stop": SafetyStop.exit_code,
     "run locked": RunLocked.exit_code,
+    "machine locked": MachineLocked.exit_code,
     "interrupted": EXIT_INTERRUPTED,
+    "output closed": EXIT_PIPE_CLOSED,
 }

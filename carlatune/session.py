@@ -11,6 +11,7 @@ them loads, and a profile that does not validate before the learners and the loo
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as _dt
 from collections.abc import Callable, Mapping
@@ -28,6 +29,7 @@ from carlatune.profile.load import text_hash
 if TYPE_CHECKING:
     from carlatune.drivers.base import Driver
     from carlatune.learners.base import Learner
+    from carlatune.machinelock import MachineLock
     from carlatune.rundir import RunDir
     from carlatune.tuner import ProgressFn, Summary
 
@@ -50,6 +52,15 @@ def with_baseline(profile: Profile, baseline: Mapping[str, float] | None) -> Pro
     return dataclasses.replace(profile, parameters=params)
 
 
+def without_owner(profile: Profile) -> Profile:
+    """A dry run's profile: no ownership token (``safety.owner``), since a simulated plant
+    is the run's own and a field-bus profile's spare register is not simulated."""
+    if profile.safety.owner is None:
+        return profile
+    return dataclasses.replace(profile, safety=dataclasses.replace(profile.safety,
+                                                                   owner=None))
+
+
 def build_driver(profile: Profile, mode: str, seed: int,
                  model: Mapping[str, Any] | None = None) -> Driver:
     """The driver a run uses. A dry run always gets a simulated plant: the profile's own
@@ -60,8 +71,8 @@ def build_driver(profile: Profile, mode: str, seed: int,
 
     ``model``: the ``driver.sim`` section of a process model (``dry-run --model``,
     :func:`carlatune.process_model.plant_config`), simulated instead of either."""
-    from carlatune.drivers.serve.machine import resolve_machine
     from carlatune.drivers.sim.driver import SimDriver
+    from carlatune.machines import resolve_machine
 
     kind, config = profile.driver_kind, profile.driver_config
     if model is not None:
@@ -108,13 +119,9 @@ def build_learner(profile: Profile, seed: int, trials: int | None = None,
 
 
 def default_run_dir(profile: Profile) -> Path:
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / f"{profile.name}-{stamp}"
-    path, n = base, 1
-    while path.exists():
-        n += 1
-        path = base.with_name(f"{base.name}-{n}")
-    return path
+    from carlatune.rundir import default_path
+
+    return default_path(profile.name)
 
 
 @dataclasses.dataclass
@@ -133,16 +140,30 @@ class Plan:
     files: Mapping[str, referenced.Referenced] = dataclasses.field(default_factory=dict)
     #: a resumed run's learning trials done so far (None: a new run)
     done: int | None = None
+    #: the command the plan is for (run, resume, apply), as the machine's lock names it
+    command: str = RUN
+    _lock: MachineLock | None = dataclasses.field(default=None, repr=False)
 
-    def writes(self) -> dict[str, float]:
-        from carlatune.trial import written_values
+    def machine_lock(self) -> contextlib.AbstractContextManager[object]:
+        """The lock on the machine (:mod:`carlatune.machinelock`): taken before the first
+        read of the machine, held until the values from before the run are put back;
+        re-entrant, so a command may take it before its confirmation prompt and the run
+        again. A dry run's simulated plant is its own: no lock."""
+        if self.mode == DRY_RUN:
+            return contextlib.nullcontext()
+        if self._lock is None:
+            key = self.driver.lock_key()
+            if key is None:
+                return contextlib.nullcontext()
+            from carlatune.machinelock import MachineLock
 
-        return written_values(self.profile, self.profile.baseline)
+            self._lock = MachineLock(key, self.driver.address() or key,
+                                     run_dir=self.run_path, command=self.command)
+        return self._lock
 
 
 def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
          seed: int | None = None, out: Path | None = None,
-         baseline: Mapping[str, float] | None = None,
          baseline_from: Callable[[Profile], Mapping[str, float]] | None = None,
          model: str | None = None, address: Mapping[str, Any] | None = None,
          start_from: Callable[[Profile], tuple[Mapping[str, float], Mapping[str, Any]]]
@@ -160,8 +181,7 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
                              "its plant is simulated")
         profile = override(profile, address)
         address = {k: profile.driver_config[k] for k in address}
-    if baseline_from is not None:
-        baseline = baseline_from(profile)
+    baseline = baseline_from(profile) if baseline_from is not None else None
     profile = with_baseline(profile, baseline)
     seed = profile.seed if seed is None else seed
     trials = profile.stop.trials if trials is None else trials
@@ -173,6 +193,8 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
 
         parsed = process_model.parse_model(model)
         simulated = process_model.plant_config(parsed, profile)
+    if mode == DRY_RUN:
+        profile = without_owner(profile)
     with referenced.recording() as files:
         driver = build_driver(profile, mode, seed, simulated)
     from carlatune.preflight import preflight
@@ -206,19 +228,24 @@ def execute(p: Plan, progress: ProgressFn | None = None) -> Summary:
     from carlatune.rundir import RunDir
     from carlatune.tuner import Tuner
 
-    run = RunDir.create(p.run_path, p.profile.text, p.meta, p.files)
-    with run, p.driver:
-        tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials, progress=progress)
-        summary = tuner.tune()
+    # the machine first: a second run on it is refused before it makes its run directory
+    with p.machine_lock():
+        run = RunDir.create(p.run_path, p.profile.text, p.meta, p.files)
+        with run, p.driver:
+            tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials,
+                          progress=progress)
+            summary = tuner.tune()
     _write_gains(run)
     return summary
 
 
-def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None) -> Plan:
+def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None, *,
+                command: str = "resume") -> Plan:
     """The plan of a run directory's run, its driver built as the run's was (with the
     address it recorded); ``address`` overrides that record for this command only
-    (``apply --url ...``: the machine has moved since)."""
-    from carlatune.journal import read_journal
+    (``apply --url ...``: the machine has moved since). ``command``: what the machine's
+    lock says it is held for."""
+    from carlatune.journal import read_run_journal
     from carlatune.preflight import preflight
     from carlatune.rundir import RunDir
 
@@ -234,15 +261,17 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None) -> Pla
         raise UsageError(f"{', '.join(map(flag_of, address))}: {run_path} is a dry run: "
                          "its driver is its simulated plant, with no address")
     profile = override(profile, {**(meta.get("address") or {}), **(address or {})})
+    if mode == DRY_RUN:
+        profile = without_owner(profile)
     model = meta.get("model")
     with referenced.recording(run.copies()):
         driver = build_driver(profile, mode, seed, model["sim"] if model else None)
     preflight(profile, driver)
-    done = sum(r.get("kind") == "learn" for r in read_journal(run.journal_path, warn=False))
+    done = sum(r.get("kind") == "learn" for r in read_run_journal(run.journal_path, warn=False))
     start = (meta.get("start") or {}).get("values")
     return Plan(profile, mode, seed, int(meta["trials"]), driver,
                 build_learner(profile, seed, int(meta["trials"]), start),
-                run_path, meta, done=done)
+                run_path, meta, done=done, command=command)
 
 
 def _run_profile(run: RunDir, meta: Mapping[str, Any]) -> Profile:
@@ -261,7 +290,7 @@ def execute_resume(p: Plan, progress: ProgressFn | None = None) -> Summary:
     from carlatune.tuner import Tuner
 
     run = RunDir.existing(p.run_path)
-    with run, p.driver:
+    with p.machine_lock(), run, p.driver:
         tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials, progress=progress)
         tuner.load_previous()
         summary = tuner.tune()

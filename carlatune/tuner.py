@@ -7,7 +7,9 @@ repeated failures, the trial budget or the user end a run. Before the first writ
 channel the run writes is read from the machine (and journaled); on every way out those
 values are written back (:mod:`carlatune.restore`), shielded from further signals
 (:mod:`carlatune.signals`) and tried again while the machine does not answer, for the
-profile's ``safety.restore_window``.
+profile's ``safety.restore_window``. Where the profile names a spare channel
+(``safety.owner``), the run writes its token there once those values are read and checks
+it before each trial (:mod:`carlatune.owner`).
 
 Resume is exact: the learner is rebuilt from its checkpoint, any journaled trial the
 checkpoint had not yet seen is re-told (checking that the learner proposes the very same
@@ -27,19 +29,18 @@ from typing import Any
 
 from carlatune.drivers.base import Clock, Driver, WallClock
 from carlatune.errors import CarlatuneError, DriverError, SafetyStop, UsageError
-from carlatune.journal import append, read_journal
+from carlatune.journal import BASELINE, BEFORE, LEARN, RESTORE, VERIFY, append, read_run_journal
 from carlatune.learners.base import Learner
+from carlatune.owner import Owner
 from carlatune.profile.model import Profile
-from carlatune.restore import Before, capture, profile_values, put_back, put_back_text
+from carlatune.restore import Before, capture, put_back, put_back_text
 from carlatune.rundir import RunDir
 from carlatune.signals import Interrupted, shielded
 from carlatune.trial import ABORTED, FAILED, OK, TrialResult, run_trial, written_values
 
 log = logging.getLogger("carlatune.tuner")
 
-BASELINE, LEARN, VERIFY, RESTORE = "baseline", "learn", "verify", "restore"
-#: the journal line of what the machine held before the first write
-BEFORE = "before"
+#: the kinds of journal line are carlatune.journal's, which checks their order
 TRIALS = (BASELINE, LEARN, VERIFY)
 #: the wait after the n-th failure in a row, of a restore attempt or of a trial on the link
 #: to the machine: BACKOFF seconds, doubling up to BACKOFF_MAX (0.5, 1, 2, 4, 5, 5, ... s);
@@ -120,8 +121,7 @@ def _now() -> str:
 
 class Tuner:
     def __init__(self, profile: Profile, driver: Driver, learner: Learner, run: RunDir, *,
-                 trials: int, progress: ProgressFn | None = None,
-                 learner_factory: Callable[[], Learner] | None = None) -> None:
+                 trials: int, progress: ProgressFn | None = None) -> None:
         self.profile = profile
         self.driver = driver
         self.learner = learner
@@ -146,7 +146,6 @@ class Tuner:
         self.before: Before | None = None
         #: the values the machine holds now for the ramped channels (None: unknown)
         self.holding: dict[str, float] | None = None
-        self._fresh = learner_factory
         #: the wall clock the checkpoints are spaced by (injectable, as the driver's clock)
         self.wall: Callable[[], float] = time.monotonic
         #: the clock outages are waited out on (the restore window, the waits between its
@@ -158,6 +157,9 @@ class Tuner:
         self.outage_clock: Clock = driver.clock if driver.kind == "sim" else WallClock()
         self._checkpoint_told: int | None = None
         self._checkpoint_at = -math.inf
+        #: the ownership token (safety.owner), claimed once the machine's values are known
+        self.owner: Owner | None = (Owner(driver, profile.safety.owner)
+                                    if profile.safety.owner is not None else None)
 
     # -- bookkeeping -------------------------------------------------------------------------
     def learn_records(self) -> list[dict[str, Any]]:
@@ -204,18 +206,18 @@ class Tuner:
     # -- resume --------------------------------------------------------------------------------
     def load_previous(self) -> None:
         """Read the journal and bring learner (and a simulated plant) up to date."""
-        everything = read_journal(self.run.journal_path, repair=True)
+        everything = read_run_journal(self.run.journal_path, repair=True)
         self.records = [r for r in everything if r["kind"] in TRIALS]
         self.learned = len(self.learn_records())
         before = [r for r in everything if r["kind"] == BEFORE]
         if before:
             self.before = Before.from_record(before[0])
         elif self.records:
-            # written before the machine's values were journaled: the profile's are all
-            # that is known of them
-            log.warning("%s: the journal does not say what the machine held before the "
-                        "run; the profile's values will be put back", self.run.path)
-            self.before = Before(profile_values(self.profile), ())
+            # the first line of every journal with trials in it: without it nothing says
+            # what to put back
+            raise UsageError(f"{self.run.journal_path}: trials but no line of what the "
+                             "machine held before the run (kind: before): it cannot be "
+                             "resumed")
         told = self._restore_learner()
         for rec in self.learn_records()[told:]:
             cand = self.learner.ask()
@@ -237,17 +239,26 @@ class Tuner:
     def _restore_learner(self) -> int:
         """The learner from its checkpoint; the number of learning trials it was told. The
         checkpoint is a cache of the journal: one that is unreadable, of another version or
-        of another learner is left aside and every journaled trial told again."""
+        of another learner is left aside and every journaled trial told again. One told of
+        more trials than the journal holds (written after their lines, which are fsynced
+        first) means the journal lost its last lines: an error, not a run carried on."""
         try:
             ckpt = self.run.read_json("checkpoint.json")
             if ckpt is None:
                 return 0
-            self.learner = type(self.learner).from_state(ckpt["learner"])
-            return int(ckpt["told"])
+            learner = type(self.learner).from_state(ckpt["learner"])
+            told = int(ckpt["told"])
         except (CarlatuneError, KeyError, TypeError, ValueError) as err:
             log.warning("%s: checkpoint not used (%s); the learner is rebuilt from the "
                         "journal", self.run.path, err)
             return 0
+        if told > self.learned:
+            raise UsageError(f"{self.run.journal_path}: {self.learned} learning trials, but "
+                             f"checkpoint.json was written after {told}: lines were deleted "
+                             "from the journal's end; the journal is the run's record and "
+                             "is not carried on without them")
+        self.learner = learner
+        return told
 
     def _replay(self, everything: list[dict[str, Any]]) -> None:
         """A simulated plant continues from the state the journaled trials left it in."""
@@ -274,7 +285,8 @@ class Tuner:
         # self.holding follows the ramp as it goes: a trial cut short by a signal leaves
         # the restore knowing where the machine is, on a medium that cannot be read too
         result = run_trial(self.driver, self.profile, written, self.holding,
-                           track=self.holding)
+                           track=self.holding,
+                           check=self.owner.check if self.owner is not None else None)
         self._link_failed = result.link_failed
         # where the machine is: the trial's set, the set put back after one that failed
         # part-way, or what it reads back (else the last known, the best guess for a ramp)
@@ -326,6 +338,15 @@ class Tuner:
                                        "ended": _now()})
         self.holding = dict(self.before.values)
 
+    def _claim(self) -> None:
+        """Write this run's ownership token (a new one on every start and resume: what a
+        run before it left there is no claim of this one's)."""
+        if self.owner is None:
+            return
+        assert self.before is not None
+        token = self.owner.claim(self.before.values[self.owner.channel])
+        log.info("ownership token %s written to %s", token, self.owner.channel)
+
     def tune(self) -> Summary:
         """Run (or continue) the tuning; the driver must be open."""
         stopped_by = "budget"
@@ -335,6 +356,7 @@ class Tuner:
             # and journaled still has them put back
             if self.before is None:
                 self._capture_before()
+            self._claim()
             if not any(r["kind"] == BASELINE for r in self.records):
                 rec = self._one(BASELINE, 0, self.profile.baseline)
                 if rec["status"] != OK:

@@ -25,7 +25,10 @@ pytestmark = pytest.mark.slow
 THIRDPARTY = Path(__file__).parent / "data" / "thirdparty"
 #: pid-loop-sim's process
 SIM = {"K": 2.0, "T1": 5.0, "T2": 1.0, "L": 0.5}
-TIME_SCALE = 10.0   # the experiment's 52 machine seconds in about 5 s
+#: machine seconds per wall second: the experiment's 52 machine seconds in 13 s. A drive on
+#: the wall clock of a loaded computer lags by tens of milliseconds, tenths of a machine
+#: second at ten times real time, which a dead time of 0.5 s would show
+TIME_SCALE = 4.0
 
 
 @pytest.mark.timeout(120)
@@ -34,7 +37,7 @@ def test_identify_the_served_generic_plant_through_the_modbus_template(tmp_path:
     url = f"tcp://127.0.0.1:{free_port()}"
     profile = profile_copy("pid-loop", tmp_path, url=url, time_scale=TIME_SCALE)
     data = yaml.safe_load(profile.read_text())
-    # its 2 machine seconds are 0.2 s of wall time, which a loaded computer can miss
+    # its 2 machine seconds are 0.5 s of wall time, which a loaded computer can miss
     del data["safety"]["watchdog"]
     profile.write_text(yaml.safe_dump(data, sort_keys=False))
     with serving("pid-loop-sim", "--modbus", url, "--time-scale", str(TIME_SCALE),

@@ -32,12 +32,13 @@ import click
 import numpy as np
 from scipy import stats
 
+from carlatune.bench.grid_reference import GridCARLA
 from carlatune.bench.tables import table
+from carlatune.bench.testfunctions import FIXED, RANDOM_KINDS, TestFunction, random_functions
+from carlatune.clitypes import SEED
 from carlatune.learners import CARLA, ESCARLA, make_learner
 from carlatune.learners.automaton import CARLA_OPTIONS, Automaton
-from carlatune.learners.grid_reference import GridCARLA
 from carlatune.learners.options import resolve
-from carlatune.testfunctions import FIXED, RANDOM_KINDS, TestFunction, random_functions
 
 # Table 6.1: HOO's (rho, v1) per function; rho1' uses rho1's
 HOO_PARAMS = {"rho1": (0.5359, 3.9187), "rho2": (0.2872, 1.0447), "rho3": (0.4061, 2.4623),
@@ -326,7 +327,7 @@ SECTIONS = ("bandits", "games", "table62", "speed", "memory")
 @click.command("learners")
 @click.option("--quick", is_flag=True, help="Small sizes (about a minute).")
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option("--runs", type=click.IntRange(1), default=None,
               help="Seeds per curve (bandits, games).")
 @click.option("--trials", type=click.IntRange(50), default=None, help="Trials per run.")

@@ -1,10 +1,10 @@
 """``carlatune bench machines``: dry runs of every built-in simulated profile over seeds.
 
-Each run is a real dry run (:func:`carlatune.session.plan` and the
-:class:`~carlatune.tuner.Tuner` into a temporary run directory, without the checkpoints a
-benchmark never resumes from), observed trial by trial through the tuner's progress hook.
+Each run is a real dry run, as ``carlatune dry-run`` makes it (:func:`carlatune.session.plan`
+and :func:`~carlatune.session.execute` into a temporary run directory), observed trial by
+trial through the tuner's progress hook.
 Each machine is scored by the quantities its criterion in issue 5 names, against the
-references of :mod:`carlatune.drivers.sim.references`:
+references of :mod:`carlatune.bench.references`:
 
 - linear motor (time, position): share of high rewards per block of trials, distance of the
   policy to the day's optimal stroke;
@@ -44,8 +44,7 @@ from carlatune.drivers.sim.driver import SimDriver
 from carlatune.drivers.sim.plant import Plant
 from carlatune.errors import UsageError
 from carlatune.profile import Profile, load_profile
-from carlatune.rundir import RunDir
-from carlatune.session import DRY_RUN, build_driver, build_learner, plan
+from carlatune.session import DRY_RUN, build_driver, build_learner, execute, plan
 from carlatune.trial import run_trial, written_values
 from carlatune.tuner import LEARN, VERIFY, Tuner
 
@@ -115,8 +114,8 @@ HIGH = 0.5  # a "high" reward: more than half the best
 
 
 def _linear_motor(task: str) -> Callable[[Profile, Plant, Observed, int], dict[str, Value]]:
+    from carlatune.bench.references import linear_motor_optimal_stroke
     from carlatune.drivers.sim.linear_motor import LinearMotor
-    from carlatune.drivers.sim.references import linear_motor_optimal_stroke
 
     def summarize(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[str, Value]:
         assert isinstance(plant, LinearMotor)
@@ -296,7 +295,7 @@ def _reservoirs(profile: Profile, plant: Plant, obs: Observed, trials: int) -> d
 
 # -- state feedback ------------------------------------------------------------------------------
 def _state_feedback(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[str, Value]:
-    from carlatune.drivers.sim.references import lqr_reference
+    from carlatune.bench.references import lqr_reference
     from carlatune.drivers.sim.state_feedback import StateFeedbackPlant
 
     assert isinstance(plant, StateFeedbackPlant)
@@ -331,8 +330,8 @@ def _profile_reward(profile: Profile, seed: int, candidate: Mapping[str, float])
 
 
 def _fopdt(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[str, Value]:
+    from carlatune.bench.references import fopdt_simc_gains, fopdt_ziegler_nichols_gains
     from carlatune.drivers.sim.fopdt_pid import FopdtPid
-    from carlatune.drivers.sim.references import fopdt_simc_gains, fopdt_ziegler_nichols_gains
 
     assert isinstance(plant, FopdtPid)
     tuned = obs.final
@@ -355,8 +354,8 @@ def _fopdt(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[s
 
 
 def _process(profile: Profile, plant: Plant, obs: Observed, trials: int) -> dict[str, Value]:
+    from carlatune.bench.references import process_simc_gains
     from carlatune.drivers.sim.process import Process
-    from carlatune.drivers.sim.references import process_simc_gains
 
     assert isinstance(plant, Process)
     tuned = obs.final
@@ -398,15 +397,6 @@ CASES: dict[str, Case] = {c.profile: c for c in (
 )}
 
 
-class _BenchTuner(Tuner):
-    """The tuner without checkpoints: they exist to resume a run, which a benchmark never
-    does, and each rewrites the whole learner state (quadratic in the trials: most of a
-    long dry run's time)."""
-
-    def checkpoint(self) -> None:
-        pass
-
-
 def run_case(name: str, seed: int, trials: int,
              source: str | Path | None = None) -> dict[str, Any]:
     """One dry run of built-in profile ``name`` (or of the variant of it in file ``source``,
@@ -434,14 +424,10 @@ def run_case(name: str, seed: int, trials: int,
     with tempfile.TemporaryDirectory(prefix="carlatune-bench-") as tmp:
         p = plan(source if source is not None else name, mode=DRY_RUN, trials=trials,
                  seed=seed, out=Path(tmp) / "run")
-        run = RunDir.create(p.run_path, p.profile.text, p.meta)
-        with run, p.driver:
-            tuner = _BenchTuner(p.profile, p.driver, p.learner, run, trials=p.trials,
-                                progress=watch)
-            tuner.tune()
+        execute(p, progress=watch)
         # the verification trial is not told to the learner: this is its answer after the
         # last learning trial
-        obs.recommended[len(obs.rewards)] = tuner.learner.recommend()
+        obs.recommended[len(obs.rewards)] = p.learner.recommend()
         phases = getattr(p.learner, "phases", None)
         obs.phases = list(phases()) if callable(phases) else []
         assert isinstance(p.driver, SimDriver)

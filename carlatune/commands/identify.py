@@ -60,10 +60,12 @@ def identify(profile: str, dry: bool, model: str | None, step: float | None,
     p = plan(profile, mode=session.DRY_RUN if dry else session.RUN, seed=seed, out=out,
              model=model, address=addressing.given(**flags), step=step, duration=duration,
              kinds=kinds)
-    if not dry:
-        _confirm(p, yes)
-    with interrupting():
-        outcome = execute(p)
+    # a machine another run holds is refused before the question, not after the answer
+    with p.machine_lock():
+        if not dry:
+            _confirm(p, yes)
+        with interrupting():
+            outcome = execute(p)
     if as_json:
         click.echo(json.dumps(_as_dict(outcome)))
     else:

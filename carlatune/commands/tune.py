@@ -78,7 +78,8 @@ def _finish(summary: Summary, plan: session.Plan, as_json: bool) -> None:
         click.echo(json.dumps(summary.as_dict()))
         return
     p = plan.profile
-    where = "dry run on a simulated plant" if plan.mode == session.DRY_RUN else "on the machine"
+    where = ("dry run on a simulated plant" if plan.mode == session.DRY_RUN
+             else f"on {_target(plan)}")
     click.echo(f"tuned {p.name} in {summary.trials} trials ({summary.failed} failed), "
                f"{where}; stopped by {summary.stopped_by}")
     for name, value in summary.best.items():
@@ -158,8 +159,10 @@ def run(profile: str, trials: int | None, seed: int | None, out: Path | None,
                         address=addressing.given(**flags),
                         start_from=_start_from(start_file, start_rule))
     _started(plan)
-    _confirm(plan, yes)
-    _run(plan, quiet, as_json)
+    # a machine another run holds is refused before the question, not after the answer
+    with plan.machine_lock():
+        _confirm(plan, yes)
+        _run(plan, quiet, as_json)
 
 
 def _started(plan: session.Plan) -> None:
@@ -200,6 +203,9 @@ def _confirm(plan: session.Plan, yes: bool) -> None:
             f"{c} = {v:g}" for c, v in p.safety.abort_writes.items()), file=err)
     if p.trial.start is not None:
         click.echo(f"  trial start edge -> {p.trial.start}", file=err)
+    if p.safety.owner is not None:
+        click.echo(f"  a random ownership token -> {p.safety.owner}, read back before each "
+                   "trial (safety.owner)", file=err)
     click.echo("put back on every way out, at the values they hold when the run starts:",
                file=err)
     fallback = profile_values(p)
@@ -210,7 +216,13 @@ def _confirm(plan: session.Plan, yes: bool) -> None:
         click.echo(f"  {channel}: {how}", file=err)
     if yes:
         return
-    confirm_write("write to the machine and start tuning?")
+    confirm_write(f"write to {_target(plan)} and start tuning?")
+
+
+def _target(plan: session.Plan) -> str:
+    """What a run writes to: ``run`` of a profile whose driver is a simulator (``driver:
+    {sim: ...}``) drives a simulated plant, not a machine, and says so."""
+    return "the simulated plant" if plan.profile.driver_kind == "sim" else "the machine"
 
 
 def _said_by(profile: Profile, channel: str, where: str) -> str:
@@ -237,6 +249,7 @@ def _where(config: Any) -> str:
 def resume(run_dir: Path, as_json: bool, quiet: bool, yes: bool) -> None:
     """Continue an interrupted run exactly where it stopped."""
     plan = session.plan_resume(run_dir)
-    if plan.mode == session.RUN:
-        _confirm(plan, yes)
-    _run(plan, quiet, as_json, resume=True)
+    with plan.machine_lock():
+        if plan.mode == session.RUN:
+            _confirm(plan, yes)
+        _run(plan, quiet, as_json, resume=True)

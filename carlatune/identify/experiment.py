@@ -17,6 +17,7 @@ The experiment's record stays in a run-like folder (profile copy, meta.json with
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as _dt
 import math
@@ -39,6 +40,7 @@ if TYPE_CHECKING:
     from carlatune.identify.predict import RuleResult
     from carlatune.identify.record import Record
     from carlatune.process_model import ProcessModel
+    from carlatune.rundir import RunDir
 
 #: fewest samples recorded before the step (the levels the fit starts from)
 SAMPLES_BEFORE = 10
@@ -70,6 +72,24 @@ class Plan:
     kinds: tuple[str, ...]
     files: Mapping[str, referenced.Referenced] = field(default_factory=dict)
     model_out: Path | None = None
+    _lock: Any = field(default=None, repr=False)
+
+    def machine_lock(self) -> contextlib.AbstractContextManager[object]:
+        """The lock on the machine, as a run takes it (:meth:`carlatune.session.Plan.
+        machine_lock`): before the confirmation, until the values are put back; none for
+        a dry run's simulated plant."""
+        if self.mode == DRY_RUN:
+            return contextlib.nullcontext()
+        if self._lock is None:
+            key = self.driver.lock_key()
+            if key is None:
+                return contextlib.nullcontext()
+            from carlatune.machinelock import MachineLock
+
+            self._lock = MachineLock(key, self.driver.address() or key,
+                                     run_dir=self.run_path, command="identify")
+        lock: contextlib.AbstractContextManager[object] = self._lock
+        return lock
 
     @property
     def sp(self) -> str:
@@ -171,13 +191,9 @@ def _signals(profile: Profile, roles: Mapping[str, str]) -> dict[str, str]:
 
 
 def _default_dir(profile: Profile) -> Path:
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / f"{profile.name}-identify-{stamp}"
-    path, n = base, 1
-    while path.exists():
-        n += 1
-        path = base.with_name(f"{base.name}-{n}")
-    return path
+    from carlatune.rundir import default_path
+
+    return default_path(f"{profile.name}-identify")
 
 
 # -- the experiment --------------------------------------------------------------------------
@@ -227,14 +243,20 @@ def execute(p: Plan) -> Outcome:
     """Run the experiment (the driver is opened here), fit, and write the model file. A
     record no model fits raises :class:`~carlatune.identify.record.BadData` after the
     values were put back, with no model written."""
-    from carlatune.identify.fit import identify
-    from carlatune.identify.modelfile import model_of, write_model
-    from carlatune.identify.predict import rule_results
     from carlatune.rundir import RunDir
+
+    # the machine first: a run or another experiment on it is refused before this one
+    # makes its folder
+    with p.machine_lock():
+        run = RunDir.create(p.run_path, p.profile.text, p.meta, p.files)
+        outcome = _experiment(p, run)
+    return _identified(p, outcome)
+
+
+def _experiment(p: Plan, run: RunDir) -> Outcome:
     from carlatune.session import build_learner
     from carlatune.tuner import Tuner
 
-    run = RunDir.create(p.run_path, p.profile.text, p.meta, p.files)
     with run, p.driver:
         held = _held(p)
         profile = experiment_profile(p, held)
@@ -255,7 +277,16 @@ def execute(p: Plan) -> Outcome:
         signals = run.load_signals(0)
     assert signals is not None
     record = _record(p, profile, signals, held)
-    outcome = Outcome(p.run_path, record, held, summary.restored, summary.unverified)
+    return Outcome(p.run_path, record, held, summary.restored, summary.unverified)
+
+
+def _identified(p: Plan, outcome: Outcome) -> Outcome:
+    """The model fitted to the experiment's record, its rules, the model file."""
+    from carlatune.identify.fit import identify
+    from carlatune.identify.modelfile import model_of, write_model
+    from carlatune.identify.predict import rule_results
+
+    record, held = outcome.record, outcome.held
     try:
         outcome.identification = identify(record, p.kinds)
     except UsageError as err:

@@ -1,13 +1,14 @@
 """A recorded experiment and the checks that refuse data no model can be fitted to.
 
-The record is what one trial recorded: sample times ``t`` (a uniform grid, as the trial
-samples), the controller output ``u`` and the process value ``pv``. An open-loop fit of pv
-on u needs only those, whether the loop was open (an output bump) or closed (a set-point
-step with the drive's own PID running, u recorded): the controller's part is in u.
+The record is what one trial recorded: sample times ``t`` (when each sample was taken,
+about ``1 / sample_rate`` apart), the controller output ``u`` and the process value ``pv``.
+An open-loop fit of pv on u needs only those, whether the loop was open (an output bump)
+or closed (a set-point step with the drive's own PID running, u recorded): the
+controller's part is in u.
 
 Refused, each with one line naming what is wrong:
 
-- too few samples, or samples not on a uniform grid;
+- too few samples, sample times out of order or with a gap of several periods;
 - u that does not move (nothing excites the process);
 - u or pv at a limit for more than one sample (the process was not driven as recorded:
   a saturated output, a transmitter at the end of its range);
@@ -33,6 +34,8 @@ Array = NDArray[np.float64]
 
 #: fewest samples a record may have
 MIN_SAMPLES = 20
+#: the longest gap between two samples, in sample periods
+MAX_GAP = 5.0
 #: samples a value may sit at a limit (one reading there is a peak touching it)
 AT_LIMIT_SAMPLES = 2
 #: a response must exceed this many standard deviations of the noise
@@ -63,7 +66,9 @@ class Record:
 
     @property
     def period(self) -> float:
-        return float(self.t[1] - self.t[0])
+        """The sample period (the median spacing: a trial stamps each sample with the time
+        it was taken, a little off its grid)."""
+        return float(np.median(np.diff(self.t)))
 
     @property
     def span(self) -> float:
@@ -168,8 +173,12 @@ def check(record: Record) -> None:
     if not all(np.all(np.isfinite(a)) for a in (t, u, pv)):
         raise BadData("the record holds non-finite values")
     dt = np.diff(t)
-    if not (dt.min() > 0 and np.allclose(dt, dt[0], rtol=1e-3, atol=1e-9)):
-        raise BadData("the record's samples are not on a uniform grid")
+    if not dt.min() > 0:
+        raise BadData("the record's sample times do not increase")
+    if dt.max() > MAX_GAP * record.period:
+        at = float(t[int(np.argmax(dt))])
+        raise BadData(f"the record has a gap of {dt.max():.3g} s at t = {at:.3g} s (its "
+                      f"samples are {record.period:.3g} s apart): the link fell behind")
     _at_rest(record)
     _at_limit("the controller output u", u, t, record.u_limits)
     _at_limit("the process value pv", pv, t, record.pv_limits)

@@ -41,8 +41,10 @@ KINDS = tuple(PARAMETERS)
 
 
 def fine_grid(t: Array) -> Array:
-    h = (t[-1] - t[0]) / (len(t) - 1)
-    return t[0] + h / FINE * np.arange((len(t) - 1) * FINE + 1)
+    """A uniform grid over the record, ``FINE`` steps to its (median) sample period."""
+    h = float(np.median(np.diff(t))) / FINE
+    n = math.ceil((t[-1] - t[0]) / h - 1e-9)
+    return t[0] + h * np.arange(n + 1)
 
 
 def path(t: Array, u: Array, jumps: Sequence[float] = ()) -> tuple[Array, Array]:
@@ -55,12 +57,12 @@ def path(t: Array, u: Array, jumps: Sequence[float] = ()) -> tuple[Array, Array]
     hand)."""
     if not len(jumps) or len(t) < 3:
         return t, u
-    h = float(t[1] - t[0])
     times, values = list(t), list(u)
-    # from the last, so that the indices of the earlier ones stay put
-    for at in sorted({round((j - t[0]) / h) for j in jumps}, reverse=True):
+    # the sample nearest each write; from the last, so that the earlier indices stay put
+    for at in sorted({int(np.argmin(np.abs(t - j))) for j in jumps}, reverse=True):
         if not 0 < at < len(t) - 1:
             continue
+        h = float(min(t[at] - t[at - 1], t[at + 1] - t[at]))
         if abs(u[at] - u[at - 1]) > abs(u[at + 1] - u[at]):
             times.insert(at, t[at] - h / (2 * FINE))
             values.insert(at, u[at - 1])

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import ipaddress
+import os
+import socket
 from dataclasses import dataclass
 from urllib.parse import parse_qsl, urlsplit
 
@@ -31,11 +34,39 @@ class ModbusUrl:
                 f"&parity={self.parity}&stopbits={self.stopbits}")
 
 
+def bus_key(url: ModbusUrl) -> str:
+    """The url as the lock on its machine names it (carlatune/machinelock.py): one text
+    for every way of writing one address. A host name is looked up (``localhost`` and
+    ``127.0.0.1`` are one machine; a name that does not resolve stays as written, in lower
+    case), a serial device is followed to the file it links to
+    (``/dev/serial/by-id/...`` is the ``/dev/ttyUSB0`` it names); the serial settings are
+    left out: they are how the port is spoken to, not which port it is."""
+    if url.scheme == "tcp":
+        return f"tcp://{_host_address(url.host, url.port)}:{url.port}"
+    return f"rtu:{os.path.realpath(url.device)}"
+
+
+def _host_address(host: str, port: int) -> str:
+    try:
+        address = str(ipaddress.ip_address(host))
+    except ValueError:
+        try:
+            infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+        except (OSError, UnicodeError):
+            infos = []
+        # the first address is the one a client connects to first
+        address = str(infos[0][4][0]) if infos else host.lower()
+    return f"[{address}]" if ":" in address else address
+
+
 def parse_url(text: str, what: str = "url") -> ModbusUrl:
     """Parse a Modbus address; ``what`` names the option or key in the error."""
     if not isinstance(text, str) or not text:
         raise UsageError(f"{what}: expected tcp://host:port or rtu:/dev/ttyX, got {text!r}")
-    parts = urlsplit(text)
+    try:
+        parts = urlsplit(text)
+    except ValueError as err:  # an unclosed IPv6 bracket: tcp://[::1
+        raise UsageError(f"{what}: not an address: {text!r}: {err}") from None
     if parts.scheme == "tcp":
         try:
             port = parts.port

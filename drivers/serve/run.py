@@ -1,7 +1,7 @@
 """Serve a simulated machine over Modbus or CAN until Ctrl-C or SIGTERM.
 
 The machine is a simulated profile's plant with its options, or a bare plant
-(:mod:`carlatune.drivers.serve.machine` says which a name means). The register map, DBC
+(:mod:`carlatune.machines` says which a name means). The register map, DBC
 and bus come from the plant's files in ``profiles/maps/`` (the same files its profiles read,
 so with no address given the server listens where the profile points; the process plant's
 are the hand-written ``pid-loop`` files, :data:`maps.HAND_WRITTEN`); a registered plant
@@ -13,6 +13,7 @@ Either way the listener is closed and the bus shut down first.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import signal
 from collections.abc import Callable
 from importlib.resources import files
@@ -21,21 +22,21 @@ from types import FrameType
 from typing import Any
 
 import cantools
-import yaml
 from cantools.database.can import Database
 from carlatune.drivers.can.bus import BusConfig, parse_bus
 from carlatune.drivers.can.dbc import CanLayout, load_database
 from carlatune.drivers.can.driver import MAP_KEYS
 from carlatune.drivers.modbus.mapfile import ModbusMap, load_modbus_map, parse_modbus_map
 from carlatune.drivers.modbus.url import ModbusUrl, parse_url
-from carlatune.drivers.section import Section
+from carlatune.drivers.section import Place, Section
 from carlatune.drivers.serve import maps
 from carlatune.drivers.serve.can import CanPlantServer
-from carlatune.drivers.serve.machine import resolve_machine
 from carlatune.drivers.serve.modbus import ModbusPlantDevice, serve_modbus
 from carlatune.drivers.sim.plant import Plant
 
 from carlatune.errors import UsageError
+from carlatune.machines import resolve_machine
+from carlatune.yamlload import parse_yaml, read_yaml
 
 
 def shipped_maps_dir() -> Path:
@@ -46,15 +47,16 @@ def machine_modbus_map(machine: str, plant: Plant) -> ModbusMap:
     path = shipped_maps_dir() / f"{maps.served_stem(machine)}.modbus.yaml"
     if path.is_file():
         return load_modbus_map(path)
-    return parse_modbus_map(yaml.safe_load(maps.modbus_map_text(machine, plant)),
-                            f"generated map of {machine}")
+    doc = parse_yaml(maps.modbus_map_text(machine, plant), f"generated map of {machine}")
+    return parse_modbus_map(doc.data, Place.top(doc))
 
 
 def machine_can_files(machine: str, plant: Plant) -> tuple[Section, Database]:
     path = shipped_maps_dir() / f"{maps.served_stem(machine)}.can.yaml"
     if path.is_file():
-        section = Section(yaml.safe_load(path.read_text(encoding="utf-8")), str(path), MAP_KEYS)
-        db = load_database(path.parent / section.string("dbc"), section.key("dbc"))
+        doc = read_yaml(path, "CAN map")
+        section = Section(doc.data, Place.top(doc), MAP_KEYS)
+        db = load_database(path.parent / section.string("dbc"), section.place("dbc"))
     else:
         section = Section(maps.can_map_data(machine, plant), f"generated map of {machine}",
                           MAP_KEYS)
@@ -119,6 +121,18 @@ def can_bus(section: Section, spec: str | None) -> BusConfig:
                      dict(section.mapping("bus_options")))
 
 
+def host_only(bus: BusConfig) -> BusConfig:
+    """A served ``udp_multicast`` bus keeps its frames on this host unless told otherwise.
+
+    python-can binds the group on every interface and sends with a time to live of 1, so a
+    served machine would be on the local network for anyone to drive; a time to live of 0
+    delivers to the processes of this host only (``,hop_limit=1`` in ``--can`` to reach the
+    network, as ``--modbus tcp://0.0.0.0:1502`` does for Modbus)."""
+    if bus.interface != "udp_multicast" or "hop_limit" in bus.options:
+        return bus
+    return dataclasses.replace(bus, options={**bus.options, "hop_limit": 0})
+
+
 def serve_can_machine(machine: str, spec: str | None, *, time_scale: float = 1.0,
                       seed: int | None = None,
                       on_ready: Callable[[str], None] | None = None) -> None:
@@ -126,8 +140,8 @@ def serve_can_machine(machine: str, spec: str | None, *, time_scale: float = 1.0
     plant = served.build()
     section, db = machine_can_files(served.plant, plant)
     layout = CanLayout.build(db, [str(k) for k in section.mapping("commands")],
-                             section.key("commands"))
-    bus = can_bus(section, spec)
+                             section.place("commands"))
+    bus = host_only(can_bus(section, spec))
     server = CanPlantServer(plant, layout, bus, time_scale=time_scale, seed=seed)
     caught: list[int] = []
 

@@ -17,10 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from carlatune.drivers.base import suggest
 from carlatune.drivers.sim.plant import PLANTS, Plant, make_plant
-
 from carlatune.errors import UsageError
+from carlatune.names import suggest
 
 
 @dataclass(frozen=True)
@@ -105,11 +104,12 @@ def profile_machines(plant: str) -> list[Machine]:
 def _is_sim(path: Path) -> bool:
     """Whether a profile file drives a simulated plant, read cheaply (no validation): a
     field-bus profile of the same name is no machine to serve."""
-    import yaml
+    from carlatune.errors import ProfileError
+    from carlatune.yamlload import read_yaml
 
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        data = read_yaml(path, "profile").data
+    except ProfileError:
         return True  # let the loader name what is wrong with it
     driver = data.get("driver") if isinstance(data, dict) else None
     return isinstance(driver, dict) and "sim" in driver
