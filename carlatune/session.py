@@ -207,7 +207,7 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
         if not takes_a_start(profile):
             raise UsageError(f"--start: {profile.source}: the learner "
                              f"{profile.learner.type!r} does not start where it is told "
-                             "(carla-budget does, with warm_start and no baseline option)")
+                             "(carla-budget does, unless warm_start is off)")
         values, record = start_from(profile)
         start, started = dict(values), dict(record)
     learner = build_learner(profile, seed, trials, start)

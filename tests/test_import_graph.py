@@ -2,8 +2,9 @@
 modules or between packages, and the drivers below the core.
 
 Every import counts, those inside functions too (a lazy import is still a dependency: it
-only moves the moment it is paid for). Packages are compared by their first level under
-``carlatune`` (``carlatune.session``, ``carlatune.learners``) and under
+only moves the moment it is paid for); only the names a module imports for its type hints
+(under ``if TYPE_CHECKING:``) do not, since no run imports them. Packages are compared by
+their first level under ``carlatune`` (``carlatune.session``, ``carlatune.learners``) and under
 ``carlatune.drivers`` (``carlatune.drivers.modbus``)."""
 
 from __future__ import annotations
@@ -45,7 +46,11 @@ def imports(known: Mapping[str, Path]) -> dict[str, set[str]]:
 
     graph: dict[str, set[str]] = defaultdict(set)
     for module, path in known.items():
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        skipped = _type_only(tree)
+        for node in ast.walk(tree):
+            if id(node) in skipped:
+                continue
             names: list[str] = []
             if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
                 names = [node.module, *(f"{node.module}.{a.name}" for a in node.names)]
@@ -56,6 +61,20 @@ def imports(known: Mapping[str, Path]) -> dict[str, set[str]]:
                 if target is not None and target != module:
                     graph[module].add(target)
     return graph
+
+
+def _type_only(tree: ast.Module) -> set[int]:
+    """The nodes under ``if TYPE_CHECKING:``: names for the type checker, imported by no run."""
+    found: set[int] = set()
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.If):
+            continue
+        test = node.test
+        if (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+                isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"):
+            for child in node.body:
+                found.update(id(n) for n in ast.walk(child))
+    return found
 
 
 def package(module: str) -> str:

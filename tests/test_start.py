@@ -35,7 +35,7 @@ def model_file(tmp_path: Path, **extra: Any) -> Path:
 
 def learner_start(run: Path) -> dict[str, float]:
     state = json.loads((run / "checkpoint.json").read_text())["learner"]
-    start: dict[str, float] = state["options"]["baseline"]
+    start: dict[str, float] = state["hints"]["baseline"]
     return start
 
 
@@ -100,7 +100,7 @@ def test_resume_starts_the_learner_where_the_run_did(tmp_path: Path) -> None:
                                                   "ki": 0.5, "kd": 1.0}}))
     session.execute(p)
     again = session.plan_resume(tmp_path / "run")
-    assert again.learner.state_dict()["options"]["baseline"] == {"kp": 2.0, "ki": 0.5,
+    assert again.learner.state_dict()["hints"]["baseline"] == {"kp": 2.0, "ki": 0.5,
                                                                  "kd": 1.0}
 
 

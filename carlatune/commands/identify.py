@@ -1,4 +1,4 @@
-"""``identify``: click glue over :mod:`carlatune.identify.experiment`."""
+"""``identify``: click glue over :mod:`carlatune.experiment`."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from carlatune.commands.confirm import confirm_write
 from carlatune.signals import interrupting
 
 if TYPE_CHECKING:
-    from carlatune.identify.experiment import Outcome, Plan
+    from carlatune.experiment import Outcome, Plan
 
 KINDS = ("fopdt", "sopdt", "integrating")
 
@@ -53,7 +53,7 @@ def identify(profile: str, dry: bool, model: str | None, step: float | None,
     of the SIMC, lambda and AMIGO rules with their predicted reward. Shows what will be
     written where and asks first."""
     from carlatune.errors import UsageError
-    from carlatune.identify.experiment import execute, plan
+    from carlatune.experiment import execute, plan
 
     if model is not None and not dry:
         raise UsageError("--model: only a dry run (--dry-run) simulates a process model")

@@ -35,7 +35,7 @@ from carlatune.process_model import ProcessModel, parse_model
 from carlatune.rundir import atomic_write
 
 if TYPE_CHECKING:
-    from carlatune.identify.experiment import Outcome, Plan
+    from carlatune.experiment import Outcome, Plan
     from carlatune.identify.fit import Identification
     from carlatune.identify.predict import RuleResult
     from carlatune.identify.record import Record

@@ -107,7 +107,7 @@ def predict(profile: Profile, model: ProcessModel, candidate: Mapping[str, float
     with driver:
         result = run_trial(driver, profile, written_values(profile, candidate),
                            written_values(profile, profile.baseline))
-    return Prediction(result.reward, dict(result.metrics), result.status, result.error)
+    return Prediction(result.reward, dict(result.metrics), str(result.status), result.error)
 
 
 def rule_results(profile: Profile, model: ProcessModel, *, rules: tuple[str, ...] = RULES

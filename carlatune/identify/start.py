@@ -69,12 +69,11 @@ def _from_model(path: Path, profile: Profile, rule: str | None
 
 
 def takes_a_start(profile: Profile) -> bool:
-    """Whether the profile's learner starts where it is told (a ``baseline`` hint that its
-    options do not set by hand)."""
+    """Whether the profile's learner starts where it is told: it takes the loop's
+    ``baseline`` hint and warm-starts there (``warm_start``, not switched off)."""
     from carlatune.learners.registry import learner_class
 
     cls = learner_class(profile.learner.type)
     options = getattr(cls, "OPTIONS", {})
-    return (bool(getattr(cls, "uses_hints", False)) and "baseline" in options
-            and profile.learner.options.get("baseline") is None
+    return (bool(getattr(cls, "uses_hints", False)) and "warm_start" in options
             and profile.learner.options.get("warm_start", True) is not False)
