@@ -158,9 +158,12 @@ def put_back(driver: Driver, profile: Profile, before: Before,
         back = (driver.read_back(readable) if readable else None) or {}
     except DriverError as err:
         error = str(err)
+        # what was sent before the error may well be on the machine: read it back, so that
+        # the channels named as not put back are exactly those that are not
+        back = _read_back_what_it_can(driver, [c for c in readable if c in sent])
     wrong = {c: v for c, v in back.items()
              if not math.isclose(v, before.values[c], rel_tol=REL_TOL, abs_tol=ABS_TOL)}
-    if wrong:
+    if wrong and error is None:
         error = "read back " + ", ".join(f"{c} = {v:g} (wrote {before.values[c]:g})"
                                          for c, v in wrong.items())
     verified = tuple(c for c in before.values if c in back and c not in wrong)
@@ -168,6 +171,17 @@ def put_back(driver: Driver, profile: Profile, before: Before,
     missing = tuple(c for c in before.values
                     if c not in verified and not (c in sent and c not in readable))
     return Outcome(error is None, error, verified, unverified, missing, position)
+
+
+def _read_back_what_it_can(driver: Driver, channels: list[str]) -> dict[str, float]:
+    """After a failed write of the restore: what the channels sent before it hold (empty
+    when there are none, or the machine does not answer this either)."""
+    if not channels:
+        return {}
+    try:
+        return dict(driver.read_back(channels) or {})
+    except DriverError:
+        return {}
 
 
 def put_back_text(unverified: Sequence[str]) -> str:
