@@ -206,8 +206,10 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
         clock.sleep(trial.settle)
         pending = sorted(trial.excitation, key=lambda x: x.at)
         if trial.start is not None:
-            driver.write({trial.start: 1.0})
+            # before the write: a start edge whose answer is lost may be on the machine,
+            # so the edge is dropped again on the way out of the trial either way
             started = True
+            driver.write({trial.start: 1.0})
         t0 = clock.now()
         period = 1.0 / trial.sample_rate
         armed = [False] * len(trial.end_when)
