@@ -429,6 +429,17 @@ class Tuner:
                 err.put_back = put_back_text(self._unverified)
                 raise
             raise Interrupted(name, put_back_text(self._unverified)) from err
+        except Exception as err:
+            # a bug, or the computer failing (a full disk): the values go back all the
+            # same, and a machine left off them outranks the bug as the run's end (exit 5)
+            if self.before is None:
+                raise
+            restored = self.restore()
+            self._last_checkpoint()
+            if not restored:
+                raise SafetyStop(f"{type(err).__name__}: {err}; and "
+                                 f"{self.not_put_back()}") from err
+            raise
         except BaseException:
             if self.before is not None:
                 self.restore()

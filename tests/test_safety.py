@@ -298,3 +298,31 @@ def test_a_signal_just_after_the_values_are_journaled_still_puts_them_back(
     kinds = [r["kind"] for r in read_journal(tmp_path / "run" / "journal.jsonl")]
     assert kinds == ["before", "restore"]
     assert {c: d._latched[c] for c in OPERATOR} == OPERATOR
+
+
+class Buggy(RandomSearch):
+    """A learner with a bug that shows at its third ask."""
+
+    def ask(self) -> dict[str, float]:
+        if self.n >= 2:
+            raise RuntimeError("a bug in the learner")
+        return super().ask()
+
+
+@pytest.mark.parametrize("lie", [False, True])
+def test_a_bug_mid_run_still_puts_the_values_back_and_a_failed_put_back_outranks_it(
+        tmp_path: Path, lie: bool) -> None:
+    prof: Profile = parse_profile(LAG_PROFILE, source=Path("lag.yaml"))
+    d = Recording(holds=OPERATOR, lie=lie)
+    run_dir = RunDir.create(tmp_path / "run", prof.text, {})
+    with run_dir, d:
+        tuner = Tuner(prof, d, Buggy(prof.bounds, seed=2), run_dir, trials=6)
+        if lie:  # the put-back does not read back: exit 5, naming the bug and the channels
+            with pytest.raises(SafetyStop, match=r"RuntimeError: a bug in the learner; and "
+                                                 r".*kp"):
+                tuner.tune()
+        else:  # put back: the bug itself ends the run (an internal error)
+            with pytest.raises(RuntimeError, match="a bug in the learner"):
+                tuner.tune()
+    last = read_journal(tmp_path / "run" / "journal.jsonl")[-1]
+    assert last["kind"] == "restore" and last["verified"] is (not lie)
