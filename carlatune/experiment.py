@@ -81,13 +81,11 @@ class Plan:
         if self.mode == DRY_RUN:
             return contextlib.nullcontext()
         if self._lock is None:
-            key = self.driver.lock_key()
-            if key is None:
-                return contextlib.nullcontext()
-            from carlatune.machinelock import MachineLock
+            from carlatune.machinelock import lock_for
 
-            self._lock = MachineLock(key, self.driver.address() or key,
-                                     run_dir=self.run_path, command="identify")
+            self._lock = lock_for(self.driver, run_dir=self.run_path, command="identify")
+            if self._lock is None:
+                return contextlib.nullcontext()
         lock: contextlib.AbstractContextManager[object] = self._lock
         return lock
 

@@ -33,9 +33,12 @@ import tempfile
 import time
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from carlatune.errors import MachineLocked, UsageError
+
+if TYPE_CHECKING:
+    from carlatune.drivers.base import Driver
 
 log = logging.getLogger("carlatune.machinelock")
 
@@ -210,3 +213,12 @@ class MachineLock:
 
 
 __all__ = ["ENV", "MachineLock", "describe", "lock_dir"]
+
+
+def lock_for(driver: Driver, *, run_dir: Path, command: str) -> MachineLock | None:
+    """The lock ``command`` takes on the machine ``driver`` talks to, keyed by its bus
+    address; None for a driver with no bus (a simulated plant is its own)."""
+    key = driver.lock_key()
+    if key is None:
+        return None
+    return MachineLock(key, driver.address() or key, run_dir=run_dir, command=command)
