@@ -75,3 +75,17 @@ def override(profile: Profile, address: Mapping[str, Any] | None) -> Profile:
         return profile
     checked = check(address, profile.driver_kind, profile.name)
     return dataclasses.replace(profile, driver_config={**profile.driver_config, **checked})
+
+
+def addressed(profile: Profile, address: Mapping[str, Any] | None, *, dry_run: bool
+              ) -> tuple[Profile, dict[str, Any] | None]:
+    """The profile with the command line's address merged over its driver section, and that
+    address as the section now holds it (what meta.json records); refused for a dry run,
+    which opens no bus."""
+    if not address:
+        return profile, None
+    if dry_run:
+        raise UsageError(f"{', '.join(map(flag_of, address))}: a dry run opens no bus: its "
+                         "plant is simulated")
+    profile = override(profile, address)
+    return profile, {k: profile.driver_config[k] for k in address}

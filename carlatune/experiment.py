@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from carlatune import __version__
-from carlatune.address import flag_of, override
+from carlatune.address import addressed
 from carlatune.drivers import referenced
 from carlatune.errors import CarlatuneError, SafetyStop, UsageError
 from carlatune.profile import Profile, load_profile, profile_hash
@@ -121,12 +121,7 @@ def plan(profile_ref: str | Path, *, mode: str, seed: int | None = None,
         raise profile.error(("trial", "start"), "identify steps the set-point of a drive "
                             "that runs its own PID: its profile has `trial.start: null` "
                             f"(this one starts trials on {profile.trial.start!r})")
-    if address:
-        if mode == DRY_RUN:
-            raise UsageError(f"{', '.join(map(flag_of, address))}: a dry run opens no bus: "
-                             "its plant is simulated")
-        profile = override(profile, address)
-        address = {k: profile.driver_config[k] for k in address}
+    profile, address = addressed(profile, address, dry_run=mode == DRY_RUN)
     parsed = parse_model(model) if model is not None else None
     roles = channel_roles(parsed or ProcessModel("fopdt", {}), profile)
     signals = _signals(profile, roles)

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from carlatune import __version__
-from carlatune.address import flag_of, override
+from carlatune.address import addressed, flag_of, override
 from carlatune.drivers import referenced
 from carlatune.drivers.registry import driver_class
 from carlatune.errors import UsageError
@@ -173,12 +173,7 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
     ``start_from``: the learner's starting values for the profile and their record
     (``--start``, :mod:`carlatune.identify.start`), recorded in meta.json (``start``)."""
     profile = load_profile(profile_ref)
-    if address:
-        if mode == DRY_RUN:
-            raise UsageError(f"{', '.join(map(flag_of, address))}: a dry run opens no bus: "
-                             "its plant is simulated")
-        profile = override(profile, address)
-        address = {k: profile.driver_config[k] for k in address}
+    profile, address = addressed(profile, address, dry_run=mode == DRY_RUN)
     baseline = baseline_from(profile) if baseline_from is not None else None
     profile = with_baseline(profile, baseline)
     seed = profile.seed if seed is None else seed
