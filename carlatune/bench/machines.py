@@ -3,7 +3,7 @@
 Each run is a real dry run, as ``carlatune dry-run`` makes it (:func:`carlatune.session.plan`
 and :func:`~carlatune.session.execute` into a temporary run directory), observed trial by
 trial through the tuner's progress hook.
-Each machine is scored by the quantities its criterion in issue 5 names, against the
+Each machine is scored by the quantities its criterion names, against the
 references of :mod:`carlatune.bench.references`:
 
 - linear motor (time, position): share of high rewards per block of trials, distance of the
