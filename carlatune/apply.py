@@ -101,7 +101,13 @@ def last_before(path: Path) -> Before:
     records = [r for r in read_journal(path) if r.get("kind") == BEFORE]
     if not records:
         raise UsageError(f"{path}: no apply to undo")
-    return Before.from_record(records[-1]["before"])
+    try:
+        return Before.from_record(records[-1]["before"])
+    except (KeyError, TypeError, ValueError) as err:
+        # an edited or damaged record: what to put back is unknown, so nothing is written
+        raise UsageError(f"{path}: the last apply's before line is not a record of what the "
+                         f"machine held ({type(err).__name__}: {err}): nothing to undo "
+                         "from") from err
 
 
 def plan_undo(run_path: Path, *, address: Mapping[str, Any] | None = None) -> Plan:

@@ -222,6 +222,24 @@ def test_undo_without_an_apply_is_refused(lag_profile: Path, tmp_path: Path) -> 
     assert undone.code == 2 and "no apply to undo" in undone.err
 
 
+def test_undo_from_a_damaged_apply_record_is_refused_writing_nothing(
+        lag_profile: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert invoke("dry-run", str(lag_profile), "--trials", "2", "--out", str(run),
+                  "-q").code == 0
+    assert invoke("apply", str(run), "--yes", "--force").code == 0
+    journal = run / "apply.jsonl"
+    lines = [json.loads(line) for line in journal.read_text().splitlines()]
+    for line in lines:
+        if line["kind"] == "before":
+            del line["before"]["values"]  # an edit that loses what the machine held
+    journal.write_text("".join(json.dumps(line) + "\n" for line in lines))
+    undone = invoke("apply", "--undo", str(run), "--yes")
+    assert undone.code == 2, undone.err
+    assert "apply.jsonl: the last apply's before line is not a record" in undone.err
+    assert [line["kind"] for line in apply_lines(run)] == [line["kind"] for line in lines]
+
+
 def test_a_value_that_does_not_read_back_is_a_safety_stop(
         lag_profile: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A machine that holds something other than what was written (a drive clamping a
