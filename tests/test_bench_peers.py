@@ -261,7 +261,7 @@ class Recording:
         self.baseline = inner.baseline
         self.asked: list[dict[str, float]] = []
 
-    def observe(self, cand: Any, k: int) -> tuple[float, float]:
+    def observe(self, cand: Any, k: int) -> tuple[float | None, float]:
         self.asked.append(dict(cand))
         return self.inner.observe(cand, k)
 
@@ -284,8 +284,8 @@ def test_a_new_peer_starts_at_the_baseline_and_stays_in_the_bounds(
     made: list[Recording] = []
     real = peers.evaluator
 
-    def recording(ref: ProblemRef, seed: int) -> Recording:
-        made.append(Recording(real(ref, seed)))
+    def recording(ref: ProblemRef, seed: int, aborts: float = 0.0) -> Recording:
+        made.append(Recording(real(ref, seed, aborts)))
         return made[-1]
 
     monkeypatch.setattr(peers, "evaluator", recording)
