@@ -254,6 +254,8 @@ def test_past_the_restore_window_only_the_channel_not_put_back_is_named(
     assert "Modbus exception 3" in last
     assert named_not_put_back(last) == [channel]
     lines = restores(run.run_dir)
-    assert len(lines) >= 2 and rule.refused == len(lines)
+    # one refused write per restore attempt, and one more when the signal cut a trial short
+    # after its start edge: the trial drops the edge itself on its way out
+    assert len(lines) >= 2 and len(lines) <= rule.refused <= len(lines) + 1
     assert all(r["status"] == "failed" and r["not_put_back"] == [channel] for r in lines)
     assert set(wrong) <= {channel}  # every other written channel is back

@@ -7,6 +7,7 @@ with nothing written."""
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 from pathlib import Path
 from typing import Any
@@ -50,6 +51,7 @@ def _edit_checkpoint(cut: Path, edit: Any) -> None:
 ], ids=["version-1", "carla-without-best", "escarla-without-phase-best"])
 def test_a_state_this_version_does_not_write_is_rebuilt_from_the_journal(
         name: str, edit: Any, tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.WARNING, logger="carlatune")
     whole, cut = _whole_and_cut(name, tmp_path)
     _edit_checkpoint(cut, edit)
     execute_resume(plan_resume(cut))

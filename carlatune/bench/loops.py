@@ -126,15 +126,13 @@ def tuned_cost(path: Path, profile: Any, model: Any, trials: int, seed: int,
 
 def measure(names: Sequence[str], seeds: int, budgets: Sequence[int], start: str
             ) -> dict[str, Any]:
-    import logging
-
+    from carlatune.bench.quiet import quiet_runs
     from carlatune.identify.predict import best_rule, rule_results
     from carlatune.process_model import ProcessModel
     from carlatune.profile import load_profile
 
-    logging.getLogger("carlatune").setLevel(logging.ERROR)
     results: dict[str, Any] = {}
-    with tempfile.TemporaryDirectory() as tmp:
+    with quiet_runs(), tempfile.TemporaryDirectory() as tmp:
         for name in names:
             kind, parameters, _ = LOOPS[name]
             path = loop_profile(name, Path(tmp))

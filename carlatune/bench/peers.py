@@ -56,7 +56,6 @@ from __future__ import annotations
 import functools
 import importlib.util
 import json
-import logging
 import math
 import time
 import warnings
@@ -70,6 +69,7 @@ import numpy as np
 from carlatune.bench.learners import run_jobs, table
 from carlatune.bench.peers_machines import MachineEvaluator, reference_score
 from carlatune.bench.peers_nevergrad_gp import BUDGETED, LABELS, GPPeer, NevergradPeer, make_peer
+from carlatune.bench.quiet import quiet_runs
 from carlatune.bench.testfunctions import FIXED, RANDOM_KINDS, TestFunction, random_functions
 from carlatune.clitypes import SEED
 from carlatune.errors import UsageError
@@ -697,18 +697,11 @@ def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: 
     at = ours.index("CARLA+")
     ours[at:at] = list(variants)
     machine_names = simulated_profiles() if machines else []
-    # the machines' dry runs warn of every failed trial: thousands, which are the benchmark's
-    # data, not news; the level is put back for whatever runs in this process next
-    quiet = logging.getLogger("carlatune")
-    level = quiet.level
-    quiet.setLevel(logging.ERROR)
     start = time.perf_counter()
-    try:
+    with quiet_runs():
         results = bench(seeds, functions, bset, seed, jobs, machine_names, ours, peers,
                         machine_seeds=machine_seeds, with_functions=with_functions, only=only,
                         aborts=aborts, variants=variants)
-    finally:
-        quiet.setLevel(level)
     if not results:
         raise UsageError("nothing to run: --only names no problem that "
                          "--no-functions/--no-machines leave in")
