@@ -20,7 +20,10 @@ driver:
       setpoint: 50.0           # the operating point, where the loop rests before the run
       gains: {kp: 1.0, ki: 0.1, kd: 0.0}   # what the drive holds before the run
       limits: {pv: [0.0, 100.0]}           # the transmitter's range: pv saturates there
-      channels: {sp_active: sp_active}     # the drive reports its working set-point
+      # the drive reports its working set-point, and has a manual mode: `mode` (0
+      # automatic, 1 manual) and `u_manual`, the output it holds in manual, for
+      # `carlatune identify --bump`
+      channels: {sp_active: sp_active, mode: mode, u_manual: u_manual}
 parameters:
   # low/high: the range the learner may try. baseline: the tuning the drive holds, known
   # to work: the first trial measures it. max_step: the largest change of kp in one write.

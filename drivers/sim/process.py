@@ -39,6 +39,13 @@ Channels take the user's names (``channels: {role: name}``), with limits (``limi
 ``sp_active`` (the set-point the controller works to, as a drive reports it in a status
 frame: a CAN command cannot be read back), and every input read back under its own name,
 as a holding register reads back what was written to it.
+
+A drive's manual mode, where named (``channels: {mode: ..., u_manual: ...}``, both or
+neither): the input ``mode`` (0 automatic, 1 manual) and the input ``u_manual``, the output
+the drive holds in manual (limits ``[umin, umax]``; it holds ``bias`` until written). In
+manual the PID does not act: the output is ``u_manual``, and the controller tracks it (its
+integral set so that its output would be ``u_manual`` now), so that the return to
+automatic starts from the output held, as a drive's bumpless transfer does.
 """
 
 from __future__ import annotations
@@ -66,8 +73,12 @@ OPTIONAL_PARAMETERS = {"integrating": ("T",)}
 FORMS = ("parallel", "ideal", "series")
 DERIVATIVES = ("measurement", "error")
 INPUT_ROLES = ("kp", "ki", "kd", "sp")
+#: the inputs of a drive's manual mode, present only when named (both together)
+MANUAL_ROLES = ("mode", "u_manual")
 OUTPUT_ROLES = ("pv", "u", "sp_active")
-ROLES = (*INPUT_ROLES, *OUTPUT_ROLES)
+ROLES = (*INPUT_ROLES, *MANUAL_ROLES, *OUTPUT_ROLES)
+#: the value of the ``mode`` input that is manual (0: automatic)
+MANUAL = 1.0
 GAIN_ROLES = ("kp", "ki", "kd")
 #: the drive's register ranges, where the profile's options give none
 DEFAULT_LIMITS: dict[str, tuple[float, float]] = {
@@ -84,7 +95,9 @@ DEFAULT_PARAMETERS: dict[str, dict[str, float]] = {
 DESCRIPTIONS = {
     "kp": "proportional gain", "ki": "integral gain", "kd": "derivative gain",
     "sp": "set-point", "pv": "process value (measured)", "u": "controller output",
-    "sp_active": "set-point the controller works to"}
+    "sp_active": "set-point the controller works to",
+    "mode": "operating mode (0 automatic, 1 manual)",
+    "u_manual": "the output held in manual mode"}
 
 Matrix = list[list[float]]
 
@@ -224,6 +237,18 @@ class Pid:
         self.u = min(self.umax, max(self.umin, u))
         return self.u
 
+    def track(self, kp: float, ki: float, kd: float, sp: float, pv: float,
+              u: float) -> float:
+        """Manual mode: hold the output ``u`` (clamped), the integral set so that the
+        controller's output would be ``u`` now and the derivative's filter on the signal,
+        so that automatic resumes from the output held (bumpless transfer)."""
+        p, _, _ = parallel_gains(self.form, kp, ki, kd)
+        e = sp - pv
+        self.filtered = e if self.on_error else -pv
+        self.u = min(self.umax, max(self.umin, u))
+        self.integral = min(self.umax, max(self.umin, self.u - p * e))
+        return self.u
+
 
 # -- the plant -----------------------------------------------------------------------------
 def _number(plant: str, key: str, value: Any) -> float:
@@ -291,11 +316,17 @@ class Process(Plant):
         self.model, self.parameters, self.form = model, params, form
         self.umin, self.umax = umin, umax
 
-        names = {r: r for r in ROLES if r != "sp_active"}
+        optional = ("sp_active", *MANUAL_ROLES)
+        names = {r: r for r in ROLES if r not in optional}
         for role, name in _roles(n, "channels", channels, ROLES).items():
             require(isinstance(name, str) and bool(name), n,
                     f"channels.{role} must be a channel name, got {name!r}")
             names[role] = name
+        named = [r for r in MANUAL_ROLES if r in names]
+        require(len(named) in (0, len(MANUAL_ROLES)), n,
+                f"channels: a manual mode needs both {' and '.join(MANUAL_ROLES)} (only "
+                f"{', '.join(named)} is named)")
+        self.manual_mode = bool(named)
         taken: dict[str, str] = {}
         for role, name in names.items():
             require(name not in taken, n, f"channels: {role} and {taken.get(name)} are both "
@@ -333,6 +364,9 @@ class Process(Plant):
             return Channel(names[role], "", low, high, DESCRIPTIONS[role])
 
         self.inputs = {names[r]: channel(r, *bounds[r]) for r in INPUT_ROLES}
+        if self.manual_mode:
+            self.inputs[names["mode"]] = channel("mode", 0.0, MANUAL)
+            self.inputs[names["u_manual"]] = channel("u_manual", umin, umax)
         self.outputs = {names["pv"]: channel("pv", *bounds["pv"]),
                         names["u"]: channel("u", umin, umax)}
         if "sp_active" in names:
@@ -346,6 +380,9 @@ class Process(Plant):
     def defaults(self) -> dict[str, float]:
         values = {self.names[r]: v for r, v in self.gains.items()}
         values[self.names["sp"]] = self.setpoint
+        if self.manual_mode:
+            values[self.names["mode"]] = 0.0
+            values[self.names["u_manual"]] = self.bias
         return values
 
     def reset(self, *, seed: int | None = None) -> dict[str, float]:
@@ -372,8 +409,11 @@ class Process(Plant):
             if name in inputs:
                 held[name] = float(inputs[name])
         self._sp = held[names["sp"]]
-        u = self.pid.step(held[names["kp"]], held[names["ki"]], held[names["kd"]], self._sp,
-                          self._pv)
+        gains = (held[names["kp"]], held[names["ki"]], held[names["kd"]])
+        if self.manual_mode and held[names["mode"]] == MANUAL:
+            u = self.pid.track(*gains, self._sp, self._pv, held[names["u_manual"]])
+        else:
+            u = self.pid.step(*gains, self._sp, self._pv)
         self._y = self.process.step(u - self.bias)
         self._pv = self._measure()
         return self._outputs()

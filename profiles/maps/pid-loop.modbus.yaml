@@ -23,6 +23,12 @@ channels:
   # (safety.owner: owner, docs/safety.md); delete it if your drive has none
   owner: {table: holding, address: 8, type: uint16, access: rw, low: 0, high: 65535,
           description: spare (the tuner's ownership token)}
+  # the drive's manual mode, for `carlatune identify --bump` (identify.bump in the
+  # profile); delete both if your drive has none, or the profile does not name them
+  mode: {table: holding, address: 9, type: uint16, low: 0, high: 1,
+         description: "operating mode (0 automatic, 1 manual)"}
+  u_manual: {table: holding, address: 10, type: float32, word_order: big, byte_order: big,
+             low: 0.0, high: 100.0, unit: "%", description: the output held in manual mode}
   pv: {table: input, address: 0, type: int16, scale: 0.01, unit: "%",
        description: process value}
   u: {table: input, address: 1, type: int16, scale: 0.01, unit: "%",
