@@ -11,9 +11,11 @@ from typing import Any
 from carlatune.errors import ProfileError, UsageError
 from carlatune.names import suggest
 from carlatune.profile.model import (
+    Bump,
     Derived,
     EndCondition,
     Excitation,
+    Identify,
     LearnerSpec,
     Parameter,
     Profile,
@@ -159,9 +161,40 @@ def _build(doc: dict[str, Any], v: Validator, source: Path, text: str) -> Profil
                     float(sd["restore_window"]), sd["sample_lag"], sd["owner"])
     profile = Profile(doc["name"], doc["description"], doc["machine"], doc["seed"], kind,
                       config, params, derived, signals, trial, reward, learner, stop,
-                      safety, source, text, dict(v.lines))
+                      safety, source, text, dict(v.lines), _identify(doc["identify"], v))
     _spare_owner(profile, v)
+    _own_bump_channels(profile, v)
     return profile
+
+
+def _identify(doc: dict[str, Any], v: Validator) -> Identify:
+    b = doc["bump"]
+    if b is None:
+        return Identify()
+    where = ("identify", "bump")
+    if b["size"] == 0:
+        raise v.fail((*where, "size"), "a bump of 0 excites nothing: give its size in the "
+                                       "output's units (negative: down)")
+    if b["mode"] == b["output"]:
+        raise v.fail((*where, "output"), f"channel {b['output']!r} is the mode channel too: "
+                                         "the manual output is another channel")
+    return Identify(Bump(b["mode"], float(b["manual"]), b["output"], float(b["size"]),
+                         float(b["hold"])))
+
+
+def _own_bump_channels(profile: Profile, v: Validator) -> None:
+    """The bump's mode and output channels are the drive's own, written by nothing else of
+    the profile (a gain or set-point channel named there is a mistake)."""
+    bump = profile.identify.bump
+    if bump is None:
+        return
+    written = profile.written_channels()
+    for key, channel in (("mode", bump.mode), ("output", bump.output)):
+        path = written.get(channel)
+        if path is not None:
+            raise v.fail(("identify", "bump", key), f"channel {channel!r} is written by the "
+                                                    f"run ({key_text(path)}): the bump's "
+                                                    f"{key} is a channel of its own")
 
 
 def _spare_owner(profile: Profile, v: Validator) -> None:

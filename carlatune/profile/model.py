@@ -115,6 +115,22 @@ class Safety:
 
 
 @dataclass(frozen=True)
+class Bump:
+    """An output bump in manual mode (``identify.bump``, :mod:`carlatune.experiment`)."""
+
+    mode: str
+    manual: float
+    output: str
+    size: float
+    hold: float
+
+
+@dataclass(frozen=True)
+class Identify:
+    bump: Bump | None = None
+
+
+@dataclass(frozen=True)
 class Stop:
     trials: int
     convergence: float | None
@@ -144,6 +160,8 @@ class Profile:
     #: key path -> line of ``text``, so that checks after loading (against the machine's
     #: channels, :mod:`carlatune.preflight`) can name the line as the loader does
     lines: Mapping[Path_, int] = field(default_factory=dict, repr=False, compare=False)
+    #: what ``carlatune identify`` may do besides its set-point step
+    identify: Identify = field(default_factory=Identify)
 
     def line_of(self, path: Path_) -> int | None:
         """The line of a key path in :attr:`text` (or of its nearest parent key)."""
@@ -154,7 +172,9 @@ class Profile:
         order the values from before the run are put back (carlatune/restore.py): tuned
         parameters and derived outputs, the excitation's and the abort writes' channels,
         the start edge, the ownership token's channel (the run's claim on the machine,
-        given up last)."""
+        given up last). A drive's mode channel (``identify.bump.mode``), where the
+        excitation writes it (an output bump), comes before the excitation's others: the
+        drive is back in automatic before its manual output is put back."""
         out: dict[str, Path_] = {}
         for p in self.parameters.values():
             if p.write is not None:
@@ -162,6 +182,9 @@ class Profile:
         for d in self.derived.values():
             for output, channel in d.writes.items():
                 out.setdefault(channel, ("derived", d.name, "writes", output))
+        mode = self.mode_channel()
+        if mode is not None:
+            out.setdefault(mode, ("identify", "bump", "mode"))
         for i, x in enumerate(self.trial.excitation):
             for channel in x.write:
                 out.setdefault(channel, ("trial", "excitation", i, "write", channel))
@@ -172,6 +195,14 @@ class Profile:
         if self.safety.owner is not None:
             out.setdefault(self.safety.owner, ("safety", "owner"))
         return out
+
+    def mode_channel(self) -> str | None:
+        """The drive's mode channel (``identify.bump.mode``) where this profile's trial
+        writes it (the profile of an output bump), else None."""
+        bump = self.identify.bump
+        if bump is None or not any(bump.mode in x.write for x in self.trial.excitation):
+            return None
+        return bump.mode
 
     def error(self, path: Path_, message: str) -> ProfileError:
         """A :class:`ProfileError` naming this profile's file, the line and the key path,

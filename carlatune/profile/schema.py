@@ -215,6 +215,26 @@ PROFILE = Field("object", "A tuning job on one machine.", fields={
                          "register); a channel that can be read is put back at the value "
                          "read (docs/safety.md).", default={}, values=_num("value")),
     }),
+    "identify": Field("object", "What `carlatune identify` may do besides its set-point "
+                      "step (docs/commissioning.md).", default={}, fields={
+        "bump": Field("object", "An output bump in manual mode (`carlatune identify "
+                      "--bump`): the drive is switched to manual holding the output it "
+                      "has, held there, and the output bumped; both channels are read "
+                      "first and put back, the mode first.", nullable=True, default=None,
+                      fields={
+            "mode": _str("The input channel that switches the drive between automatic and "
+                         "manual; it must read back.", required=True),
+            "manual": _num("The value of `mode` that is manual.", required=True),
+            "output": _str("The input channel of the output the drive holds in manual; it "
+                           "must read back.", required=True),
+            "size": _num("The bump, added to the output the drive holds (its units; "
+                         "negative: down). Refused before the first write if it would "
+                         "leave the output's limits.", required=True),
+            "hold": _num("Seconds recorded in manual at the output held, before the bump: "
+                         "the record must show the loop at rest there.", default=5.0,
+                         minimum=0.0, maximum=MAX_SECONDS),
+        }),
+    }),
     "stop": Field("object", "When the run ends.", default={}, fields={
         "trials": Field("integer", "Number of learning trials.", default=100, minimum=1,
                         maximum=MAX_TRIALS),
@@ -323,7 +343,8 @@ class Validator:
 
 
 def _copy_default(spec: Field) -> Any:
-    if spec.kind == "object":
+    # an object's default {} stands for its fields' defaults; a nullable one's null is null
+    if spec.kind == "object" and spec.default is not None:
         return {n: _copy_default(s) for n, s in spec.fields.items() if s.has_default()}
     d = spec.default
     return list(d) if isinstance(d, list) else dict(d) if isinstance(d, dict) else d
