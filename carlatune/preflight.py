@@ -257,6 +257,40 @@ def restorable(profile: Profile, driver: Driver) -> None:
         _require_inside(profile, driver, path, name, value)
 
 
+def bump_channels(profile: Profile, driver: Driver) -> None:
+    """An output bump's channels (``identify.bump``) are inputs of the machine that read
+    back (what the experiment reads first is what it puts back and checks), the manual
+    value lies inside the mode channel's limits, and the bump is smaller than the output's
+    range. Whether the bump fits from the output the drive holds is known only once that
+    is read: :mod:`carlatune.experiment` refuses it then, before the first write."""
+    bump = profile.identify.bump
+    if bump is None:
+        return
+    for key, name in (("mode", bump.mode), ("output", bump.output)):
+        path = ("identify", "bump", key)
+        if name not in driver.inputs:
+            if name in driver.outputs:
+                raise profile.error(path, f"channel {name!r} of the machine is read-only (an "
+                                          "output, not an input; "
+                                          f"{limits_source(profile, driver)}): the bump "
+                                          "writes it")
+            raise profile.error(path, f"the machine has no input {name!r}"
+                                      f"{suggest(name, driver.inputs)}; inputs: "
+                                      f"{', '.join(sorted(driver.inputs))}")
+        if not driver.reads_back(name):
+            raise profile.error(path, f"channel {name!r} cannot be read back from the "
+                                      f"machine ({driver.kind}): the bump puts back and "
+                                      "checks what it read there, so it needs a channel "
+                                      "that reads back (a holding register)")
+    _require_inside(profile, driver, ("identify", "bump", "manual"), bump.mode, bump.manual)
+    ch = driver.inputs[bump.output]
+    if abs(bump.size) >= ch.high - ch.low:
+        raise profile.error(("identify", "bump", "size"),
+                            f"a bump of {bump.size:g} does not fit in the limits of channel "
+                            f"{bump.output!r} {_limits(ch)} "
+                            f"({limits_source(profile, driver)}) from any output")
+
+
 #: the checks :func:`preflight` runs, in order; each raises at its first problem
 CHECKS: list[Check] = [
     inputs_exist,
@@ -268,6 +302,7 @@ CHECKS: list[Check] = [
     abort_writes_inside_limits,
     owner_channel,
     restorable,
+    bump_channels,
 ]
 
 

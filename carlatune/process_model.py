@@ -208,7 +208,7 @@ def channel_roles(model: ProcessModel, profile: Profile) -> dict[str, str]:
     parameter named so) is that gain, the channel the excitation steps the set-point; a
     signal read from ``pv``/``u`` (or named so) is that output, else the signal an error
     metric scores is pv, the one ``effort`` scores u, and a term's ``reference`` signal
-    the working set-point."""
+    the working set-point; ``identify.bump``'s channels are the manual mode's."""
     if profile.trial.start is not None:
         raise profile.error(("trial", "start"), f"--model: the process plant runs its own loop "
                             f"and has no start input ({profile.trial.start!r}); a profile for "
@@ -231,6 +231,9 @@ def channel_roles(model: ProcessModel, profile: Profile) -> dict[str, str]:
             raise profile.error(path, f"--model: channel {channel!r} is none of the process "
                                       f"plant's inputs ({', '.join(inputs)}); name its role "
                                       f"in the model (channels.ROLE={channel})")
+    bump = profile.identify.bump
+    # the drive's manual mode, which `identify --bump` writes (the plant's manual is 1)
+    manual = {} if bump is None else {"mode": bump.mode, "u_manual": bump.output}
     terms = profile.reward.terms
     scored = {t.signal for t in terms if t.metric in ERROR_METRICS}
     effort = {t.signal for t in terms if t.metric == "effort"}
@@ -238,7 +241,8 @@ def channel_roles(model: ProcessModel, profile: Profile) -> dict[str, str]:
     for signal in profile.signals.values():
         channel = signal.read
         # a role's channel: an output, or an input read back under its name
-        if channel in {*roles.values(), *(r for r in inputs if r not in roles)}:
+        if channel in {*roles.values(), *manual.values(),
+                       *(r for r in inputs if r not in roles)}:
             continue
         for role, matches in (("pv", channel == "pv" or signal.name == "pv"),
                               ("u", channel == "u" or signal.name == "u"),
@@ -253,6 +257,9 @@ def channel_roles(model: ProcessModel, profile: Profile) -> dict[str, str]:
                                 f"--model: channel {channel!r} is none of the process plant's "
                                 "outputs (pv, u, sp_active, or an input read back); name its "
                                 f"role in the model (channels.ROLE={channel})")
+    for role, channel in manual.items():
+        if role not in roles and channel not in roles.values():
+            roles[role] = channel
     return roles
 
 

@@ -14,7 +14,9 @@ Whether every channel can be put back is checked before anything is opened
 :meth:`Profile.written_channels`: the parameters and
 derived values first (ramped where ``max_step`` asks), so that the known-good controller is
 in place before the set-point it is to hold comes back, then the excitation's and the abort
-writes' channels, then the start edge, and last the ownership token's channel
+writes' channels (a drive's mode channel, which an output bump writes, first and alone:
+back in automatic before its manual output returns), then the start edge, and last the
+ownership token's channel
 (``safety.owner``, :mod:`carlatune.owner`): the run's claim on the machine holds until
 everything else is back.
 """
@@ -146,6 +148,12 @@ def put_back(driver: Driver, profile: Profile, before: Before,
                 position = dict(err.position or {})
                 raise
             sent += first
+        mode = profile.mode_channel()
+        if mode is not None and mode in rest:
+            # alone, before the manual output it makes the drive ignore: written in one
+            # request, a drive could apply the output first, still in manual
+            driver.write({mode: rest.pop(mode)})
+            sent.append(mode)
         if rest:
             driver.write(rest)
             sent += rest
