@@ -10,6 +10,15 @@ the drive holds) and held for the rest of the recording; then every written chan
 back. The controller output ``u`` is recorded, so the model is an open-loop fit of pv on
 u (:mod:`carlatune.identify.fit`), whatever the gains did.
 
+``--bump`` (a profile's ``identify.bump``) opens the loop instead: after ``settle`` the
+recording starts, the drive's manual output is set to the output it holds and the drive is
+switched to manual (two writes, in that order), it is held there for ``hold`` seconds (the
+record must show it at rest), and then the manual output is bumped by ``size`` and held.
+The mode and output channels are read first with the rest and put back, the mode first
+(:meth:`carlatune.profile.Profile.written_channels`); a bump that would leave the output's
+limits from what the drive holds is refused after that first read, before any write. The
+fit is the same: pv on the recorded u, which is now the bump.
+
 The experiment's record stays in a run-like folder (profile copy, meta.json with
 ``command: identify``, journal, signals); the model, its fit and the rules' gains go to
 ``model.yaml`` there or to ``--out FILE.yaml`` (:mod:`carlatune.identify.modelfile`).
@@ -31,7 +40,7 @@ from carlatune.address import addressed
 from carlatune.drivers import referenced
 from carlatune.errors import CarlatuneError, SafetyStop, UsageError
 from carlatune.profile import Profile, load_profile, profile_hash
-from carlatune.profile.model import Excitation
+from carlatune.profile.model import Bump, Excitation
 from carlatune.session import DRY_RUN, build_driver, plant_seed
 
 if TYPE_CHECKING:
@@ -44,6 +53,8 @@ if TYPE_CHECKING:
 
 #: fewest samples recorded before the step (the levels the fit starts from)
 SAMPLES_BEFORE = 10
+#: readings of the output the drive holds, averaged, before an output bump
+OUTPUT_READINGS = 10
 MODEL_FILE = "model.yaml"
 #: the signals the experiment needs, by the process plant's role names
 NEEDED = ("pv", "u")
@@ -72,6 +83,8 @@ class Plan:
     kinds: tuple[str, ...]
     files: Mapping[str, referenced.Referenced] = field(default_factory=dict)
     model_out: Path | None = None
+    #: an output bump in manual mode instead of the set-point step (``--bump``)
+    bump: Bump | None = None
     _lock: Any = field(default=None, repr=False)
 
     def machine_lock(self) -> contextlib.AbstractContextManager[object]:
@@ -93,11 +106,30 @@ class Plan:
     def sp(self) -> str:
         return self.roles["sp"]
 
+    @property
+    def u(self) -> str:
+        """The controller output's channel (what the drive holds is read from it)."""
+        return self.roles["u"]
+
     def step_text(self) -> str:
+        if self.bump is not None:
+            return (f"{self.bump.output} bumped by {self.bump.size:+g} from the output the "
+                    "drive holds")
         if self.target is not None:
             return f"{self.sp} = {self.target:g}"
         assert self.step is not None
         return f"{self.sp} stepped by {self.step:+g} from what the drive holds"
+
+    def shape(self) -> Profile:
+        """The experiment's profile before anything is read (the values it will write
+        stand in as the profile's): what it writes, in put-back order, for the
+        confirmation."""
+        from carlatune.restore import profile_values
+
+        held = {**profile_values(self.profile), self.u: 0.0}
+        if "sp" in self.roles:
+            held.setdefault(self.sp, 0.0)
+        return experiment_profile(self, held)
 
 
 def _first_step(profile: Profile, sp: str) -> Excitation | None:
@@ -108,9 +140,11 @@ def _first_step(profile: Profile, sp: str) -> Excitation | None:
 def plan(profile_ref: str | Path, *, mode: str, seed: int | None = None,
          out: Path | None = None, model: str | None = None,
          address: Mapping[str, Any] | None = None, step: float | None = None,
-         duration: float | None = None, kinds: Sequence[str] | None = None) -> Plan:
+         duration: float | None = None, kinds: Sequence[str] | None = None,
+         bump: bool = False) -> Plan:
     """The experiment on ``profile_ref``'s machine (``mode``: run or dry run, ``model``: a
-    process model a dry run simulates), checked, with nothing opened or written."""
+    process model a dry run simulates; ``bump``: the profile's output bump instead of the
+    set-point step), checked, with nothing opened or written."""
     profile = load_profile(profile_ref)
     # numpy and scipy load only once the profile is known good (docs/performance.md)
     from carlatune.identify.response import KINDS
@@ -121,26 +155,31 @@ def plan(profile_ref: str | Path, *, mode: str, seed: int | None = None,
         raise profile.error(("trial", "start"), "identify steps the set-point of a drive "
                             "that runs its own PID: its profile has `trial.start: null` "
                             f"(this one starts trials on {profile.trial.start!r})")
+    spec = _bump(profile, step) if bump else None
     profile, address = addressed(profile, address, dry_run=mode == DRY_RUN)
     parsed = parse_model(model) if model is not None else None
     roles = channel_roles(parsed or ProcessModel("fopdt", {}), profile)
     signals = _signals(profile, roles)
-    if "sp" not in roles:
+    rate = profile.trial.sample_rate
+    target: float | None = None
+    if spec is not None:
+        at = max(spec.hold, SAMPLES_BEFORE / rate)
+    elif "sp" not in roles:
         raise profile.error(("trial", "excitation"), "identify steps the set-point: no "
                             "excitation writes one (name it with a step, e.g. "
                             "`{at: 2.0, write: {sp: 60.0}}`)")
-    first = _first_step(profile, roles["sp"])
-    if step is not None:
-        if not (math.isfinite(step) and step != 0):
-            raise UsageError(f"--step must be a finite number other than 0, got {step:g}")
-        target = None
-    elif first is not None:
-        target = float(first.write[roles["sp"]])
     else:
-        raise UsageError(f"{profile.source}: no excitation steps the set-point "
-                         f"{roles['sp']!r}: give the step's size with --step")
-    rate = profile.trial.sample_rate
-    at = max(first.at if first is not None else 0.0, SAMPLES_BEFORE / rate)
+        first = _first_step(profile, roles["sp"])
+        if step is not None:
+            if not (math.isfinite(step) and step != 0):
+                raise UsageError(f"--step must be a finite number other than 0, got "
+                                 f"{step:g}")
+        elif first is not None:
+            target = float(first.write[roles["sp"]])
+        else:
+            raise UsageError(f"{profile.source}: no excitation steps the set-point "
+                             f"{roles['sp']!r}: give the step's size with --step")
+        at = max(first.at if first is not None else 0.0, SAMPLES_BEFORE / rate)
     length = profile.trial.duration if duration is None else duration
     if not (math.isfinite(length) and length > at + 20.0 / rate):
         raise UsageError(f"--duration: {length:g} s leaves too little after the step at "
@@ -158,15 +197,38 @@ def plan(profile_ref: str | Path, *, mode: str, seed: int | None = None,
         "trials": 0, "profile_name": profile.name, "profile_source": str(profile.source),
         "profile_hash": profile_hash(profile), "version": __version__,
         "address": dict(address) if address else None,
-        "experiment": {"set_point": roles["sp"], "to": target, "step": step, "at": at,
-                       "duration": length, "models": list(chosen)},
+        "experiment": _experiment_meta(roles, spec, target, step, at, length, chosen),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
     if parsed is not None and simulated is not None:
         from carlatune.process_model import meta_record
 
         meta["model"] = meta_record(parsed, simulated)
     return Plan(profile, mode, seed, driver, run_path, meta, roles, signals, target, step,
-                at, length, chosen, dict(files), model_out)
+                at, length, chosen, dict(files), model_out, spec)
+
+
+def _bump(profile: Profile, step: float | None) -> Bump:
+    """The profile's output bump, for ``--bump``."""
+    if step is not None:
+        raise UsageError("--step steps the set-point; --bump bumps the output by "
+                         "identify.bump.size instead: give one of them")
+    spec = profile.identify.bump
+    if spec is None:
+        raise profile.error(("identify",), "--bump: the profile names no manual mode: add "
+                            "identify.bump (mode, manual, output, size; "
+                            "docs/commissioning.md)")
+    return spec
+
+
+def _experiment_meta(roles: Mapping[str, str], spec: Bump | None, target: float | None,
+                     step: float | None, at: float, length: float,
+                     chosen: Sequence[str]) -> dict[str, Any]:
+    if spec is not None:
+        return {"kind": "bump", "mode": spec.mode, "manual": spec.manual,
+                "output": spec.output, "size": spec.size, "at": at, "duration": length,
+                "models": list(chosen)}
+    return {"kind": "step", "set_point": roles["sp"], "to": target, "step": step, "at": at,
+            "duration": length, "models": list(chosen)}
 
 
 def _signals(profile: Profile, roles: Mapping[str, str]) -> dict[str, str]:
@@ -192,14 +254,24 @@ def _default_dir(profile: Profile) -> Path:
 # -- the experiment --------------------------------------------------------------------------
 def experiment_profile(p: Plan, held: Mapping[str, float]) -> Profile:
     """The profile of the one trial: the gains as the drive holds them (``held``, by
-    channel), the set-point step as the only excitation, no end condition, no reward
+    channel), the set-point step as the only excitation (or the bump's writes: the manual
+    output at what the drive holds, manual mode, the bump), no end condition, no reward
     terms (nothing is learned), no verification."""
     profile = p.profile
     params = {n: dataclasses.replace(q, baseline=float(held.get(q.write, q.baseline)))
               if q.write is not None else q for n, q in profile.parameters.items()}
-    target = p.target if p.target is not None else held[p.sp] + (p.step or 0.0)
+    excitation: tuple[Excitation, ...]
+    if p.bump is not None:
+        b, u = p.bump, float(held[p.u])
+        # the output first, then the mode: a drive switched to manual holds at once
+        # whatever its manual output holds
+        excitation = (Excitation(0.0, {b.output: u}), Excitation(0.0, {b.mode: b.manual}),
+                      Excitation(p.at, {b.output: u + b.size}))
+    else:
+        target = p.target if p.target is not None else held[p.sp] + (p.step or 0.0)
+        excitation = (Excitation(p.at, {p.sp: float(target)}),)
     trial = dataclasses.replace(profile.trial, duration=p.duration, end_when=(),
-                                excitation=(Excitation(p.at, {p.sp: float(target)}),))
+                                excitation=excitation)
     return dataclasses.replace(
         profile, parameters=params, trial=trial,
         reward=dataclasses.replace(profile.reward, terms=()),
@@ -208,15 +280,60 @@ def experiment_profile(p: Plan, held: Mapping[str, float]) -> Profile:
 
 def _held(p: Plan) -> dict[str, float]:
     """What the drive holds on the gains' and the set-point's channels, where the medium
-    can tell (else the profile's values, as a run would put back)."""
+    can tell (else the profile's values, as a run would put back); for a bump also its
+    output, mode and manual output, and the bump is refused if it would leave the
+    output's limits (nothing has been written yet)."""
     from carlatune.restore import profile_values
 
-    channels = [c for c in (*(q.write for q in p.profile.parameters.values()), p.sp)
+    sp = p.roles.get("sp")
+    extra = (p.bump.mode, p.bump.output) if p.bump is not None else ()
+    channels = [c for c in (*(q.write for q in p.profile.parameters.values()), sp, *extra)
                 if c is not None]
     readable = [c for c in channels if p.driver.reads_back(c)]
     held = dict(profile_values(p.profile))
     held.update(p.driver.read_back(readable) or {} if readable else {})
+    if p.bump is not None:
+        held[p.u] = _held_output(p)
+        _refuse_bump(p, held[p.u])
     return held
+
+
+def _held_output(p: Plan) -> float:
+    """The output the drive holds in automatic: the mean of :data:`OUTPUT_READINGS`
+    readings a sample period apart. One reading carries the measurement noise the PID's
+    proportional gain passes on; held in manual, its error would move pv as much as the
+    error times the process gain, which the fit would take for part of the response."""
+    import statistics
+
+    driver, period = p.driver, 1.0 / p.profile.trial.sample_rate
+    values: list[float] = []
+    for k in range(OUTPUT_READINGS):
+        if k:
+            driver.clock.sleep(period)
+        values.append(float(driver.read([p.u])[p.u]))
+    return statistics.fmean(values)
+
+
+def _refuse_bump(p: Plan, u: float) -> None:
+    """A bump from the output ``u`` the drive holds that would leave the manual output's
+    limits, or the controller output's range, is refused before the first write."""
+    from carlatune.preflight import limits_source
+
+    assert p.bump is not None
+    b = p.bump
+    path = ("identify", "bump", "size")
+    source = limits_source(p.profile, p.driver)
+    for channel, ch in ((b.output, p.driver.inputs[b.output]),
+                        (p.u, p.driver.outputs.get(p.u))):
+        if ch is None:
+            continue
+        for value, what in ((u, "the output it holds"), (u + b.size, "the bump")):
+            if not ch.contains(value):
+                raise p.profile.error(path, f"the drive's output {p.u} is {u:g}: {what}, "
+                                            f"{b.output} = {value:g}, is outside the limits "
+                                            f"of channel {channel!r} [{ch.low:g}, "
+                                            f"{ch.high:g}] ({source}); nothing written: a "
+                                            "smaller bump, or one the other way")
 
 
 @dataclass
@@ -284,7 +401,8 @@ def _identified(p: Plan, outcome: Outcome) -> Outcome:
         outcome.identification = identify(record, p.kinds)
     except UsageError as err:
         raise type(err)(f"{err} (the experiment's record: {p.run_path})") from err
-    outcome.model = model_of(outcome.identification, p, record, held[p.sp])
+    outcome.model = model_of(outcome.identification, p, record,
+                             held.get(p.roles["sp"]) if "sp" in p.roles else None)
     outcome.rules = rule_results(p.profile, outcome.model)
     target = p.model_out if p.model_out is not None else p.run_path / MODEL_FILE
     write_model(target, outcome, p)
@@ -304,9 +422,13 @@ def _record(p: Plan, profile: Profile, signals: Mapping[str, Any],
             return None
         return float(ch.low), float(ch.high)
 
-    target = profile.trial.excitation[0].write[p.sp]
+    if p.bump is None:
+        step: float | None = float(profile.trial.excitation[0].write[p.sp] - held[p.sp])
+    else:
+        step = None  # pv's response to the bump is what is to be found
     return Record(np.asarray(signals["t"], dtype=float),
                   np.asarray(signals[p.signals["u"]], dtype=float),
                   np.asarray(signals[p.signals["pv"]], dtype=float),
-                  step=float(target - held[p.sp]), u_limits=limits(p.roles["u"]),
-                  pv_limits=limits(p.roles["pv"]), jumps=(p.at,))
+                  step=step, u_limits=limits(p.roles["u"]),
+                  pv_limits=limits(p.roles["pv"]), jumps=(p.at,),
+                  rest_key="trial.settle" if p.bump is None else "identify.bump.hold")

@@ -57,6 +57,18 @@ safety:
   # owner: owner         # a spare register of the map for the run's ownership token,
   #                      # read back before each trial: another program writing the drive
   #                      # stops the run (docs/safety.md)
+identify:
+  # `carlatune identify pid-loop --bump`: the loop identified open, not by a set-point
+  # step: the drive's manual output set to the output it holds, the drive switched to
+  # manual, held there, and its output bumped (docs/commissioning.md). Both channels are
+  # read first and put back (the mode first), so both must read back (holding registers).
+  # Delete this section if your drive has no manual mode in its registers.
+  bump:
+    mode: mode           # the channel that switches the drive to manual (the map's mode)
+    manual: 1            # its value for manual
+    output: u_manual     # the output the drive holds in manual (the map's u_manual)
+    size: 10.0           # % of output added to what the drive holds: pv moves K times that
+    hold: 5.0            # s recorded in manual before the bump: the loop must be at rest
 stop:
   trials: 30
 seed: 0

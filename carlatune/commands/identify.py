@@ -31,6 +31,10 @@ KINDS = ("fopdt", "sopdt", "integrating")
 @click.option("--step", type=float, default=None,
               help="Step the set-point by this much from what the drive holds (default: "
                    "to the value of the profile's first excitation step).")
+@click.option("--bump", is_flag=True,
+              help="An output bump in manual mode instead of the set-point step, as the "
+                   "profile's identify.bump names it (its mode and output channels read "
+                   "first and put back).")
 @click.option("--duration", type=float, default=None,
               help="Seconds recorded (default: the profile's trial.duration).")
 @click.option("--kind", "kinds", type=click.Choice(KINDS), multiple=True,
@@ -45,13 +49,13 @@ KINDS = ("fopdt", "sopdt", "integrating")
 @click.option("--yes", "-y", is_flag=True, help="Do not ask before the first write.")
 @click.option("--json", "as_json", is_flag=True, help="Print a final JSON object on stdout.")
 @addressing.options
-def identify(profile: str, dry: bool, model: str | None, step: float | None,
+def identify(profile: str, dry: bool, model: str | None, step: float | None, bump: bool,
              duration: float | None, kinds: tuple[str, ...], seed: int | None,
              out: Path | None, yes: bool, as_json: bool, **flags: Any) -> None:
-    """Identify PROFILE's loop: one set-point step on the drive's own gains, recorded;
-    a FOPDT, SOPDT or integrating model fitted to pv on u; the model file, and the gains
-    of the SIMC, lambda and AMIGO rules with their predicted reward. Shows what will be
-    written where and asks first."""
+    """Identify PROFILE's loop: one set-point step on the drive's own gains (or, --bump,
+    an output bump in manual mode), recorded; a FOPDT, SOPDT or integrating model fitted
+    to pv on u; the model file, and the gains of the SIMC, lambda and AMIGO rules with
+    their predicted reward. Shows what will be written where and asks first."""
     from carlatune.errors import UsageError
     from carlatune.experiment import execute, plan
 
@@ -59,7 +63,7 @@ def identify(profile: str, dry: bool, model: str | None, step: float | None,
         raise UsageError("--model: only a dry run (--dry-run) simulates a process model")
     p = plan(profile, mode=session.DRY_RUN if dry else session.RUN, seed=seed, out=out,
              model=model, address=addressing.given(**flags), step=step, duration=duration,
-             kinds=kinds)
+             kinds=kinds, bump=bump)
     # a machine another run holds is refused before the question, not after the answer
     with p.machine_lock():
         if not dry:
@@ -77,16 +81,21 @@ def _confirm(p: Plan, yes: bool) -> None:
 
     err = sys.stderr
     prof, trial = p.profile, p.profile.trial
+    shape = p.shape()
     click.echo(f"identify {prof.name}: one experiment through the {prof.driver_kind} driver "
                f"({p.driver.address() or 'as configured'})", file=err)
     click.echo("  the gains: as the drive holds them (read first, written back unchanged)",
                file=err)
     click.echo(f"  after {trial.settle:g} s, recorded for {p.duration:g} s at "
-               f"{trial.sample_rate:g} samples/s; at {p.at:g} s: {p.step_text()}, held to "
-               "the end", file=err)
+               f"{trial.sample_rate:g} samples/s", file=err)
+    if p.bump is not None:
+        b = p.bump
+        click.echo(f"  at 0 s: {b.output} = the output the drive holds ({p.u}), then "
+                   f"{b.mode} = {b.manual:g} (manual)", file=err)
+    click.echo(f"  at {p.at:g} s: {p.step_text()}, held to the end", file=err)
     click.echo("put back on every way out, at the values they hold when it starts:", file=err)
-    fallback = profile_values(prof)
-    for channel in written_channels(prof):
+    fallback = profile_values(shape)
+    for channel in written_channels(shape):
         how = ("read from the machine first" if p.driver.reads_back(channel)
                else f"not readable: put back at {fallback[channel]:g}")
         click.echo(f"  {channel}: {how}", file=err)
@@ -100,6 +109,7 @@ def _fmt(x: float) -> str:
 
 def _print(o: Outcome, p: Plan, given: str) -> None:
     from carlatune.identify.predict import best_rule
+    from carlatune.identify.record import step_size
     from carlatune.restore import put_back_text
 
     assert o.identification is not None and o.model is not None
@@ -110,9 +120,10 @@ def _print(o: Outcome, p: Plan, given: str) -> None:
     for name, value in fit.process.items():
         unit = "" if name == "K" else " s"
         click.echo(f"  {name:<2} = {_fmt(value)}{unit} +/- {fit.errors[name]:.2g}")
-    click.echo(f"  fit: RMS error {fit.rms:.3g} ({100 * fit.fraction:.2g} % of the "
-               f"{_fmt(abs(o.record.step or 0.0))} step), {fit.samples} samples; noise "
-               f"{fit.noise:.3g}")
+    of = (f"the {_fmt(abs(o.record.step))} step" if o.record.step
+          else f"pv's {_fmt(step_size(o.record))} response to the bump")
+    click.echo(f"  fit: RMS error {fit.rms:.3g} ({100 * fit.fraction:.2g} % of {of}), "
+               f"{fit.samples} samples; noise {fit.noise:.3g}")
     click.echo("rules (the profile's parameters; predicted reward of one trial on the "
                "model):")
     for r in o.rules:

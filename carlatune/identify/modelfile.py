@@ -48,13 +48,14 @@ def _n(x: float) -> float:
     return float(f"{x:.{DIGITS}g}")
 
 
-def model_of(found: Identification, p: Plan, record: Record, held_sp: float
+def model_of(found: Identification, p: Plan, record: Record, held_sp: float | None
              ) -> ProcessModel:
     """The chosen fit as a process model under the profile's channels: the noise the
     record showed, its operating point (the set-point the drive held, where its loop
-    rests) and the output that held it there."""
+    rests; without one, the level pv rested at before the bump) and the output that held
+    it there."""
     fit = found.best
-    setpoint = float(held_sp)
+    setpoint = float(held_sp) if held_sp is not None else fit.parameters["pv0"]
     bias = fit.u0
     options: dict[str, Any] = {"noise": _n(fit.noise), "setpoint": _n(setpoint),
                                "bias": _n(bias)}
@@ -95,9 +96,7 @@ def document(outcome: Outcome, p: Plan) -> dict[str, Any]:
         "compared": {k: {"bic": round(f.bic, 1), "rms": _n(f.rms)}
                      for k, f in found.fits.items()},
         "chosen_by": "least BIC",
-        "experiment": {"profile": p.profile.name, "mode": p.mode,
-                       "set_point": p.sp, "from": _n(outcome.held[p.sp]),
-                       "to": _n(outcome.held[p.sp] + (outcome.record.step or 0.0)),
+        "experiment": {"profile": p.profile.name, "mode": p.mode, **_excitation(outcome, p),
                        "at": p.at, "duration": p.duration,
                        "sample_rate": p.profile.trial.sample_rate,
                        "gains": {q.name: _n(outcome.held.get(q.write, q.baseline))
@@ -110,6 +109,18 @@ def document(outcome: Outcome, p: Plan) -> dict[str, Any]:
     except ValueError:
         doc["best_rule"] = None
     return doc
+
+
+def _excitation(outcome: Outcome, p: Plan) -> dict[str, Any]:
+    """What excited the loop: the set-point step, or the bump of the output held."""
+    held = outcome.held
+    if p.bump is not None:
+        b = p.bump
+        return {"kind": "bump", "mode_channel": b.mode, "manual": b.manual,
+                "output": b.output, "from": _n(held[p.u]), "to": _n(held[p.u] + b.size),
+                "held": {b.mode: _n(held[b.mode]), b.output: _n(held[b.output])}}
+    return {"kind": "step", "set_point": p.sp, "from": _n(held[p.sp]),
+            "to": _n(held[p.sp] + (outcome.record.step or 0.0))}
 
 
 def write_model(path: Path, outcome: Outcome, p: Plan) -> None:

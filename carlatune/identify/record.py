@@ -63,6 +63,8 @@ class Record:
     pv_limits: tuple[float, float] | None = None
     #: the times the trial wrote to the drive (a set-point step): u may jump just after
     jumps: tuple[float, ...] = ()
+    #: the profile key that sets how long the loop rests before the first jump
+    rest_key: str = "trial.settle"
 
     @property
     def period(self) -> float:
@@ -156,8 +158,8 @@ def _at_rest(record: Record) -> None:
         if drift > AT_REST * float(np.ptp(y)) and drift > RESPONSE_OVER_NOISE * 2 * noise_of(y):
             raise BadData(f"the loop was not at rest before the step: {name} moved by "
                           f"{drift:.3g} in the {record.jumps[0] - record.t[0]:g} s before it "
-                          "(a previous change still dying away); let it settle longer "
-                          "(trial.settle) and identify again")
+                          f"(a previous change still dying away); let it settle longer "
+                          f"({record.rest_key}) and identify again")
 
 
 def check(record: Record) -> None:
