@@ -19,6 +19,7 @@ from carlatune.identify.rules import apply_rule
 from carlatune.process_model import parse_model
 from tests import thirdparty_drive
 from tests.served import journal, profile_copy, run, serving, summary
+from tests.served_machine import _value, _words, operator
 from tests.toy_plant import free_port
 
 pytestmark = pytest.mark.slow
@@ -56,6 +57,55 @@ def test_identify_the_served_generic_plant_through_the_modbus_template(tmp_path:
                                         "sp": 50.0}
     assert lines[-1]["verified"] is True
     assert parse_model(result["model_file"]).kind == "sopdt"
+
+
+#: holding registers of profiles/maps/pid-loop.modbus.yaml: the gains and the set-point
+#: (float32 from 0), the mode (uint16 at 9) and the manual output (float32 at 10)
+HOLDING, MODE, U_MANUAL = 0, 9, 10
+
+
+def _drive_holds(url: str) -> dict[str, float]:
+    """What the served drive holds, read with a plain pymodbus client, as its operator
+    would."""
+    with operator(url) as c:
+        r = c.read_holding_registers(HOLDING, count=12, device_id=1)
+        assert not r.isError()
+        words = list(r.registers)
+    floats = {name: round(_value(words[2 * i:2 * i + 2]), 5)
+              for i, name in enumerate(("kp", "ki", "kd", "sp"))}
+    return {**floats, "mode": float(words[MODE]),
+            "u_manual": round(_value(words[U_MANUAL:U_MANUAL + 2]), 5)}
+
+
+@pytest.mark.timeout(120)
+def test_a_bump_identifies_the_served_generic_plant_and_puts_its_mode_back(
+        tmp_path: Path) -> None:
+    url = f"tcp://127.0.0.1:{free_port()}"
+    profile = profile_copy("pid-loop", tmp_path, url=url, time_scale=TIME_SCALE)
+    data = yaml.safe_load(profile.read_text())
+    del data["safety"]["watchdog"]  # as above
+    profile.write_text(yaml.safe_dump(data, sort_keys=False))
+    with serving("pid-loop-sim", "--modbus", url, "--time-scale", str(TIME_SCALE),
+                 "--seed", "3", log=tmp_path / "serve.log"):
+        # a manual output that is not the output the drive holds (25 %): the bump starts
+        # from the latter, and the former is what is put back
+        with operator(url) as c:
+            assert not c.write_registers(U_MANUAL, _words(30.0), device_id=1).isError()
+        before = _drive_holds(url)
+        out = run("identify", str(profile), "--bump", "--yes", "--json", "--out",
+                  str(tmp_path / "id"))
+        after = _drive_holds(url)
+    assert out.returncode == 0, out.stderr
+    assert before == {"kp": 1.0, "ki": 0.1, "kd": 0.0, "sp": 50.0, "mode": 0.0,
+                      "u_manual": 30.0}
+    assert after == before
+    result = summary(out)
+    assert result["kind"] == "sopdt"
+    assert result["parameters"] == pytest.approx(SIM, rel=0.15)
+    assert result["held"]["u"] == pytest.approx(25.0, abs=0.3)
+    lines = journal(tmp_path / "id")
+    assert [r["kind"] for r in lines] == ["before", "baseline", "restore"]
+    assert lines[-1]["verified"] is True
 
 
 def _tank(tmp_path: Path, port: int, time_scale: float) -> Path:
