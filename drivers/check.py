@@ -63,6 +63,18 @@ class _Problems:
             self.add(f"{what} raised {type(err).__name__}: {err}")
             return None
 
+    def expect(self, what: str, refusal: type[Exception], call: Callable[[], Any]) -> None:
+        """``call()`` must raise ``refusal``; a problem if it raises anything else or
+        nothing."""
+        try:
+            call()
+        except refusal:
+            pass
+        except Exception as err:
+            self.add(f"{what} raised {type(err).__name__} ({err}), not {refusal.__name__}")
+        else:
+            self.add(f"{what} was not refused")
+
 
 @contextmanager
 def _counting(driver: Driver) -> Iterator[dict[str, list[Any]]]:
@@ -122,14 +134,7 @@ def _refused(p: _Problems, driver: Driver, writes: list[Any], what: str,
              values: Mapping[str, float]) -> None:
     """``write(values)`` must raise UsageError with nothing sent."""
     sent = len(writes)
-    try:
-        driver.write(values)
-    except UsageError:
-        pass
-    except Exception as err:
-        p.add(f"write of {what} raised {type(err).__name__} ({err}), not UsageError")
-    else:
-        p.add(f"write of {what} was not refused")
+    p.expect(f"write of {what}", UsageError, lambda: driver.write(values))
     if len(writes) > sent:
         p.add(f"write of {what} reached the backend ({writes[sent:]}): a refused write "
               "must send nothing")
@@ -175,15 +180,7 @@ def _reads(p: _Problems, driver: Driver) -> None:
         for name, value in got.items():
             if not (type(value) is float and math.isfinite(value)):
                 p.add(f"read({names}): {name} = {value!r} is not a finite float")
-    try:
-        driver.read([UNKNOWN])
-    except UsageError:
-        pass
-    except Exception as err:
-        p.add(f"read of an unknown output raised {type(err).__name__} ({err}), not "
-              "UsageError")
-    else:
-        p.add("read of an unknown output was not refused")
+    p.expect("read of an unknown output", UsageError, lambda: driver.read([UNKNOWN]))
 
 
 def _read_backs(p: _Problems, driver: Driver, says: Mapping[str, bool]
@@ -242,16 +239,8 @@ def check_driver(driver: Driver) -> list[str]:
             p.add(f"reads_back({name!r}) gave {r!r}, not True or False")
         says[name] = r is True
     _clock(p, driver)
-    for what, call in (("write", lambda: driver.write({})),
-                       ("read", lambda: driver.read(None))):
-        try:
-            call()
-        except DriverError:
-            pass
-        except Exception as err:
-            p.add(f"{what} before open raised {type(err).__name__} ({err}), not DriverError")
-        else:
-            p.add(f"{what} before open was not refused")
+    p.expect("write before open", DriverError, lambda: driver.write({}))
+    p.expect("read before open", DriverError, lambda: driver.read(None))
     good: dict[str, float] = {}
     with _counting(driver) as calls:
         try:
@@ -276,12 +265,5 @@ def check_driver(driver: Driver) -> list[str]:
         p.check("a second close()", driver.close)
         if len(calls["_close"]) != 1:
             p.add(f"close() twice ran _close {len(calls['_close'])} times, not once")
-    try:
-        driver.write(good)
-    except DriverError:
-        pass
-    except Exception as err:
-        p.add(f"write after close raised {type(err).__name__} ({err}), not DriverError")
-    else:
-        p.add("write after close was not refused")
+    p.expect("write after close", DriverError, lambda: driver.write(good))
     return p.found
