@@ -17,7 +17,6 @@ The experiment's record stays in a run-like folder (profile copy, meta.json with
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import datetime as _dt
 import math
@@ -32,13 +31,14 @@ from carlatune.drivers import referenced
 from carlatune.errors import CarlatuneError, SafetyStop, UsageError
 from carlatune.profile import Profile, load_profile, profile_hash
 from carlatune.profile.model import Excitation
-from carlatune.session import DRY_RUN, build_driver, plant_seed
+from carlatune.session import DRY_RUN, MachineLocking, build_driver, plant_seed
 
 if TYPE_CHECKING:
     from carlatune.drivers.base import Driver
     from carlatune.identify.fit import Identification
     from carlatune.identify.predict import RuleResult
     from carlatune.identify.record import Record
+    from carlatune.machinelock import MachineLock
     from carlatune.process_model import ProcessModel
     from carlatune.rundir import RunDir
 
@@ -50,8 +50,10 @@ NEEDED = ("pv", "u")
 
 
 @dataclass
-class Plan:
-    """The experiment, built and checked, with nothing opened or written yet."""
+class Plan(MachineLocking):
+    """The experiment, built and checked, with nothing opened or written yet. It takes the
+    machine's lock as a run does (:meth:`MachineLocking.machine_lock`): before the
+    confirmation, until the values are put back."""
 
     profile: Profile
     mode: str
@@ -72,22 +74,8 @@ class Plan:
     kinds: tuple[str, ...]
     files: Mapping[str, referenced.Referenced] = field(default_factory=dict)
     model_out: Path | None = None
-    _lock: Any = field(default=None, repr=False)
-
-    def machine_lock(self) -> contextlib.AbstractContextManager[object]:
-        """The lock on the machine, as a run takes it (:meth:`carlatune.session.Plan.
-        machine_lock`): before the confirmation, until the values are put back; none for
-        a dry run's simulated plant."""
-        if self.mode == DRY_RUN:
-            return contextlib.nullcontext()
-        if self._lock is None:
-            from carlatune.machinelock import lock_for
-
-            self._lock = lock_for(self.driver, run_dir=self.run_path, command="identify")
-            if self._lock is None:
-                return contextlib.nullcontext()
-        lock: contextlib.AbstractContextManager[object] = self._lock
-        return lock
+    command: str = "identify"
+    _lock: MachineLock | None = field(default=None, repr=False)
 
     @property
     def sp(self) -> str:

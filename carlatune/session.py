@@ -124,8 +124,37 @@ def default_run_dir(profile: Profile) -> Path:
     return default_path(profile.name)
 
 
+class MachineLocking:
+    """What a plan that drives a machine (a run's, :class:`Plan`; an experiment's,
+    :class:`carlatune.experiment.Plan`) takes on it: the lock of
+    :mod:`carlatune.machinelock`. The dataclass deriving from it holds the fields."""
+
+    mode: str
+    driver: Driver
+    run_path: Path
+    #: the command the plan is for, as the machine's lock names its holder
+    command: str
+    _lock: MachineLock | None
+
+    def machine_lock(self) -> contextlib.AbstractContextManager[object]:
+        """The lock on the machine: taken before the first read of the machine, held until
+        the values from before the run are put back; re-entrant, so a command may take it
+        before its confirmation prompt and the run again. Made when first asked for, since
+        a plan is built before anything is opened. A dry run's simulated plant is its own,
+        as is any machine without a bus address: no lock."""
+        if self.mode == DRY_RUN:
+            return contextlib.nullcontext()
+        if self._lock is None:
+            from carlatune.machinelock import lock_for
+
+            self._lock = lock_for(self.driver, run_dir=self.run_path, command=self.command)
+            if self._lock is None:
+                return contextlib.nullcontext()
+        return self._lock
+
+
 @dataclasses.dataclass
-class Plan:
+class Plan(MachineLocking):
     """Everything a run needs, built and checked, with nothing opened or written yet."""
 
     profile: Profile
@@ -140,24 +169,9 @@ class Plan:
     files: Mapping[str, referenced.Referenced] = dataclasses.field(default_factory=dict)
     #: a resumed run's learning trials done so far (None: a new run)
     done: int | None = None
-    #: the command the plan is for (run, resume, apply), as the machine's lock names it
+    #: run, resume or apply
     command: str = RUN
     _lock: MachineLock | None = dataclasses.field(default=None, repr=False)
-
-    def machine_lock(self) -> contextlib.AbstractContextManager[object]:
-        """The lock on the machine (:mod:`carlatune.machinelock`): taken before the first
-        read of the machine, held until the values from before the run are put back;
-        re-entrant, so a command may take it before its confirmation prompt and the run
-        again. A dry run's simulated plant is its own: no lock."""
-        if self.mode == DRY_RUN:
-            return contextlib.nullcontext()
-        if self._lock is None:
-            from carlatune.machinelock import lock_for
-
-            self._lock = lock_for(self.driver, run_dir=self.run_path, command=self.command)
-            if self._lock is None:
-                return contextlib.nullcontext()
-        return self._lock
 
 
 def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,

@@ -155,6 +155,22 @@ def test_the_key_is_the_bus_address_however_it_is_written(tmp_path: Path) -> Non
         assert not list(lock_dir().glob("*.lock"))
 
 
+def test_an_experiment_and_a_run_take_one_lock_on_one_machine(tmp_path: Path) -> None:
+    from carlatune import experiment
+
+    tank = Path(__file__).parent / "data" / "thirdparty" / "tank.yaml"
+    identify = experiment.plan(tank, mode=session.RUN, out=tmp_path / "identify")
+    tune = session.plan(tank, mode=session.RUN, out=tmp_path / "run")
+    assert identify.machine_lock() is identify.machine_lock()  # made once, re-entrant
+    by_identify = pytest.raises(MachineLocked, match=r"carlatune identify of .*identify")
+    with identify.machine_lock(), by_identify:
+        tune.machine_lock().__enter__()
+    with tune.machine_lock(), pytest.raises(MachineLocked, match=r"carlatune run of .*run"):
+        identify.machine_lock().__enter__()
+    # nothing was opened or written: the plans only name the machine
+    assert not (tmp_path / "identify").exists() and not (tmp_path / "run").exists()
+
+
 # -- run, resume and apply --------------------------------------------------------------------
 @pytest.mark.slow
 @pytest.mark.timeout(120)
