@@ -3,38 +3,28 @@
 from __future__ import annotations
 
 import collections
-import itertools
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import can
 import pytest
-from carlatune.drivers.can.bus import BusConfig
-from carlatune.drivers.can.dbc import CanLayout
 from carlatune.drivers.can.driver import CanDriver
 from carlatune.drivers.registry import driver_class
 from carlatune.drivers.serve.can import CanPlantServer
-from carlatune.drivers.serve.maps import generated_files
-from carlatune.drivers.serve.run import machine_can_files
 
 from carlatune.errors import DriverError, DriverTimeout, ProfileError
-from tests.toy_plant import NAME, ToyLag
-
-_channels = itertools.count()
+from tests.toy_plant import NAME, ServedCan, can_channel, toy_maps
 
 
 @pytest.fixture
 def maps_dir(tmp_path: Path) -> Path:
-    for name, text in generated_files(NAME, ToyLag()).items():
-        (tmp_path / name).write_text(text)
-    return tmp_path
+    return toy_maps(tmp_path)
 
 
 @pytest.fixture
 def channel() -> str:
-    return f"carlatune-test-{next(_channels)}-{time.monotonic_ns()}"
+    return can_channel()
 
 
 def make_driver(maps_dir: Path, channel: str, **keys: object) -> CanDriver:
@@ -47,17 +37,8 @@ def make_driver(maps_dir: Path, channel: str, **keys: object) -> CanDriver:
 
 @pytest.fixture
 def served(channel: str) -> Iterator[CanPlantServer]:
-    plant = ToyLag()
-    section, db = machine_can_files(NAME, plant)
-    layout = CanLayout.build(db, list(section.mapping("commands")), "commands")
-    server = CanPlantServer(plant, layout, BusConfig("virtual", channel))
-    ready = threading.Event()
-    thread = threading.Thread(target=server.serve, args=(ready.set,), daemon=True)
-    thread.start()
-    assert ready.wait(5)
-    yield server
-    server.stop.set()
-    thread.join(5)
+    with ServedCan(channel=channel) as served:
+        yield served.server
 
 
 @pytest.mark.timeout(20)

@@ -5,9 +5,6 @@ python-can's ``virtual`` bus; and a driver that breaks the contract, caught."""
 
 from __future__ import annotations
 
-import itertools
-import threading
-import time
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -15,24 +12,18 @@ from typing import Any
 import pytest
 import yaml
 from carlatune.drivers.base import Driver
-from carlatune.drivers.can.bus import BusConfig
-from carlatune.drivers.can.dbc import CanLayout
 from carlatune.drivers.check import UNKNOWN, check_driver
 from carlatune.drivers.registry import available, driver_class
-from carlatune.drivers.serve.can import CanPlantServer
-from carlatune.drivers.serve.maps import generated_files
-from carlatune.drivers.serve.run import machine_can_files
 from carlatune.drivers.sim.driver import SimDriver
 from carlatune.drivers.sim.plant import PLANTS, make_plant
 
 from tests.served import profile_copy, serving
 from tests.thirdparty_drive import running
-from tests.toy_plant import NAME, ToyLag, free_port
+from tests.toy_plant import NAME, ServedCan, ToyLag, free_port, toy_maps
 
 THIRDPARTY = Path(__file__).resolve().parent / "data" / "thirdparty"
 #: the registered drivers this file checks, each by a test below
 CHECKED = {"sim", "modbus", "can"}
-_channels = itertools.count()
 
 
 def test_every_registered_driver_is_checked_here() -> None:
@@ -72,20 +63,8 @@ def test_the_modbus_driver_keeps_it_against_the_third_party_drive() -> None:
 def can_bus(tmp_path: Path) -> Iterator[tuple[Path, str]]:
     """The toy plant answering on a ``virtual`` CAN channel from a thread: its map folder
     and the channel."""
-    channel = f"carlatune-contract-{next(_channels)}-{time.monotonic_ns()}"
-    for name, text in generated_files(NAME, ToyLag()).items():
-        (tmp_path / name).write_text(text)
-    plant = ToyLag()
-    section, db = machine_can_files(NAME, plant)
-    layout = CanLayout.build(db, list(section.mapping("commands")), "commands")
-    server = CanPlantServer(plant, layout, BusConfig("virtual", channel))
-    ready = threading.Event()
-    thread = threading.Thread(target=server.serve, args=(ready.set,), daemon=True)
-    thread.start()
-    assert ready.wait(5)
-    yield tmp_path, channel
-    server.stop.set()
-    thread.join(5)
+    with ServedCan() as served:
+        yield toy_maps(tmp_path), served.channel
 
 
 @pytest.mark.timeout(30)

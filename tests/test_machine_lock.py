@@ -25,33 +25,7 @@ from carlatune.errors import MachineLocked, UsageError
 from carlatune.machinelock import ENV, MachineLock, lock_dir
 from tests.served import journal, profile_copy, run, serving
 from tests.served_machine import Run, held, set_stroke
-from tests.toy_plant import ServedModbus, free_port
-
-TOY = """\
-name: toy-lock
-machine: toy-bus
-driver:
-  modbus: {{map: toy.modbus.yaml, url: '{url}', retries: 0}}
-parameters:
-  gain: {{low: 0.5, high: 3.0, baseline: 1.0}}
-signals:
-  y: {{}}
-  done: {{}}
-  cost: {{}}
-trial:
-  duration: 1.2
-  sample_rate: 20
-  excitation:
-    - {{at: 0.0, write: {{u: 1.0}}}}
-  end_when:
-    - {{signal: done, above: 0.5}}
-reward:
-  terms:
-    - {{metric: final, signal: cost, weight: -1.0}}
-stop:
-  trials: 1
-seed: 5
-"""
+from tests.toy_plant import ServedModbus, free_port, toy_profile
 
 
 def lock(key: str = "modbus tcp://127.0.0.1:9 device 1", run_dir: str = "runs/a",
@@ -180,7 +154,9 @@ def test_run_resume_and_apply_on_a_locked_machine_exit_6_and_send_nothing(
     with ServedModbus(url) as served:
         (tmp_path / "toy.modbus.yaml").write_text(served.map_text)
         profile = tmp_path / "toy.yaml"
-        profile.write_text(TOY.format(url=url))
+        profile.write_text(toy_profile(
+            "toy-lock", {"modbus": {"map": "toy.modbus.yaml", "url": url, "retries": 0}},
+            parameters={"gain": {"low": 0.5, "high": 3.0}}, stop={"trials": 1}))
         done = session.plan(profile, mode=session.RUN, out=tmp_path / "done")
         session.execute(done)  # a finished run, to resume and to apply
         assert [r["kind"] for r in journal(tmp_path / "done")][-1] == "restore"

@@ -19,8 +19,7 @@ from carlatune.journal import Kind, TrialRecord
 from carlatune.profile import parse_profile
 from tests.served import journal, profile_copy, serving
 from tests.served_machine import Run, operator
-from tests.test_machine_lock import TOY
-from tests.toy_plant import ServedModbus, free_port
+from tests.toy_plant import ServedModbus, free_port, toy_profile
 from tests.toy_plant import register as register_toy
 
 #: the spare register of the toy's map in these tests, and what the operator left in it
@@ -31,11 +30,11 @@ LEFT = 77.0
 
 def toy(tmp_path: Path, url: str, served: ServedModbus, **safety: Any) -> Path:
     (tmp_path / "toy.modbus.yaml").write_text(served.map_text)
-    data = yaml.safe_load(TOY.format(url=url))
-    data["safety"] = {"owner": "owner", **safety}
-    data["stop"]["trials"] = 4
     path = tmp_path / "toy.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    path.write_text(toy_profile(
+        "toy-owner", {"modbus": {"map": "toy.modbus.yaml", "url": url, "retries": 0}},
+        parameters={"gain": {"low": 0.5, "high": 3.0}}, safety={"owner": "owner", **safety},
+        stop={"trials": 4}))
     return path
 
 

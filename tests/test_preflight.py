@@ -19,7 +19,7 @@ from pymodbus.constants import ExcCodes
 from carlatune.cli import main
 from carlatune.derived import DERIVATIONS
 from carlatune.preflight import SAMPLED_CORNERS, corners
-from tests.toy_plant import ServedModbus, free_port
+from tests.toy_plant import ServedModbus, free_port, toy_profile
 from tests.toys import LAG_PROFILE
 
 TANK_MAP = """\
@@ -298,35 +298,13 @@ def test_corners_all_of_them_for_few_parameters_a_fixed_sample_for_many() -> Non
 
 # -- run against a real Modbus server: refused before a single write ----------------------
 
-TOY_PROFILE = """\
-name: toy-bus
-driver:
-  modbus:
-    map: toy.modbus.yaml
-    url: {url}
-    timeout: 0.5
-    retries: 1
-parameters:
-  gain:
-    low: 0.0
-    high: {high}
-    baseline: 1.0
-signals:
-  y: {{}}
-  done: {{}}
-  cost: {{}}
-trial:
-  duration: 2.0
-  sample_rate: 20
-  excitation:
-    - {{at: 0.0, write: {{u: {u}}}}}
-  end_when:
-    - {{signal: done, above: 0.5}}
-reward:
-  terms:
-    - {{metric: final, signal: cost, weight: -1.0}}
-stop: {{trials: 1}}
-"""
+def toy(url: str, high: float, u: float) -> str:
+    return toy_profile(
+        "toy-bus", {"modbus": {"map": "toy.modbus.yaml", "url": url, "timeout": 0.5,
+                               "retries": 1}},
+        parameters={"gain": {"high": high}},
+        trial={"duration": 2.0, "excitation": [{"at": 0.0, "write": {"u": u}}]},
+        stop={"trials": 1})
 
 
 @pytest.fixture
@@ -362,14 +340,14 @@ def test_run_refuses_before_any_write_reaches_the_machine(
     srv, writes = counted
     (tmp_path / "toy.modbus.yaml").write_text(srv.map_text)
     path = tmp_path / "toy.yaml"
-    path.write_text(TOY_PROFILE.format(url=srv.url, high=high, u=u))
+    path.write_text(toy(str(srv.url), high, u))
     code, _, err = invoke("run", str(path), "--yes", "--out", str(tmp_path / "run"))
     assert code == 2
     assert err.startswith(f"carlatune: error: {path}:{line_with(path, line_snippet)}: "
                           f"{key}: {message}"), err
     assert writes == [] and not (tmp_path / "run").exists()
     # the same run with the value inside the limits does write, and is counted
-    path.write_text(TOY_PROFILE.format(url=srv.url, high=5.0, u=2.0))
+    path.write_text(toy(str(srv.url), 5.0, 2.0))
     code, _, err = invoke("run", str(path), "--yes", "--out", str(tmp_path / "run"),
                           "--quiet")
     assert code == 0, err

@@ -9,19 +9,13 @@ bus) nothing can be read back, and the journal says so."""
 
 from __future__ import annotations
 
-import itertools
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from carlatune.drivers.can.bus import BusConfig
-from carlatune.drivers.can.dbc import CanLayout
 from carlatune.drivers.registry import driver_class
 from carlatune.drivers.serve.can import CanPlantServer
-from carlatune.drivers.serve.maps import generated_files
-from carlatune.drivers.serve.run import machine_can_files
 
 from carlatune.journal import read_journal
 from carlatune.profile import parse_profile
@@ -31,7 +25,7 @@ from carlatune.tuner import Tuner
 from tests.modbus_proxy import DROP_REPLY, FORWARD, ModbusProxy, float_write, with_float
 from tests.served import journal, profile_copy, run, serving, summary
 from tests.served_machine import START, STROKE, edit, held, set_stroke
-from tests.toy_plant import NAME, ToyLag, free_port
+from tests.toy_plant import NAME, ServedCan, ToyLag, free_port, toy_maps, toy_profile
 from tests.toys import RandomSearch
 
 pytestmark = pytest.mark.slow
@@ -126,65 +120,21 @@ def test_a_start_edge_the_device_does_not_keep_is_not_called_put_back(tmp_path: 
 
 
 # -- CAN ---------------------------------------------------------------------------------------
-_channels = itertools.count()
-
-CAN_PROFILE = """\
-name: toy-can
-machine: toy-bus
-driver:
-  can:
-    map: {NAME}.can.yaml
-    interface: virtual
-    channel: {channel}
-    bus_options: {{}}
-    timeout: 1.0
-parameters:
-  gain: {{low: 0.0, high: 5.0, baseline: 1.0}}
-signals:
-  y: {{}}
-  done: {{}}
-  cost: {{}}
-trial:
-  duration: 1.5
-  sample_rate: 20
-  excitation:
-    - {{at: 0.0, write: {{u: 1.0}}}}
-  end_when:
-    - {{signal: done, above: 0.5}}
-reward:
-  terms:
-    - {{metric: final, signal: cost, weight: -1.0}}
-safety:
-  restore: {{u: 0.0}}
-stop:
-  trials: 2
-seed: 1
-"""
-
-
 @pytest.fixture
 def can_bus(tmp_path: Path) -> Iterator[tuple[str, CanPlantServer]]:
-    for name, text in generated_files(NAME, ToyLag()).items():
-        (tmp_path / name).write_text(text)
-    channel = f"carlatune-truth-{next(_channels)}-{time.monotonic_ns()}"
-    plant = ToyLag(episode=0.3)
-    section, db = machine_can_files(NAME, plant)
-    layout = CanLayout.build(db, list(section.mapping("commands")), "commands")
-    server = CanPlantServer(plant, layout, BusConfig("virtual", channel))
-    ready = threading.Event()
-    thread = threading.Thread(target=server.serve, args=(ready.set,), daemon=True)
-    thread.start()
-    assert ready.wait(5)
-    yield channel, server
-    server.stop.set()
-    thread.join(5)
+    toy_maps(tmp_path)
+    with ServedCan(ToyLag(episode=0.3)) as served:
+        yield served.channel, served.server
 
 
 @pytest.mark.timeout(60)
 def test_over_can_the_restore_is_sent_and_said_not_read_back(
         tmp_path: Path, can_bus: tuple[str, CanPlantServer]) -> None:
     channel, served = can_bus
-    text = CAN_PROFILE.format(NAME=NAME, channel=channel)
+    text = toy_profile("toy-can", {"can": {"map": f"{NAME}.can.yaml", "interface": "virtual",
+                                           "channel": channel, "bus_options": {},
+                                           "timeout": 1.0}},
+                       trial={"duration": 1.5}, safety={"restore": {"u": 0.0}}, seed=1)
     prof = parse_profile(text, source=tmp_path / "toy-can.yaml")
     config = dict(prof.driver_config)
     driver = driver_class("can").from_config(config, base_dir=tmp_path)

@@ -8,7 +8,6 @@ import hashlib
 import json
 import shutil
 import signal
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,11 +15,7 @@ from typing import Any
 
 import pytest
 import yaml
-from carlatune.drivers.can.bus import BusConfig
-from carlatune.drivers.can.dbc import CanLayout
-from carlatune.drivers.serve.can import CanPlantServer
 from carlatune.drivers.serve.maps import generated_files
-from carlatune.drivers.serve.run import machine_can_files
 from click.testing import CliRunner
 
 from carlatune import session
@@ -30,7 +25,7 @@ from carlatune.journal import read_journal
 from carlatune.profile.load import builtin_dir
 from carlatune.rundir import RunDir
 from tests.clihelp import carlatune, popen
-from tests.toy_plant import NAME, ServedModbus, ToyLag, free_port
+from tests.toy_plant import NAME, ServedCan, ServedModbus, ToyLag, free_port, toy_profile
 
 PROFILES = Path(__file__).resolve().parent.parent / "profiles"
 TIME_SCALE = 20.0
@@ -211,35 +206,12 @@ def test_built_in_profiles_have_their_package_files_copied(tmp_path: Path) -> No
 
 
 # -- on the machine: Modbus against a served plant, CAN on python-can's virtual bus -------
-
-TOY = """\
-name: toy-files
-machine: toy-bus
-driver:
-  {driver}
-parameters:
-  gain: {{low: 0.5, high: 3.0, baseline: 1.0}}
-signals:
-  y: {{}}
-  done: {{}}
-  cost: {{}}
-trial:
-  duration: 1.2
-  sample_rate: 20
-  excitation:
-    - {{at: 0.0, write: {{u: 1.0}}}}
-  end_when:
-    - {{signal: done, above: 0.5}}
-reward:
-  terms:
-    - {{metric: final, signal: cost, weight: -1.0}}
-safety:
-  restore: {{u: 0.0}}   # a CAN command has no read-back: what to put back
-  sample_lag: null      # time scale 20: 400 readings a wall second, which a link falls behind
-stop:
-  trials: 2
-seed: 5
-"""
+def toy(driver: dict[str, Any]) -> str:
+    return toy_profile(
+        "toy-files", driver, parameters={"gain": {"low": 0.5, "high": 3.0}},
+        # a CAN command has no read-back: what to put back; at time scale 20, 400 readings
+        # a wall second, which a link falls behind
+        safety={"restore": {"u": 0.0}, "sample_lag": None})
 
 
 @pytest.mark.slow
@@ -251,8 +223,8 @@ def test_a_run_on_a_modbus_machine_resumes_with_its_map_edited_and_moved(
     served = ServedModbus(url, time_scale=TIME_SCALE)
     (mine / "toy.modbus.yaml").write_text(served.map_text)
     profile = mine / "toy.yaml"
-    profile.write_text(TOY.format(driver=f"modbus: {{map: toy.modbus.yaml, url: '{url}', "
-                                         f"retries: 0, time_scale: {TIME_SCALE}}}"))
+    profile.write_text(toy({"modbus": {"map": "toy.modbus.yaml", "url": url, "retries": 0,
+                                       "time_scale": TIME_SCALE}}))
     run = tmp_path / "run"
     # nothing listens yet: the run stops at its first connection, before any trial
     r = carlatune("run", str(profile), "--yes", "--out", str(run))
@@ -271,19 +243,8 @@ def test_a_run_on_a_modbus_machine_resumes_with_its_map_edited_and_moved(
 @pytest.fixture
 def can_bus() -> Iterator[str]:
     """The toy plant served on a fresh virtual channel, in a thread."""
-    channel = f"carlatune-files-{time.monotonic_ns()}"
-    plant = ToyLag()
-    section, db = machine_can_files(NAME, plant)
-    layout = CanLayout.build(db, list(section.mapping("commands")), "commands")
-    server = CanPlantServer(plant, layout, BusConfig("virtual", channel),
-                            time_scale=TIME_SCALE)
-    ready = threading.Event()
-    thread = threading.Thread(target=server.serve, args=(ready.set,), daemon=True)
-    thread.start()
-    assert ready.wait(5)
-    yield channel
-    server.stop.set()
-    thread.join(5)
+    with ServedCan(time_scale=TIME_SCALE) as served:
+        yield served.channel
 
 
 @pytest.mark.parametrize("layout", ["dbc beside the profile", "a map naming its dbc"])
@@ -306,7 +267,7 @@ def test_a_run_on_a_can_machine_resumes_without_its_dbc(tmp_path: Path, can_bus:
         section = {"map": f"maps/{NAME}.can.yaml", **bus}
         recorded = {"driver.can.map", "driver.can.dbc"}
     profile = mine / "toy.yaml"
-    profile.write_text(TOY.format(driver=f"can: {json.dumps(section)}"))
+    profile.write_text(toy({"can": section}))
     run = tmp_path / "run"
     unfinished(profile, run, mode=session.RUN)
     assert set(meta(run)["files"]) == recorded

@@ -22,53 +22,15 @@ from pathlib import Path
 
 import pytest
 import yaml
-from carlatune.drivers.serve.maps import generated_files
 
 from tests.served import cli, env, journal, serving
-from tests.toy_plant import NAME, ToyLag, free_port
+from tests.toy_plant import NAME, free_port, toy_maps, toy_profile
 
 pytestmark = pytest.mark.slow
 
 TRIALS = 200
 TOY = Path(__file__).resolve().parent / "toy_plant.py"
 READ_INPUT = 4  # Modbus function code
-
-PROFILE = """\
-name: toy-soak
-machine: toy-bus
-driver:
-  modbus:
-    map: {map}
-    url: {url}
-    timeout: 0.05
-    retries: 1
-    backoff: 0.01
-    time_scale: 20
-parameters:
-  gain: {{low: 0.0, high: 5.0, baseline: 1.0}}
-signals:
-  y: {{}}
-  done: {{}}
-  cost: {{}}
-trial:
-  duration: 1.2
-  sample_rate: 20
-  excitation:
-    - {{at: 0.0, write: {{u: 1.0}}}}
-  end_when:
-    - {{signal: done, above: 0.5}}
-reward:
-  terms:
-    - {{metric: final, signal: cost, weight: -1.0}}
-  failed: -10.0
-safety:
-  max_failures: 20
-  sample_lag: null   # time scale 20: 400 readings a wall second, which a link falls behind
-stop:
-  trials: {trials}
-seed: 5
-"""
-
 
 class FaultyProxy:
     """Forwards Modbus TCP between a client and a server; drops or delays a seeded random
@@ -167,16 +129,20 @@ class FaultyProxy:
 
 @pytest.mark.timeout(150)
 def test_soak_through_a_proxy_that_drops_and_delays_replies(tmp_path: Path) -> None:
-    for name, text in generated_files(NAME, ToyLag()).items():
-        (tmp_path / name).write_text(text)
+    toy_maps(tmp_path)
     port = free_port()
     with serving(NAME, "--modbus", f"tcp://127.0.0.1:{port}", "--time-scale", "20",
                  program=[sys.executable, str(TOY)], log=tmp_path / "serve.log"), \
             FaultyProxy(("127.0.0.1", port), seed=11, drop=0.03, delay=0.03,
                         warm_up=60) as proxy:
         profile = tmp_path / "soak.yaml"
-        profile.write_text(PROFILE.format(map=tmp_path / f"{NAME}.modbus.yaml",
-                                          url=f"tcp://127.0.0.1:{proxy.port}", trials=TRIALS))
+        profile.write_text(toy_profile(
+            "toy-soak", {"modbus": {"map": str(tmp_path / f"{NAME}.modbus.yaml"),
+                                    "url": f"tcp://127.0.0.1:{proxy.port}", "timeout": 0.05,
+                                    "retries": 1, "backoff": 0.01, "time_scale": 20}},
+            reward={"failed": -10.0}, stop={"trials": TRIALS},
+            # time scale 20: 400 readings a wall second, which a link falls behind
+            safety={"max_failures": 20, "sample_lag": None}))
         try:
             out = subprocess.run(cli("run", str(profile), "--yes", "--json", "--quiet",
                                      "--out", str(tmp_path / "run")),

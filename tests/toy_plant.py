@@ -8,17 +8,22 @@ with this plant registered, so tests can serve it in a separate process.
 
 from __future__ import annotations
 
+import copy
+import itertools
 import math
 import sys
+import threading
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from carlatune.drivers.base import Channel
 from carlatune.drivers.sim.plant import PLANTS, Plant, register_plant
 
 if TYPE_CHECKING:
+    from carlatune.drivers.serve.can import CanPlantServer
     from pymodbus.pdu import ModbusPDU
 
 NAME = "toy-bus"
@@ -84,6 +89,95 @@ if __name__ == "__main__":
 
 
 # -- helpers for the field-bus tests ---------------------------------------------------------
+#: what :func:`toy_profile` starts from, after its name, machine and driver: the gain tuned,
+#: u stepped to 1 as the trial starts, the trial ended by done, the reward -final(cost)
+PROFILE: dict[str, Any] = {
+    "parameters": {"gain": {"low": 0.0, "high": 5.0, "baseline": 1.0}},
+    "signals": {"y": {}, "done": {}, "cost": {}},
+    "trial": {"duration": 1.2, "sample_rate": 20,
+              "excitation": [{"at": 0.0, "write": {"u": 1.0}}],
+              "end_when": [{"signal": "done", "above": 0.5}]},
+    "reward": {"terms": [{"metric": "final", "signal": "cost", "weight": -1.0}]},
+    "stop": {"trials": 2},
+    "seed": 5,
+}
+
+
+def _merged(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(dict(base))
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def toy_profile(name: str, driver: Mapping[str, Any], **sections: Any) -> str:
+    """The text of a profile of the toy plant's field-bus twin (``machine: toy-bus``,
+    :data:`PROFILE`), named ``name``, with the driver section ``driver`` (``{"modbus":
+    {...}}``). ``sections`` are
+    merged over its top-level keys: a mapping into a mapping key by key (``parameters=
+    {"gain": {"high": 3.0}}`` keeps the gain's low and baseline), anything else, a list
+    included, replaces."""
+    import yaml
+
+    data = _merged({"name": name, "machine": NAME, "driver": dict(driver), **PROFILE}, sections)
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+def toy_maps(folder: Path) -> Path:
+    """``folder``, holding the toy plant's map files (``toy-bus.modbus.yaml``,
+    ``toy-bus.can.yaml``, ``toy-bus.dbc``), as ``carlatune serve`` serves it."""
+    from carlatune.drivers.serve.maps import generated_files
+
+    for name, text in generated_files(NAME, ToyLag()).items():
+        (folder / name).write_text(text)
+    return folder
+
+
+_can_channels = itertools.count()
+
+
+def can_channel() -> str:
+    """A python-can ``virtual`` channel no other test uses: virtual channels are global to
+    the process, so a fresh name keeps any other test's bus off this one."""
+    return f"carlatune-toy-{next(_can_channels)}-{time.monotonic_ns()}"
+
+
+class ServedCan:
+    """A plant (the toy plant unless given) answering on a python-can ``virtual`` channel
+    (``channel``, a fresh one unless given) from a thread, for one test; ``server`` is what
+    it latched."""
+
+    def __init__(self, plant: Plant | None = None, *, channel: str | None = None,
+                 time_scale: float = 1.0) -> None:
+        from carlatune.drivers.can.bus import BusConfig
+        from carlatune.drivers.can.dbc import CanLayout
+        from carlatune.drivers.serve.can import CanPlantServer
+        from carlatune.drivers.serve.run import machine_can_files
+
+        self.channel = channel if channel is not None else can_channel()
+        self.plant = plant if plant is not None else ToyLag()
+        section, db = machine_can_files(NAME, self.plant)
+        layout = CanLayout.build(db, list(section.mapping("commands")), "commands")
+        self.server: CanPlantServer = CanPlantServer(
+            self.plant, layout, BusConfig("virtual", self.channel), time_scale=time_scale)
+        self._ready = threading.Event()
+        self._thread = threading.Thread(target=self.server.serve, args=(self._ready.set,),
+                                        daemon=True)
+
+    def __enter__(self) -> ServedCan:
+        self._thread.start()
+        if not self._ready.wait(5):
+            raise RuntimeError("the toy CAN server did not start")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.server.stop.set()
+        self._thread.join(5)
+
+
 def free_port() -> int:
     import socket
 
