@@ -47,6 +47,9 @@ class TrialResult:
     #: failed on the link to the machine (connection refused or lost, no answer): an
     #: outage, which may pass, rather than a fault of the candidate
     link_failed: bool = False
+    #: the start input may still be high: its drop (``start = 0``) did not reach the
+    #: machine, so the next trial drops it first (``start_high`` of :func:`run_trial`)
+    start_high: bool = False
 
 
 def written_values(profile: Profile, candidate: Mapping[str, float]) -> dict[str, float]:
@@ -177,12 +180,14 @@ def fell_behind(driver: Driver, rate: float, samples: int, elapsed: float,
 def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
               previous: Mapping[str, float] | None = None, *,
               track: dict[str, float] | None = None,
-              check: Callable[[], None] | None = None) -> TrialResult:
+              check: Callable[[], None] | None = None,
+              start_high: bool = False) -> TrialResult:
     """Run one trial with the given channel values (``previous``: the values the machine
     holds now, for ramps; ``track``: updated as the ramp writes, see :func:`ramp`;
-    ``check``: called before the first write, the run's ownership check). Driver errors
-    and a sampling that falls behind make a failed trial, envelope violations an aborted
-    one; :class:`SafetyStop` and interrupts propagate."""
+    ``check``: called before the first write, the run's ownership check; ``start_high``:
+    the machine may hold the start input high, the last trial's :attr:`TrialResult.
+    start_high`). Driver errors and a sampling that falls behind make a failed trial,
+    envelope violations an aborted one; :class:`SafetyStop` and interrupts propagate."""
     trial = profile.trial
     clock = driver.clock
     watchdog = profile.safety.watchdog
@@ -194,6 +199,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
     status, error = OK, None
     link_failed = False
     started = False
+    high = start_high and trial.start is not None
     t0 = clock.now()
     held: dict[str, float] | None = dict(previous) if previous is not None else None
     try:
@@ -204,7 +210,16 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
         except SetWriteError as err:
             held = err.position
             raise
-        clock.sleep(trial.settle)
+        if high and trial.start is not None:
+            # the last trial's drop of the start edge was lost with the link: writing
+            # start = 1 onto a start the machine still holds high is no rising edge, and
+            # the machine would go on showing the last trial; drop it first, through the
+            # settle (at least a sample period, as at a trial's end, for a polling machine)
+            driver.write({trial.start: 0.0})
+            high = False
+            clock.sleep(max(trial.settle, 1.0 / trial.sample_rate))
+        else:
+            clock.sleep(trial.settle)
         pending = sorted(trial.excitation, key=lambda x: x.at)
         if trial.start is not None:
             # before the write: a start edge whose answer is lost may be on the machine,
@@ -263,6 +278,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
                 # edge is seen even by a machine that polls its inputs (as a PLC scans)
                 clock.sleep(1.0 / trial.sample_rate)
             except DriverError as err:
+                high = True
                 if status == OK:
                     status, error, link_failed = FAILED, str(err), is_link_failure(err)
     if status == ABORTED and profile.safety.abort_writes:
@@ -276,7 +292,7 @@ def run_trial(driver: Driver, profile: Profile, values: Mapping[str, float],
     for i, name in enumerate(names):
         signals[name] = data[:, i]
     result = TrialResult(status, None, error=error, duration=duration, signals=signals,
-                         holding=held, link_failed=link_failed)
+                         holding=held, link_failed=link_failed, start_high=high)
     if status == OK:
         try:
             result.reward, result.metrics = score(profile, signals)

@@ -155,6 +155,8 @@ class Tuner:
         self._restore_attempts = 0
         #: the last trial failed on the link to the machine (an outage, which may pass)
         self._link_failed = False
+        #: the last trial's drop of its start edge did not reach the machine
+        self._start_high = False
         #: what the machine held before the first write, put back on every way out (None:
         #: not read yet, so nothing was written either)
         self.before: Before | None = None
@@ -308,8 +310,10 @@ class Tuner:
         # the restore knowing where the machine is, on a medium that cannot be read too
         result = run_trial(self.driver, self.profile, written, self.holding,
                            track=self.holding,
-                           check=self.owner.check if self.owner is not None else None)
+                           check=self.owner.check if self.owner is not None else None,
+                           start_high=self._start_high)
         self._link_failed = result.link_failed
+        self._start_high = result.start_high
         # where the machine is: the trial's set, the set put back after one that failed
         # part-way, or what it reads back (else the last known, the best guess for a ramp)
         self.holding = result.holding if result.holding is not None else (

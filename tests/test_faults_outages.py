@@ -180,11 +180,10 @@ def test_a_stall_is_waited_out(tmp_path: Path, kind: str, phase: str) -> None:
     else:
         assert [r["status"] for r in lines] == ["ok"], lines
         failed = [r for r in trials(run.run_dir) if r["status"] == "failed"]
-        stalled = [r for r in failed if "no answer within 0.2 s" in r["error"]]
-        # the first trial after the stall may fail too: the motor's start edge was cut off
-        # in the stall, so that trial's end signal is never seen clear; nothing else fails
-        after = [r for r in failed if r not in stalled]
-        assert stalled and all("was never seen clear" in r["error"] for r in after), failed
+        # every failure is the stall's: a trial whose drop of the start edge the stall
+        # swallowed leaves the motor on start = 1, and the next trial drops it first, so
+        # that its own start = 1 is a rising edge (docs/safety.md, "During a trial")
+        assert failed and all("no answer within 0.2 s" in r["error"] for r in failed), failed
 
 
 @pytest.mark.timeout(120)
