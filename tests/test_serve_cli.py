@@ -13,12 +13,12 @@ from pathlib import Path
 import pytest
 from carlatune.drivers.can.driver import CanDriver
 from carlatune.drivers.modbus.driver import ModbusDriver
-from carlatune.drivers.serve.maps import DEFAULT_CAN_GROUP, generated_files
+from carlatune.drivers.serve.maps import DEFAULT_CAN_GROUP
 from click.testing import CliRunner
 
 from carlatune.cli import main
 from carlatune.errors import DriverError
-from tests.toy_plant import NAME, ToyLag, free_port
+from tests.toy_plant import NAME, free_port, toy_maps
 
 TOY = Path(__file__).resolve().parent / "toy_plant.py"
 
@@ -42,9 +42,7 @@ def serving(*args: str) -> Iterator[subprocess.Popen[str]]:
 
 @pytest.fixture
 def maps_dir(tmp_path: Path) -> Path:
-    for name, text in generated_files(NAME, ToyLag()).items():
-        (tmp_path / name).write_text(text)
-    return tmp_path
+    return toy_maps(tmp_path)
 
 
 def wait_for(read: object, deadline: float = 5.0) -> float:
