@@ -242,8 +242,8 @@ def test_missing_peers_fail_with_one_line_or_are_skipped_with_a_note(
         "scikit-optimize: pip install 'carlatune[peers]' (or run with --skip-missing)"]
     res = bench("--quick", "--jobs", "1", "--no-machines", "--skip-missing")
     assert res.exit_code == 0, res.output
-    assert "note: left out (not installed): TPE, optuna-CMA, pycma, NGOpt, OnePlusOne, " \
-        "GP-BO" in res.output
+    assert "note: left out (not installed): TPE, optuna-CMA, pycma, NGOpt, NGOpt-nf, " \
+        "OnePlusOne, GP-BO" in res.output
     assert "no peer installed" in res.output
 
 
@@ -272,7 +272,7 @@ class Recording:
         self.inner.close()
 
 
-NEW_PEERS = ("NGOpt", "OnePlusOne", "GP-BO")
+NEW_PEERS = ("NGOpt", "NGOpt-nf", "OnePlusOne", "GP-BO")
 
 
 @pytest.mark.parametrize("label", NEW_PEERS)

@@ -10,7 +10,8 @@ each), ``--variant LABEL=JSON`` columns (the default learner with other options,
 another learner), the thesis's CARLA+, on problems with several parameters ESCARLA (its
 phases from the budget hint), and on a machine whose profile sets another learner or
 other options that learner (``profile``), against Optuna's TPE and CMA-ES samplers,
-pycma's CMA-ES, nevergrad's NGOpt and OnePlusOne and scikit-optimize's GP-BO (optional:
+pycma's CMA-ES, nevergrad's NGOpt (told noisy, and told noise-free: ``NGOpt-nf``) and
+OnePlusOne and scikit-optimize's GP-BO (optional:
 ``pip install 'carlatune[peers]'``). Every method sees the same
 problems with the same seeds (learner seed, noise stream, plant seed) in one run.
 
@@ -47,8 +48,9 @@ baseline (machines) every method starts from it: the learners' warm start, CMA-E
 first TPE trial enqueued at it; without one (test functions) the CMA-ES start at the
 centre. Neither CMA-ES runs in one dimension (pycma refuses it; Optuna's sampler falls
 back to random sampling), so 1-D problems get a second, ignored coordinate for them.
-NGOpt, OnePlusOne and GP-BO: :mod:`carlatune.bench.peers_nevergrad_gp` (NGOpt picks its
-optimizer from the budget, so it runs once per budget, as the learners do).
+NGOpt, NGOpt-nf, OnePlusOne and GP-BO: :mod:`carlatune.bench.peers_nevergrad_gp` (NGOpt
+picks its optimizer from the budget, so both its columns run once per budget, as the
+learners do).
 """
 
 from __future__ import annotations
@@ -77,7 +79,7 @@ from carlatune.learners import make_learner
 from carlatune.names import suggest
 
 BUDGETS = (50, 100, 300)
-PEERS = ("TPE", "optuna-CMA", "pycma", "NGOpt", "OnePlusOne", "GP-BO")
+PEERS = ("TPE", "optuna-CMA", "pycma", "NGOpt", "NGOpt-nf", "OnePlusOne", "GP-BO")
 #: the project's learners: label -> (kind, options); ablations switch off one idea each
 OURS: dict[str, tuple[str, dict[str, Any]]] = {
     "default": ("carla-budget", {}),
@@ -106,10 +108,12 @@ MISSING = ("the peers need optuna, cmaes, cma, nevergrad, fcmaes and scikit-opti
 
 def peers_available() -> dict[str, bool]:
     have = {m: importlib.util.find_spec(m) is not None
-            for m in ("optuna", "cmaes", "cma", "nevergrad", "fcmaes", "skopt")}
-    # NGOpt's choice on a noisy problem in one dimension runs fcmaes's CMA-ES
+            for m in ("optuna", "cmaes", "cma", "nevergrad", "fcmaes", "skopt", "sklearn")}
+    # NGOpt's choice on a noisy problem in one dimension runs fcmaes's CMA-ES; its
+    # noise-free MetaModel fits its quadratic with scikit-learn
     return {"TPE": have["optuna"], "optuna-CMA": have["optuna"] and have["cmaes"],
             "pycma": have["cma"], "NGOpt": have["nevergrad"] and have["fcmaes"],
+            "NGOpt-nf": have["nevergrad"] and have["sklearn"],
             "OnePlusOne": have["nevergrad"], "GP-BO": have["skopt"]}
 
 
@@ -670,7 +674,7 @@ def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: 
             ablations: bool, aborts: float, variant_texts: tuple[str, ...],
             skip_missing: bool, quick: bool, as_json: bool) -> None:
     """The default learner, CARLA+ and ESCARLA against Optuna (TPE, CMA-ES), pycma,
-    nevergrad (NGOpt, OnePlusOne) and scikit-optimize (GP-BO)."""
+    nevergrad (NGOpt told noisy and noise-free, OnePlusOne) and scikit-optimize (GP-BO)."""
     try:
         bset = tuple(sorted({int(b) for b in budgets.split(",") if b.strip()}))
     except ValueError:

@@ -1,4 +1,5 @@
-"""Nevergrad's NGOpt and OnePlusOne, and scikit-optimize's GP-BO: peers of ``bench peers``.
+"""Nevergrad's NGOpt (told noisy, and told noise-free: ``NGOpt-nf``) and OnePlusOne, and
+scikit-optimize's GP-BO: peers of ``bench peers``.
 
 Each works, as the other peers do, in unit coordinates ([0, 1] per parameter) and maximizes
 (nevergrad and scikit-optimize minimize: they are told ``-reward``).
@@ -14,6 +15,13 @@ are not told either, and nevergrad 1.0.12's noise-free choice for 100 trials or 
 centre and the first trial (``suggest``); the recommendation is nevergrad's
 ``recommend()`` (the best point by its pessimistic estimate under noise).
 
+``NGOpt-nf`` is NGOpt left at nevergrad's default, ``function.deterministic = True`` (the
+function told noise-free), otherwise as NGOpt. For 1-3 parameters it then picks Cobyla up
+to 50 trials (and 100 from two parameters on) and ``MetaModel`` over OnePlusOne or a CMA-ES
+beyond; nevergrad 1.0.12's metamodel fails on numpy 2.4, so its asks run inside
+:func:`carlatune.bench.nevergrad_metamodel_shim.metamodel_float`, which keeps NGOpt's pick
+as it is and makes the metamodel's one failing conversion work.
+
 GP-BO (:class:`GPPeer`): ``skopt.Optimizer`` with its GP (Matern 5/2 with a white-noise
 term, ``normalize_y``), expected improvement, ``n_initial_points=10`` (the baseline, where
 there is one, told as the first of them). Stock, a step costs seconds at 100-300 points;
@@ -26,15 +34,19 @@ of best posterior mean (the best told reward before the first model).
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 from typing import Any
 
 import numpy as np
 
 #: the peers of this module, by label
-LABELS = ("NGOpt", "OnePlusOne", "GP-BO")
+LABELS = ("NGOpt", "NGOpt-nf", "OnePlusOne", "GP-BO")
 #: peers whose behaviour depends on the budget they are given: run once per budget
-BUDGETED = ("NGOpt",)
+BUDGETED = ("NGOpt", "NGOpt-nf")
+#: nevergrad peers told the function is noise-free (nevergrad's default), by label, with
+#: the nevergrad optimizer each runs
+NOISE_FREE = {"NGOpt-nf": "NGOpt"}
 #: GP-BO: sampled points the acquisition is minimized over, trials between hyperparameter fits
 GP_POINTS = 1000
 GP_REFIT = 20
@@ -42,16 +54,18 @@ GP_INITIAL = 10
 
 
 class NevergradPeer:
-    """NGOpt or OnePlusOne told ``-reward``, started at ``x0`` where there is one."""
+    """NGOpt or OnePlusOne told ``-reward``, started at ``x0`` where there is one; told the
+    function is noisy unless ``noisy`` is False."""
 
     def __init__(self, name: str, dim: int, seed: int, x0: list[float] | None,
-                 budget: int) -> None:
+                 budget: int, noisy: bool = True) -> None:
         self.failed = Worst()
         import nevergrad as ng
 
         init = np.full(dim, 0.5) if x0 is None else np.asarray(x0, dtype=float)
         param = ng.p.Array(init=init, lower=0.0, upper=1.0)
-        param.function.deterministic = False
+        param.function.deterministic = not noisy
+        self.noisy = noisy
         param.random_state = np.random.RandomState(seed)
         self.opt = ng.optimizers.registry[name](parametrization=param, budget=budget,
                                                 num_workers=1)
@@ -60,10 +74,18 @@ class NevergradPeer:
         self.asked: Any = None
 
     def ask(self) -> list[float]:
-        with warnings.catch_warnings():
+        from carlatune.bench.nevergrad_metamodel_shim import metamodel_float
+
+        # only a noise-free NGOpt picks the metamodel; the noisy columns run unshimmed
+        shim = contextlib.nullcontext() if self.noisy else metamodel_float()
+        with warnings.catch_warnings(), shim:
             warnings.simplefilter("ignore")
             self.asked = self.opt.ask()
         return [float(v) for v in self.asked.value]
+
+    def picked(self) -> str:
+        """The optimizer NGOpt picked for this problem and budget (else the peer's own)."""
+        return str(getattr(self.opt, "optim", self.opt).name)
 
     def tell(self, x: list[float], reward: float | None) -> None:
         reward = self.failed.stand_in(reward)
@@ -167,8 +189,10 @@ def make_peer(label: str, dim: int, seed: int, x0: list[float] | None,
               budget: int) -> NevergradPeer | GPPeer:
     if label == "GP-BO":
         return GPPeer(dim, seed, x0)
+    if label in NOISE_FREE:
+        return NevergradPeer(NOISE_FREE[label], dim, seed, x0, budget, noisy=False)
     return NevergradPeer(label, dim, seed, x0, budget)
 
 
-__all__ = ["BUDGETED", "GP_POINTS", "GP_REFIT", "LABELS", "GPPeer", "NevergradPeer",
-           "make_peer"]
+__all__ = ["BUDGETED", "GP_POINTS", "GP_REFIT", "LABELS", "NOISE_FREE", "GPPeer",
+           "NevergradPeer", "make_peer"]
