@@ -16,9 +16,9 @@ centre and the first trial (``suggest``); the recommendation is nevergrad's
 ``recommend()`` (the best point by its pessimistic estimate under noise).
 
 ``NGOpt-nf`` is NGOpt left at nevergrad's default, ``function.deterministic = True`` (the
-function told noise-free), otherwise as NGOpt. For 1-3 parameters it then picks Cobyla up
-to 50 trials (and 100 from two parameters on) and ``MetaModel`` over OnePlusOne or a CMA-ES
-beyond; nevergrad 1.0.12's metamodel fails on numpy 2.4, so its asks run inside
+function told noise-free), otherwise as NGOpt. It then picks Cobyla up to 50 trials a
+parameter and a ``MetaModel`` (over OnePlusOne or a CMA-ES) from there to 500 a parameter;
+nevergrad 1.0.12's metamodel fails on numpy 2.4, so its asks run inside
 :func:`carlatune.bench.nevergrad_metamodel_shim.metamodel_float`, which keeps NGOpt's pick
 as it is and makes the metamodel's one failing conversion work.
 
