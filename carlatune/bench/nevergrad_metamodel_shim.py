@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import builtins
 import contextlib
+import functools
 from collections.abc import Iterator
 from typing import Any
 
@@ -33,6 +34,7 @@ NEVERGRAD_VERSION = "1.0.12"
 _NAME = "float"
 
 
+@functools.cache
 def needed() -> bool:
     """Whether this numpy refuses a float of a one-element array (numpy 2.4 and later)."""
     try:
