@@ -8,12 +8,11 @@ Nevergrad (:class:`NevergradPeer`): ``ng.p.Array(init=x0, lower=0, upper=1)`` (i
 then is a sixth of the range) with ``function.deterministic = False``, which is how
 nevergrad is told that the function is noisy (its own noisy benchmarks do the same); NGOpt
 picks its optimizer from that, the dimension and the budget, so it gets the budget of the
-run (and runs once per budget: :data:`BUDGETED`). It is told noisy on every problem, the
-noise-free test functions included: a machine's reward is a measurement, the other peers
-are not told either, and nevergrad 1.0.12's noise-free choice for 100 trials or more
-(``MetaModel``) fails on numpy 2.4. The baseline, where there is one, is the prior's
-centre and the first trial (``suggest``); the recommendation is nevergrad's
-``recommend()`` (the best point by its pessimistic estimate under noise).
+run (and runs once per budget: :data:`BUDGETED`). The NGOpt and OnePlusOne columns are
+told noisy on every problem, the noise-free test functions included: a machine's reward
+is a measurement and the other peers are not told either. The baseline, where there is
+one, is the prior's centre and the first trial (``suggest``); the recommendation is
+nevergrad's ``recommend()`` (under noise the best point by its pessimistic estimate).
 
 ``NGOpt-nf`` is NGOpt left at nevergrad's default, ``function.deterministic = True`` (the
 function told noise-free), otherwise as NGOpt. It then picks Cobyla up to 50 trials a
