@@ -25,13 +25,13 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import click
 import numpy as np
 from scipy import stats
 
+from carlatune.bench.executor import run_jobs
 from carlatune.bench.grid_reference import GridCARLA
 from carlatune.bench.tables import table
 from carlatune.bench.testfunctions import FIXED, RANDOM_KINDS, TestFunction, random_functions
@@ -84,13 +84,6 @@ def _fixed_job(args: FixedJob) -> tuple[str, str, list[float]]:
 
 def blocks(values: np.ndarray, count: int) -> list[float]:
     return [float(b.mean()) for b in np.array_split(values, count)]
-
-
-def run_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: int) -> list[Any]:
-    if workers <= 1:
-        return [fn(j) for j in jobs]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(fn, jobs, chunksize=1))
 
 
 def bench_bandits(runs: int, trials: int, seed: int, workers: int) -> dict[str, Any]:

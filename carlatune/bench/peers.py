@@ -66,7 +66,8 @@ from typing import Any, Protocol
 import click
 import numpy as np
 
-from carlatune.bench.learners import run_jobs, table
+from carlatune.bench.executor import Executor, ray_option, run_jobs
+from carlatune.bench.learners import table
 from carlatune.bench.peers_machines import MachineEvaluator, reference_score
 from carlatune.bench.peers_nevergrad_gp import BUDGETED, LABELS, GPPeer, NevergradPeer, make_peer
 from carlatune.bench.quiet import quiet_runs
@@ -451,7 +452,8 @@ def _cost(job: Job) -> float:
         (4 if label in ("TPE", "GP-BO") else 1)
 
 
-def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int, workers: int,
+def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int,
+          workers: int | Executor,
           machines: Sequence[str], ours: Sequence[str], peers: Sequence[str],
           machine_seeds: int | None = None, with_functions: bool = True,
           only: Sequence[str] = (), aborts: float = 0.0,
@@ -643,7 +645,8 @@ def _known_problems() -> list[str]:
 @click.option("--budgets", default=",".join(map(str, BUDGETS)), show_default=True,
               help="Trial budgets, comma-separated.")
 @click.option("--jobs", type=click.IntRange(1), default=2, show_default=True,
-              help="Worker processes.")
+              help="Worker processes (with --ray: the CPUs of a 'local' instance only).")
+@ray_option
 @click.option("--only", multiple=True, metavar="NAME",
               help="Only this problem: a machine profile or a function, rho1-rho12 "
               "(repeatable).")
@@ -666,8 +669,8 @@ def _known_problems() -> list[str]:
               "budgets 20 and 40, no ablations.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of tables.")
 def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: str,
-            jobs: int, only: tuple[str, ...], no_functions: bool, machines: bool,
-            ablations: bool, aborts: float, variant_texts: tuple[str, ...],
+            jobs: int, ray_address: str | None, only: tuple[str, ...], no_functions: bool,
+            machines: bool, ablations: bool, aborts: float, variant_texts: tuple[str, ...],
             skip_missing: bool, quick: bool, as_json: bool) -> None:
     """The default learner, CARLA+ and ESCARLA against Optuna (TPE, CMA-ES), pycma,
     nevergrad (NGOpt, OnePlusOne) and scikit-optimize (GP-BO)."""
@@ -697,9 +700,10 @@ def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: 
     at = ours.index("CARLA+")
     ours[at:at] = list(variants)
     machine_names = simulated_profiles() if machines else []
+    where = Executor(workers=jobs, ray=ray_address)
     start = time.perf_counter()
     with quiet_runs():
-        results = bench(seeds, functions, bset, seed, jobs, machine_names, ours, peers,
+        results = bench(seeds, functions, bset, seed, where, machine_names, ours, peers,
                         machine_seeds=machine_seeds, with_functions=with_functions, only=only,
                         aborts=aborts, variants=variants)
     if not results:
@@ -707,7 +711,8 @@ def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: 
                          "--no-functions/--no-machines leave in")
     settings = {"seed": seed, "seeds": seeds, "machine_seeds": machine_seeds,
                 "functions": functions if with_functions else 0, "budgets": list(bset),
-                "jobs": jobs, "machines": [m for m in machine_names if m in results],
+                "jobs": jobs, "ray": ray_address,
+                "machines": [m for m in machine_names if m in results],
                 "peers": peers, "missing": missing, "aborts": aborts,
                 "variants": {k: {"kind": v[0], **v[1]} for k, v in variants.items()},
                 "seconds": round(time.perf_counter() - start, 1)}

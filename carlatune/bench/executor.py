@@ -1,0 +1,129 @@
+"""Where a benchmark's jobs run: in this process, in a pool of worker processes on this
+computer, or as tasks on a Ray cluster (``--ray ADDRESS``, the optional ``ray`` extra).
+
+Jobs are pure functions of their arguments, so each way gives the same results, in the
+order of the jobs.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import signal
+import socket
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import click
+
+from carlatune.errors import UsageError
+
+MISSING_RAY = "--ray needs the ray extra: pip install 'carlatune[ray]'"
+#: seconds to wait for a cluster's port to answer before calling it unreachable: ray.init
+#: itself retries an address nobody answers on for minutes
+PROBE_SECONDS = 5.0
+#: addresses ray.init resolves itself rather than connecting to a host and port
+NAMED = ("auto", "local")
+
+RAY_HELP = ("Run the jobs as tasks on this Ray cluster (as ray.init takes it): HOST:PORT "
+            "of a head, ray://HOST:PORT (Ray Client), 'auto' (the cluster RAY_ADDRESS names "
+            "or one started on this computer) or 'local' (a new Ray instance here with "
+            "--jobs CPUs). On a cluster Ray schedules one job per CPU and --jobs is not "
+            "used. Needs the ray extra.")
+
+ray_option = click.option("--ray", "ray_address", metavar="ADDRESS", default=None,
+                          help=RAY_HELP)
+
+
+@dataclass(frozen=True)
+class Executor:
+    """``workers`` local processes (1: in this process), or the Ray cluster at ``ray``."""
+
+    workers: int = 1
+    ray: str | None = None
+
+    def describe(self) -> str:
+        if self.ray is None:
+            return f"{self.workers} worker process(es)"
+        return f"Ray at {self.ray}"
+
+
+def run_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any],
+             where: int | Executor) -> list[Any]:
+    """``[fn(job) for job in jobs]``, run where ``where`` says (a number: that many local
+    worker processes)."""
+    ex = where if isinstance(where, Executor) else Executor(workers=where)
+    if ex.ray is not None:
+        return _on_ray(fn, jobs, ex.ray, ex.workers)
+    if ex.workers <= 1:
+        return [fn(j) for j in jobs]
+    with ProcessPoolExecutor(max_workers=ex.workers) as pool:
+        return list(pool.map(fn, jobs, chunksize=1))
+
+
+def _import_ray() -> Any:
+    try:
+        return importlib.import_module("ray")
+    except ImportError:
+        raise UsageError(MISSING_RAY) from None
+
+
+def _host_port(address: str) -> tuple[str, int] | None:
+    """The host and port an address names (None for 'auto' and 'local')."""
+    if address in NAMED:
+        return None
+    rest = address.removeprefix("ray://")
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UsageError(f"--ray: expected HOST:PORT, ray://HOST:PORT, 'auto' or 'local', "
+                         f"got {address!r}")
+    return host.strip("[]"), int(port)
+
+
+def probe(address: str, seconds: float = PROBE_SECONDS) -> None:
+    """Refuse an address whose port does not answer, before ray.init waits on it."""
+    where = _host_port(address)
+    if where is None:
+        return
+    try:
+        socket.create_connection(where, timeout=seconds).close()
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise UsageError(f"--ray {address}: no Ray cluster answers there ({reason})") from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    return text.splitlines()[0]
+
+
+def _call(fn: Callable[[Any], Any], job: Any, log_level: int) -> Any:
+    # a forked pool worker inherits the caller's level for carlatune's log (a benchmark
+    # holds its dry runs' warnings back); a Ray worker is a fresh process and is told it
+    logging.getLogger("carlatune").setLevel(log_level)
+    return fn(job)
+
+
+def _on_ray(fn: Callable[[Any], Any], jobs: Sequence[Any], address: str,
+            workers: int) -> list[Any]:
+    ray = _import_ray()
+    probe(address)
+    # ray.init installs its own SIGTERM handler in this process; the caller's is put back
+    sigterm = signal.getsignal(signal.SIGTERM)
+    options: dict[str, Any] = {"address": address, "logging_level": logging.WARNING}
+    if address == "local":
+        options.update(num_cpus=workers, include_dashboard=False)
+    try:
+        try:
+            ray.init(**options)
+        except (ConnectionError, ValueError, RuntimeError) as exc:
+            raise UsageError(f"--ray {address}: {_first_line(exc)}") from None
+        task = ray.remote(_call)
+        level = logging.getLogger("carlatune").level
+        # ray.get keeps the order of the references: the results come back in job order
+        return list(ray.get([task.remote(fn, job, level) for job in jobs]))
+    finally:
+        ray.shutdown()
+        signal.signal(signal.SIGTERM, sigterm)
