@@ -29,7 +29,7 @@ NAMED = ("auto", "local")
 
 RAY_HELP = ("Run the jobs as tasks on this Ray cluster (as ray.init takes it): HOST:PORT "
             "of a head, ray://HOST:PORT (Ray Client), 'auto' (the cluster RAY_ADDRESS names "
-            "or one started on this computer) or 'local' (a new Ray instance here with "
+            "or one running on this computer) or 'local' (a new Ray instance here with "
             "--jobs CPUs). On a cluster Ray schedules one job per CPU and --jobs is not "
             "used. Needs the ray extra.")
 
