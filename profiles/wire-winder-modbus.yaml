@@ -43,6 +43,9 @@ learner:
     spread_end: 0.03
     spread: 0.03
     alpha: 1.0
+    # no model draws: the optimum moves as the bobbin fills, and a fit of the past layers
+    # points to where it was
+    model_share: 0
 stop:
   trials: 300            # one bobbin: 600 layers
 seed: 0

@@ -121,10 +121,11 @@ def test_a_failed_trial_is_told_to_the_learner_as_failed_not_as_a_reward(
 
 def test_resume_replays_failed_trials_as_failed_draw_for_draw(tmp_path: Path) -> None:
     """carla-budget on a plant where high gains fail: a run resumed from its journal alone
-    (no checkpoint) retells the failures as failures and ends with the unbroken journal."""
+    (no checkpoint) retells the failures as failures and ends with the unbroken journal.
+    The run may fail several trials in a row: that is what is replayed."""
     from carlatune.learners import make_learner
 
-    prof = profile()
+    prof = profile(LAG_PROFILE + "safety:\n  max_failures: 12\n")
 
     def run_it(path: Path, trials: int, resume: bool = False) -> Tuner:
         run = RunDir.existing(path) if resume else RunDir.create(path, prof.text, {})

@@ -2,9 +2,9 @@
 
 One automaton per parameter, each a probability density over its range on a grid of
 :data:`CELLS` equal cells (Howell's grid form: an ask is a search in a cumulative sum, a
-tell one vector update); every agent is told the same reward and there is no model of the
-reward. A trial reinforces each agent's density around its action with a Gaussian bell
-(eq 2.7). Against the thesis's CARLA+ four things differ, each an option:
+tell one vector update); every agent is told the same reward. A trial reinforces each
+agent's density around its action with a Gaussian bell (eq 2.7). Against the thesis's
+CARLA+ five things differ, each an option:
 
 - Warm start (thesis 8.2, ``warm_start``, ``warm_mass``, ``warm_width``): the density
   starts as the uniform plus a bell of mass ``warm_mass`` at the loop's baseline
@@ -32,6 +32,15 @@ reward. A trial reinforces each agent's density around its action with a Gaussia
   deviation) from its median are clipped there before its mean and standard deviation are
   taken: one catastrophic trial no longer makes the next ``horizon`` trials all look
   better than average; the outlier itself is still scored against the clipped statistics.
+- Model draws (``model_share``): a share of the asks is proposed by a local quadratic fit
+  of the rewards told so far around the densities' modes (:mod:`carlatune.learners.
+  localmodel`): the step to the fitted maximum (along the fitted gradient where the fit
+  has none), at most :data:`MODEL_RADIUS` spreading rates long, plus a Gaussian of the
+  spreading rate's width. The draw is told and reinforces the densities like any other, so
+  the modes move to where the model's draws pay. Where the fit explains less than half of
+  its neighbours' spread (a noisy reward), or before there are enough trials for it, the
+  draw is the densities' own. The policy stays the densities: the model only chooses where
+  to look.
 
 A failed trial (:meth:`BudgetCARLA.tell_failed`) has no reward: it does not enter the
 standardization window, and its action gets the strongest penalty a trial can get
@@ -55,6 +64,7 @@ from carlatune.learners.automaton import Window
 from carlatune.learners.base import Bounds, Candidate
 from carlatune.learners.box import BoxLearner
 from carlatune.learners.carla import FLAT_PEAK
+from carlatune.learners.localmodel import quadratic_step
 from carlatune.learners.options import (
     Option,
     boolean,
@@ -96,7 +106,13 @@ BUDGET_OPTIONS: dict[str, Option] = {
     "clip_outliers": Option(3.5, optional(positive), "null or a positive float",
                             "robust standard deviations from the window's median beyond "
                             "which its rewards are clipped for the standardization"),
+    "model_share": Option(0.7, lambda v: isinstance(v, (int, float)) and
+                          not isinstance(v, bool) and 0 <= v <= 1, "a float in [0, 1]",
+                          "share of the draws proposed by a local quadratic model of the "
+                          "rewards around the densities' modes (0: none)"),
 }
+#: a model draw's step limit, in spreading rates (the current lambda)
+MODEL_RADIUS = 5.0
 
 
 def _bell(centres: NDArray[np.float64], at: float, width: float) -> NDArray[np.float64]:
@@ -136,6 +152,8 @@ class BudgetCARLA(BoxLearner):
             self.warm.append(w)
         self.rewards = Window(self.options["horizon"])
         self.seen: list[tuple[list[float], float]] = []
+        # the actions of failed trials, which the model fits as the worst reward told
+        self.failed: list[list[float]] = []
 
     def check_options(self, given: Mapping[str, Any]) -> dict[str, Any]:
         out = super().check_options(given)
@@ -196,7 +214,33 @@ class BudgetCARLA(BoxLearner):
         return bool(self.options["warm_together"]) and \
             sum(bool(w.any()) for w in self.warm) >= 2
 
+    def _model_draw(self) -> list[float] | None:
+        """A draw proposed by the local model (:mod:`carlatune.learners.localmodel`): its
+        step from the densities' modes, plus a Gaussian of the spreading rate's width;
+        None where the model proposes nothing."""
+        lam = self.spread_now()
+        mode = [float(self.centres[int(np.argmax(f))]) for f in self.dens]
+        if not self.seen:
+            return None
+        # a failed trial is the worst outcome: fitted as the worst reward told, it turns the
+        # fit away from where trials fail (or spoils it, and the densities decide)
+        worst = min(r for _, r in self.seen)
+        step = quadratic_step([x for x, _ in self.seen] + self.failed,
+                              [r for _, r in self.seen] + [worst] * len(self.failed), mode,
+                              MODEL_RADIUS * lam)
+        if step is None:
+            return None
+        x = np.asarray(mode) + step + lam * self.rng.standard_normal(len(mode))
+        return [float(v) for v in np.clip(x, 0.0, 1.0)]
+
     def ask(self) -> Candidate:
+        share = self.options["model_share"]
+        if self.pending is None and share > 0 and self.rng.random() < share:
+            unit = self._model_draw()
+            if unit is not None:
+                self.pending_unit = unit
+                self.pending = {n: self.space.from_unit(i, x) for i, (n, x)
+                                in enumerate(zip(self.space.names, unit, strict=True))}
         if self.pending is None:
             # the shared coin (drawn only where two or more agents have a warm bell, so that
             # any other run draws exactly what it would without the option)
@@ -280,8 +324,12 @@ class BudgetCARLA(BoxLearner):
         trial can get (``s = -1``); it is never the best trial. It takes its place in the
         budget's schedule like any other trial."""
         check_told(self.kind, self.pending, candidate)
+        assert self.pending_unit is not None
         if self.options["penalty"]:
             self._reinforce(-1.0)
+        self.failed.append(list(self.pending_unit))
+        if len(self.failed) > _KEEP:
+            del self.failed[0]
         self._done()
 
     # -- recommendation --------------------------------------------------------------------
@@ -333,13 +381,19 @@ class BudgetCARLA(BoxLearner):
                                  densities=[f.tolist() for f in self.dens],
                                  warm=[w.tolist() for w in self.warm],
                                  rewards=self.rewards.state_dict(),
-                                 seen=[[list(x), r] for x, r in self.seen])
+                                 seen=[[list(x), r] for x, r in self.seen],
+                                 failed=[list(x) for x in self.failed])
 
     @classmethod
     def from_state(cls, state: Mapping[str, Any]) -> BudgetCARLA:
+        if "model_share" not in state["options"]:
+            # a checkpoint of a learner without model draws carries on without them, draw
+            # for draw as it would have
+            state = {**state, "options": {**state["options"], "model_share": 0.0}}
         learner = cls.restore_common(state, hints=state["hints"])
         learner.dens = [np.asarray(f, dtype=float) for f in state["densities"]]
         learner.warm = [np.asarray(w, dtype=float) for w in state["warm"]]
         learner.rewards = Window.from_state(state["rewards"])
         learner.seen = [([float(v) for v in x], float(r)) for x, r in state["seen"]]
+        learner.failed = [[float(v) for v in x] for x in state.get("failed", [])]
         return learner
