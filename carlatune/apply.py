@@ -1,10 +1,12 @@
 """Writing a run's recommended values into the machine, and taking them out again.
 
 ``carlatune apply RUN_DIR`` writes what the run's gains file recommends
-(:func:`carlatune.export.gains`): every channel the recommended values write, the
-parameters' own channels and the derived values (:func:`carlatune.trial.written_values`),
-ramped from what the machine holds where ``max_step`` asks, then read back where the medium
-can. ``apply --undo`` puts back what the machine held before the last apply.
+(:func:`carlatune.export.gains`: the tuned values, or the start or baseline values when
+the verification trial did not beat them, :mod:`carlatune.recommendation`): every channel
+the recommended values write, the parameters' own channels and the derived values
+(:func:`carlatune.trial.written_values`), ramped from what the machine holds where
+``max_step`` asks, then read back where the medium can. ``apply --undo`` puts back what
+the machine held before the last apply.
 
 The driver is the run's, rebuilt from the run directory as ``resume`` rebuilds it
 (:func:`carlatune.session.plan_resume`): a dry run's is its simulated plant, a fresh one
@@ -66,8 +68,11 @@ class Plan:
 def refusal(data: Mapping[str, Any], run_path: Path) -> str | None:
     """Why a gains file's values are not to be applied without ``--force`` (None: they
     are): a run with no verification trial, or one whose tuned values lost to the
-    baseline."""
-    from carlatune.export import BASELINE, STATES, VERIFIED
+    baseline, whose values the machine held already. Start values that beat the tuned
+    ones and the baseline were measured in their own trial, as the tuned ones were: they
+    are applied as those would be."""
+    from carlatune.export import STATES, VERIFIED
+    from carlatune.recommendation import BASELINE
 
     run = data["run"]
     if run["state"] != VERIFIED:

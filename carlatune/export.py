@@ -5,10 +5,20 @@ run can be exported at any time, also after a crash. The recommended values are 
 the verification trial when the run got that far, else the learner's last recommendation.
 The yaml form can be fed back as ``--baseline`` of a later run.
 
-A verification trial that does not score better than the baseline trial makes the file
-recommend the baseline values (``run.recommends: baseline``, ``run.recommendation`` says
-why); the tuned values stay in ``parameters.<n>.tuned`` and ``measured.recommended`` (the
-verification trial). ``writes`` holds every channel value the recommended values write to
+A verification trial that does not score better than every other trial of fixed values
+(the baseline trial, and the start trial of a run given ``--start``) makes the file
+recommend the better of those (``run.recommends: baseline`` or ``start``,
+``run.recommendation`` says why, with the scores: :mod:`carlatune.recommendation`); the
+tuned values stay in ``parameters.<n>.tuned`` and ``measured.recommended`` (the
+verification trial), the start values in ``parameters.<n>.start`` and ``measured.start``
+(the start trial).
+
+The format stays version 1 (:data:`FORMAT_VERSION`) with ``start``: the new keys are
+added ones, and every key keeps its meaning: ``parameters.<n>.value`` is what the file
+recommends, whichever values those are, so a reader of version 1 that reads the values
+(as ``--baseline`` does) reads the right ones; one that knew only ``tuned`` and
+``baseline`` as ``run.recommends`` would misname the start values tuned, never write
+other values. ``writes`` holds every channel value the recommended values write to
 the machine (the parameters' own channels and the derived values), which is what
 ``carlatune apply`` writes.
 
@@ -34,6 +44,7 @@ from carlatune import __version__
 from carlatune.errors import UsageError
 from carlatune.journal import Kind, RestoreRecord, Status, TrialRecord, read_run_journal
 from carlatune.profile import Profile, parse_profile, profile_hash
+from carlatune.recommendation import BASELINE, START, TUNED, choose
 from carlatune.rundir import RunDir
 from carlatune.yamlload import read_yaml
 
@@ -52,22 +63,6 @@ STATES: dict[str, str] = {
 }
 
 
-TUNED, BASELINE = "tuned", "baseline"
-
-
-def beats_baseline(verified: float | None, baseline: float | None) -> bool:
-    """Whether a verification trial's reward is better than the baseline trial's. A failed
-    verification trial (no reward) loses; with no baseline reward there is nothing to lose
-    to."""
-    if baseline is None:
-        return True
-    return verified is not None and verified > baseline
-
-
-def _score(x: float | None) -> str:
-    return "no reward (the trial did not complete)" if x is None else f"{x:.6g}"
-
-
 def run_profile(run: RunDir) -> Profile:
     return parse_profile(run.profile_text(), source=run.path / "profile.yaml")
 
@@ -76,7 +71,8 @@ def gains(run: RunDir) -> dict[str, Any]:
     """The export as plain data."""
     profile = run_profile(run)
     meta = run.meta()
-    records = read_run_journal(run.journal_path)
+    started = bool((meta.get("start") or {}).get("values"))
+    records = read_run_journal(run.journal_path, started=started)
     trials = [r for r in records if isinstance(r, TrialRecord)]
     learn = [r for r in trials if r.kind == Kind.LEARN]
     ckpt = run.read_json("checkpoint.json") or {}
@@ -98,19 +94,19 @@ def gains(run: RunDir) -> dict[str, Any]:
                 "values": r.candidate, "metrics": r.metrics}
 
     base_rec = next((r for r in trials if r.kind == Kind.BASELINE), None)
-    base_reward = base_rec.measured_reward if base_rec else None
+    start_rec = next((r for r in trials if r.kind == Kind.START), None)
     tuned = {name: float(recommended[name]) for name in profile.parameters}
-    recommends, why = TUNED, "the learner's recommendation, not verified"
-    if verify:
-        v_reward = verify[-1].measured_reward
-        scores = f"the verification trial scored {_score(v_reward)}, the baseline " \
-                 f"{_score(base_reward)}"
-        if beats_baseline(v_reward, base_reward):
-            why = scores if base_rec else "the verification trial; no baseline trial"
-        else:
-            recommends, why = BASELINE, scores
+    choice = choose(verify[-1].measured_reward if verify else None,
+                    base_rec.measured_reward if base_rec else None,
+                    start_rec.measured_reward if start_rec else None,
+                    verified=bool(verify), has_baseline=base_rec is not None,
+                    started=start_rec is not None)
+    recommends = choice.recommends
+    start = ({name: float(start_rec.candidate[name]) for name in profile.parameters}
+             if start_rec is not None else None)
     values = ({name: float(baseline[name]) for name in profile.parameters}
-              if recommends == BASELINE else tuned)
+              if recommends == BASELINE else start
+              if recommends == START and start is not None else tuned)
     restore = [r for r in records if isinstance(r, RestoreRecord)]
     writes = written(profile, values, baseline)
     state = run_state(profile, int(meta.get("trials", 0)), len(learn), bool(verify),
@@ -127,16 +123,20 @@ def gains(run: RunDir) -> dict[str, Any]:
                 "convergence": ckpt.get("convergence"),
                 "state": state, "finished": state != UNFINISHED,
                 "restored": bool(restore) and restore[-1].status == Status.OK,
-                "recommends": recommends, "recommendation": f"{recommends} ({why})"},
+                "recommends": recommends, "recommendation": choice.text},
         "parameters": {
             name: {"value": values[name], "unit": p.unit,
                    "baseline": float(baseline[name]), "tuned": tuned[name],
+                   **({"start": start[name]} if start is not None else {}),
                    "low": p.low, "high": p.high}
             for name, p in profile.parameters.items()},
         "writes": writes,
         "measured": {"recommended": trial_summary(verify[-1] if verify else None),
                      "best_trial": trial_summary(best),
-                     "baseline": trial_summary(base_rec)},
+                     "baseline": trial_summary(base_rec),
+                     # the start trial (null: the run was given no start, or is of a
+                     # version that did not measure it)
+                     "start": trial_summary(start_rec)},
     }
 
 
@@ -178,7 +178,7 @@ def render(data: Mapping[str, Any], fmt: str) -> str:
     state = data["run"]["state"]
     if fmt == "yaml":
         note = "" if state == VERIFIED else f"# run {state}: {STATES[state]}\n"
-        if data["run"].get("recommends") == BASELINE:
+        if data["run"].get("recommends") in (BASELINE, START):
             note += f"# recommends {data['run']['recommendation']}\n"
         return ("# carlatune tuned gains; feed back with --baseline\n" + note
                 + yaml.safe_dump(dict(data), sort_keys=False, default_flow_style=False))
@@ -188,15 +188,18 @@ def render(data: Mapping[str, Any], fmt: str) -> str:
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         # a parameter's row, then a row per written channel (``row``: parameter or write;
-        # the first column names the channel then)
+        # the first column names the channel then); ``recommends`` says whose values
+        # ``value`` holds (tuned, start or baseline), last so that the columns before it
+        # keep their places
+        recommends = data["run"].get("recommends", TUNED)
         w.writerow(["parameter", "value", "unit", "baseline", "low", "high", "run_state",
-                    "row"])
+                    "row", "recommends"])
         for name, p in data["parameters"].items():
             w.writerow([name, repr(p["value"]), p["unit"], repr(p["baseline"]), p["low"],
-                        p["high"], state, "parameter"])
+                        p["high"], state, "parameter", recommends])
         for channel, x in data.get("writes", {}).items():
             w.writerow([channel, repr(x["value"]), x.get("unit", ""), repr(x["baseline"]),
-                        x.get("low", ""), x.get("high", ""), state, "write"])
+                        x.get("low", ""), x.get("high", ""), state, "write", recommends])
         return buf.getvalue()
     if fmt == "st":
         return _structured_text(data)
@@ -227,7 +230,7 @@ def _structured_text(data: Mapping[str, Any]) -> str:
              f"{_st_comment(str(data['date']))} *)"]
     if run["state"] != VERIFIED:
         lines.append(f"(* {_st_comment(STATES[run['state']])} *)")
-    if run.get("recommends") == BASELINE:
+    if run.get("recommends") in (BASELINE, START):
         lines.append(f"(* recommends {_st_comment(run['recommendation'])} *)")
     lines.append("VAR_GLOBAL CONSTANT")
     for name, p in data["parameters"].items():

@@ -33,10 +33,13 @@ log = logging.getLogger("carlatune.journal")
 
 class Kind(StrEnum):
     """The kinds of a run journal's lines (carlatune.tuner writes them): what the machine
-    held before the first write, the three kinds of trial, and each restore attempt."""
+    held before the first write, the four kinds of trial, and each restore attempt."""
 
     BEFORE = "before"
     BASELINE = "baseline"
+    #: the start values of a run given ``--start`` (meta.json ``start``), measured on
+    #: their own right after the baseline
+    START = "start"
     LEARN = "learn"
     VERIFY = "verify"
     RESTORE = "restore"
@@ -52,9 +55,9 @@ class Status(StrEnum):
     ABORTED = "aborted"
 
 
-BEFORE, BASELINE, LEARN, VERIFY, RESTORE = (Kind.BEFORE, Kind.BASELINE, Kind.LEARN,
-                                            Kind.VERIFY, Kind.RESTORE)
-TRIAL_KINDS = (BASELINE, LEARN, VERIFY)
+BEFORE, BASELINE, START, LEARN, VERIFY, RESTORE = (Kind.BEFORE, Kind.BASELINE, Kind.START,
+                                                   Kind.LEARN, Kind.VERIFY, Kind.RESTORE)
+TRIAL_KINDS = (BASELINE, START, LEARN, VERIFY)
 
 
 @dataclass(frozen=True)
@@ -81,13 +84,14 @@ class BeforeRecord:
 
 @dataclass(frozen=True)
 class TrialRecord:
-    """One trial: the baseline, a learning trial or the verification trial."""
+    """One trial: the baseline, the start (``--start``), a learning trial or the
+    verification trial."""
 
     #: the trial's place among the run's trials (0, 1, 2, ... in file order)
     index: int
     kind: Kind
-    #: 0 for the baseline, the learning trial's number (from 1), the verification trial
-    #: numbered as the last learning trial
+    #: 0 for the baseline and the start, the learning trial's number (from 1), the
+    #: verification trial numbered as the last learning trial
     trial: int
     candidate: dict[str, float]
     #: the channel values the candidate wrote (its parameters and any derived values)
@@ -96,7 +100,8 @@ class TrialRecord:
     #: the reward the trial scored (None: it did not complete)
     measured_reward: float | None
     #: the reward the learner was told (the penalty for a trial that did not complete;
-    #: a baseline or verification trial is told nothing, and records its measured reward)
+    #: a baseline, start or verification trial is told nothing, and records its measured
+    #: reward)
     reward: float | None
     metrics: dict[str, float]
     error: str | None
@@ -172,7 +177,7 @@ _TRIAL_KEYS = frozenset({"index", "kind", "trial", "candidate", "written", "stat
 #: every key of a line of each kind: all of them always written
 _KEYS: dict[Kind, frozenset[str]] = {
     BEFORE: frozenset({"kind", "values", "read", "ended"}),
-    BASELINE: _TRIAL_KEYS, LEARN: _TRIAL_KEYS, VERIFY: _TRIAL_KEYS,
+    BASELINE: _TRIAL_KEYS, START: _TRIAL_KEYS, LEARN: _TRIAL_KEYS, VERIFY: _TRIAL_KEYS,
     RESTORE: frozenset({"kind", "written", "status", "error", "verified", "unverified",
                         "not_put_back", "attempt", "ended"}),
 }
@@ -317,27 +322,34 @@ def append_record(path: Path, record: Record) -> None:
     append(path, record.to_json())
 
 
-def read_run_journal(path: Path, *, repair: bool = False, warn: bool = True) -> list[Record]:
+def read_run_journal(path: Path, *, repair: bool = False, warn: bool = True,
+                     started: bool = False) -> list[Record]:
     """:func:`read_journal` of a run's journal.jsonl, each line read as its record
     (:func:`record_from_json`) and the whole checked for lines deleted, repeated or moved
-    (:func:`check_sequence`): what resume, report and export read."""
+    (:func:`check_sequence`; ``started``: the run was given a start, meta.json's
+    ``start``): what resume, report and export read."""
     numbered = [(line, record_from_json(obj, f"{path}:{line}"))
                 for line, obj in _numbered(path, repair=repair, warn=warn)]
-    check_sequence(path, numbered)
+    check_sequence(path, numbered, started=started)
     return [rec for _, rec in numbered]
 
 
-def check_sequence(path: Path, numbered: Iterable[tuple[int, Record]]) -> None:
+def check_sequence(path: Path, numbered: Iterable[tuple[int, Record]], *,
+                   started: bool = False) -> None:
     """A run's journal in the order the tuner writes it, else a UsageError naming the
     first line out of it: at most one ``before`` line, ahead of every trial; the trials
-    (baseline, learning, verification) numbered by ``index`` 0, 1, 2, ... in file order;
-    the baseline trial only first; learning trials numbered 1, 2, 3, ...; nothing after
-    the verification trial. A line deleted, repeated or moved breaks one of these, and a
-    journal that lost a trial must not be carried on (resume would re-run a trial the
-    machine has seen, report and export would count without it). ``restore`` lines, one
-    per attempt, may come anywhere."""
+    (baseline, start, learning, verification) numbered by ``index`` 0, 1, 2, ... in file
+    order; the baseline trial only first; a start trial only in a run given a start
+    (``started``), only one, right after the baseline; learning trials numbered 1, 2, 3,
+    ...; nothing after the verification trial. A line deleted, repeated or moved breaks
+    one of these, and a journal that lost a trial must not be carried on (resume would
+    re-run a trial the machine has seen, report and export would count without it).
+    ``restore`` lines, one per attempt, may come anywhere. A run given a start whose
+    journal has no start line is a run of a version that did not measure it: its
+    learning trials follow the baseline, and that is in sequence."""
     index = learned = 0
     seen_before = verified = False
+    previous: Kind | None = None
     for line, rec in numbered:
         where = f"{path}:{line}"
         if isinstance(rec, BeforeRecord):
@@ -357,12 +369,21 @@ def check_sequence(path: Path, numbered: Iterable[tuple[int, Record]]) -> None:
                                    f"{rec.index!r} where {index} was due")
         if rec.kind == BASELINE and index != 0:
             raise _out_of_sequence(where, "a baseline trial after the first trial")
+        if rec.kind == START:
+            if not started:
+                raise _out_of_sequence(where, "a start trial in a run given no start "
+                                       "(meta.json has no 'start')")
+            if previous != BASELINE or trial != 0:
+                raise _out_of_sequence(where, "a start trial not right after the baseline "
+                                       "trial" if previous != BASELINE else
+                                       f"a start trial numbered {trial!r}, not 0")
         if rec.kind == LEARN:
             if trial != learned + 1:
                 raise _out_of_sequence(where, f"learning trial {trial!r} where trial "
                                        f"{learned + 1} was due")
             learned += 1
         verified = rec.kind == VERIFY
+        previous = rec.kind
         index += 1
 
 

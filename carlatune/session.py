@@ -118,6 +118,13 @@ def build_learner(profile: Profile, seed: int, trials: int | None = None,
         raise UsageError(f"{profile.source}: learner: {err}") from err
 
 
+def start_values(meta: Mapping[str, Any]) -> dict[str, float] | None:
+    """The start values a run's meta.json records (``--start``; None: none): where the
+    learner starts, and what the start trial measures."""
+    values = (meta.get("start") or {}).get("values")
+    return {str(n): float(v) for n, v in values.items()} if values else None
+
+
 def default_run_dir(profile: Profile) -> Path:
     from carlatune.rundir import default_path
 
@@ -240,7 +247,7 @@ def execute(p: Plan, progress: ProgressFn | None = None) -> Summary:
         run = RunDir.create(p.run_path, p.profile.text, p.meta, p.files)
         with run, p.driver:
             tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials,
-                          progress=progress)
+                          progress=progress, start=start_values(p.meta))
             summary = tuner.tune()
     _write_gains(run)
     return summary
@@ -274,9 +281,10 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None, *,
     with referenced.recording(run.copies()):
         driver = build_driver(profile, mode, seed, model["sim"] if model else None)
     preflight(profile, driver)
+    start = start_values(meta)
     done = sum(isinstance(r, TrialRecord) and r.kind == LEARN
-               for r in read_run_journal(run.journal_path, warn=False))
-    start = (meta.get("start") or {}).get("values")
+               for r in read_run_journal(run.journal_path, warn=False,
+                                         started=start is not None))
     return Plan(profile, mode, seed, int(meta["trials"]), driver,
                 build_learner(profile, seed, int(meta["trials"]), start),
                 run_path, meta, done=done, command=command)
@@ -299,7 +307,8 @@ def execute_resume(p: Plan, progress: ProgressFn | None = None) -> Summary:
 
     run = RunDir.existing(p.run_path)
     with p.machine_lock(), run, p.driver:
-        tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials, progress=progress)
+        tuner = Tuner(p.profile, p.driver, p.learner, run, trials=p.trials, progress=progress,
+                      start=start_values(p.meta))
         tuner.load_previous()
         summary = tuner.tune()
     _write_gains(run)

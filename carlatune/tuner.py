@@ -1,4 +1,13 @@
-"""The tuning loop: baseline trial, learning trials, a verification trial, restore.
+"""The tuning loop: baseline trial, start trial, learning trials, a verification trial,
+restore.
+
+A run given a start (``--start``, meta.json's ``start``) measures the start values in a
+trial of their own right after the baseline (journal kind ``start``, trial 0). Its failure
+or abort does not end the run (the start is a suggestion, not the machine's known-good
+state: the log and the summary say so), but for ``safety.on_abort: stop``, which stops on
+any aborted trial. The learner is not told it: it hears of its own asks only, so that a
+resume's replay of the journal is ask/tell pairs. The run's recommendation compares the
+verification trial with the baseline and the start (:mod:`carlatune.recommendation`).
 
 As optuna's study loop, a failed trial (a driver timeout, a NaN reading, a reward that
 cannot be computed) does not end the run: it is journaled as failed with its parameters,
@@ -25,7 +34,7 @@ import datetime as _dt
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +43,7 @@ from carlatune.errors import CarlatuneError, DriverError, SafetyStop, UsageError
 from carlatune.journal import (
     BASELINE,
     LEARN,
+    START,
     VERIFY,
     BeforeRecord,
     Kind,
@@ -47,6 +57,9 @@ from carlatune.journal import (
 from carlatune.learners.base import Learner
 from carlatune.owner import Owner
 from carlatune.profile.model import Profile
+from carlatune.recommendation import BASELINE as RECOMMENDS_BASELINE
+from carlatune.recommendation import START as RECOMMENDS_START
+from carlatune.recommendation import Choice, choose
 from carlatune.restore import Before, capture, put_back, put_back_text
 from carlatune.rundir import RunDir
 from carlatune.signals import Interrupted, shielded
@@ -55,7 +68,7 @@ from carlatune.trial import ABORTED, FAILED, OK, TrialResult, run_trial, written
 log = logging.getLogger("carlatune.tuner")
 
 #: the kinds of journal line are carlatune.journal's records, which checks their order
-TRIALS = (BASELINE, LEARN, VERIFY)
+TRIALS = (BASELINE, START, LEARN, VERIFY)
 #: the wait after the n-th failure in a row, of a restore attempt or of a trial on the link
 #: to the machine: BACKOFF seconds, doubling up to BACKOFF_MAX (0.5, 1, 2, 4, 5, 5, ... s);
 #: an outage of a few seconds (a restarted server, a re-plugged cable) is waited out with
@@ -89,22 +102,46 @@ class Summary:
     restore_failure: str | None = None
     #: best_reward is the verification trial's (else the best learning trial's)
     verified: bool = False
+    #: the values of the baseline trial and of the start trial (None: no start trial)
+    baseline: dict[str, float] = field(default_factory=dict)
+    start: dict[str, float] | None = None
+    #: the start trial's reward (None: it did not complete, or there was none), status
+    #: (None: no start trial) and error
+    start_reward: float | None = None
+    start_status: str | None = None
+    start_error: str | None = None
 
     @property
-    def lost_to_baseline(self) -> bool:
-        """The verification trial did not score better than the baseline trial: the gains
-        file recommends the baseline values (:func:`carlatune.export.beats_baseline`)."""
-        from carlatune.export import beats_baseline
+    def choice(self) -> Choice:
+        """What the run recommends (:func:`carlatune.recommendation.choose`, as the gains
+        file does)."""
+        return choose(self.best_reward, self.baseline_reward, self.start_reward,
+                      verified=self.verified, started=self.start_status is not None)
 
-        return self.verified and not beats_baseline(self.best_reward, self.baseline_reward)
+    @property
+    def recommends(self) -> str:
+        return self.choice.recommends
+
+    @property
+    def recommended(self) -> dict[str, float]:
+        """The values the run recommends: the tuned, start or baseline values."""
+        recommends = self.recommends
+        if recommends == RECOMMENDS_BASELINE:
+            return dict(self.baseline)
+        if recommends == RECOMMENDS_START and self.start is not None:
+            return dict(self.start)
+        return dict(self.best)
 
     def as_dict(self) -> dict[str, Any]:
+        choice = self.choice
         return {"run_dir": self.run_dir, "trials": self.trials, "best": self.best,
                 "best_reward": self.best_reward, "baseline_reward": self.baseline_reward,
+                "start_reward": self.start_reward, "start_status": self.start_status,
                 "failed": self.failed, "stopped_by": self.stopped_by,
                 "restored": self.restored, "unverified": self.unverified,
                 "not_put_back": self.not_put_back, "verified": self.verified,
-                "recommends": "baseline" if self.lost_to_baseline else "tuned"}
+                "recommends": choice.recommends, "recommendation": choice.text,
+                "recommended": self.recommended}
 
 
 ProgressFn = Callable[[TrialRecord, "Tuner"], None]
@@ -135,8 +172,12 @@ def _now() -> str:
 
 class Tuner:
     def __init__(self, profile: Profile, driver: Driver, learner: Learner, run: RunDir, *,
-                 trials: int, progress: ProgressFn | None = None) -> None:
+                 trials: int, progress: ProgressFn | None = None,
+                 start: Mapping[str, float] | None = None) -> None:
         self.profile = profile
+        #: the start values (``--start``, meta.json's ``start``), measured after the
+        #: baseline (None: no start)
+        self.start = dict(start) if start is not None else None
         self.driver = driver
         self.learner = learner
         self.run = run
@@ -230,7 +271,8 @@ class Tuner:
     # -- resume --------------------------------------------------------------------------------
     def load_previous(self) -> None:
         """Read the journal and bring learner (and a simulated plant) up to date."""
-        everything = read_run_journal(self.run.journal_path, repair=True)
+        everything = read_run_journal(self.run.journal_path, repair=True,
+                                      started=self.start is not None)
         self.records = [r for r in everything if isinstance(r, TrialRecord)]
         self.learned = len(self.learn_records())
         before = [r for r in everything if isinstance(r, BeforeRecord)]
@@ -388,7 +430,12 @@ class Tuner:
                     raise SafetyStop(f"the baseline trial {rec.status.value}: {rec.error}; "
                                      "not tuning a machine whose known-good settings do not "
                                      "complete a trial")
+            # after a crash between the baseline and the start trial, resume runs it; a
+            # run of a version that did not measure its start has learning trials here
             consecutive = 0
+            if self.start is not None and \
+                    not any(r.kind in (START, LEARN, VERIFY) for r in self.records):
+                consecutive = 1 if self._start_trial().status == FAILED else 0
             stop = self.profile.stop
             while self.learned < self.trials:
                 if stop.convergence is not None and \
@@ -451,6 +498,22 @@ class Tuner:
             raise
         restored = self.restore()
         return self.summary(stopped_by, restored)
+
+    def _start_trial(self) -> TrialRecord:
+        """The start values on their own (trial 0, as the baseline). A start that does not
+        complete is no reason to stop: the search goes on, and the recommendation leaves
+        it out (it lost). ``safety.on_abort: stop`` still stops on its abort."""
+        assert self.start is not None
+        rec = self._one(START, 0, dict(self.start))
+        if rec.status == OK:
+            return rec
+        if rec.status == ABORTED and self.profile.safety.on_abort == "stop":
+            raise SafetyStop(f"the start trial aborted: {rec.error}")
+        log.warning("the start trial %s (%s): the run goes on; the start values are not "
+                    "recommended", rec.status.value, rec.error)
+        if rec.status == FAILED and self._link_failed:
+            self._wait_out(1)
+        return rec
 
     def _wait_out(self, failed: int) -> None:
         """After a trial that failed on the link to the machine (connection refused or
@@ -543,6 +606,7 @@ class Tuner:
     def summary(self, stopped_by: str, restored: bool) -> Summary:
         verify = [r for r in self.records if r.kind == VERIFY]
         base = [r for r in self.records if r.kind == BASELINE]
+        start = next((r for r in self.records if r.kind == START), None)
         return Summary(
             run_dir=str(self.run.path), trials=self.learned,
             best=self.learner.recommend(),
@@ -552,4 +616,8 @@ class Tuner:
             stopped_by=stopped_by, restored=restored, unverified=list(self._unverified),
             not_put_back=[] if restored else list(self._not_put_back),
             restore_failure=None if restored else self.not_put_back(),
-            verified=bool(verify))
+            verified=bool(verify), baseline=dict(self.profile.baseline),
+            start=dict(start.candidate) if start is not None else None,
+            start_reward=start.measured_reward if start is not None else None,
+            start_status=start.status.value if start is not None else None,
+            start_error=start.error if start is not None else None)

@@ -12,7 +12,9 @@ the step's overshoot, the output's effort), its baseline a working but slow tuni
 
 For every loop, seed and budget (20, 50, 100 trials) a dry run tunes it (measurement noise
 0.05 %) and its recommended gains are scored on the model without noise
-(:func:`carlatune.identify.predict.predict`, the reward of one trial). The criterion is the
+(:func:`carlatune.identify.predict.predict`, the reward of one trial): the gains the run
+recommends, as its gains file would (:mod:`carlatune.recommendation`: the verified ones,
+or the baseline's or start's when those measured better). The criterion is the
 cost, minus the reward; each is compared, as a ratio, with
 
 - the optimum: ``scipy.optimize.minimize`` (Nelder-Mead inside the parameter box, from the
@@ -22,7 +24,8 @@ cost, minus the reward; each is compared, as a ratio, with
 - the baseline.
 
 ``--start rule`` starts each run from the best rule's gains (``run --start``) instead of
-the baseline. The tables give medians over the seeds.
+the baseline, which the run measures in a start trial of its own. The tables give medians
+over the seeds.
 """
 
 from __future__ import annotations
@@ -120,8 +123,7 @@ def tuned_cost(path: Path, profile: Any, model: Any, trials: int, seed: int,
     plan = session.plan(path, mode=session.DRY_RUN, trials=trials, seed=seed, out=out,
                         start_from=rule_start if start == "rule" else None)
     summary = session.execute(plan)
-    recommended = summary.best if not summary.lost_to_baseline else dict(profile.baseline)
-    return _cost(profile, model, recommended)
+    return _cost(profile, model, summary.recommended)
 
 
 def measure(names: Sequence[str], seeds: int, budgets: Sequence[int], start: str

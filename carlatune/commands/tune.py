@@ -82,19 +82,33 @@ def _finish(summary: Summary, plan: session.Plan, as_json: bool) -> None:
              else f"on {_target(plan)}")
     click.echo(f"tuned {p.name} in {summary.trials} trials ({summary.failed} failed), "
                f"{where}; stopped by {summary.stopped_by}")
+    start = summary.start
     for name, value in summary.best.items():
         param = p.parameters[name]
+        beside = f"start {start[name]:.6g}, " if start is not None else ""
         click.echo(f"  {name} = {value:.6g} {param.unit}".rstrip()
-                   + f"   (baseline {param.baseline:.6g})")
+                   + f"   ({beside}baseline {param.baseline:.6g})")
 
     def fmt(x: float | None) -> str:
         return "n/a" if x is None else f"{x:.6g}"
 
-    click.echo(f"reward: tuned {fmt(summary.best_reward)}, baseline {fmt(summary.baseline_reward)}")
-    if summary.lost_to_baseline:
-        click.echo(f"the tuned values did not beat the baseline ({fmt(summary.best_reward)} "
-                   f"vs {fmt(summary.baseline_reward)}): the gains file recommends the "
-                   "baseline")
+    started = summary.start_status is not None
+    click.echo(f"reward: tuned {fmt(summary.best_reward)}, "
+               + (f"start {fmt(summary.start_reward)}, " if started else "")
+               + f"baseline {fmt(summary.baseline_reward)}")
+    if started and summary.start_status != "ok":
+        click.echo(f"the start trial {summary.start_status}: {summary.start_error}; its "
+                   "values are not recommended")
+    recommends = summary.recommends
+    if summary.verified and recommends == "baseline":
+        rivals = " or the start" if started else ""
+        click.echo(f"the tuned values did not beat the baseline{rivals} "
+                   f"({fmt(summary.best_reward)} vs {fmt(summary.baseline_reward)}): the "
+                   "gains file recommends the baseline")
+    elif recommends == "start":
+        click.echo(f"the tuned values did not beat the start ({fmt(summary.best_reward)} vs "
+                   f"{fmt(summary.start_reward)}): the gains file recommends the start "
+                   "values")
     click.echo(f"values from before the run put back: {_restored(summary)}")
     click.echo(f"gains file: {Path(summary.run_dir) / 'gains.yaml'}")
 
