@@ -105,7 +105,8 @@ def load_run(path: Path) -> RunData:
         raise UsageError(f"{path}: not a run directory (no such directory)")
     run = RunDir.existing(path)
     profile = run_profile(run)
-    records = read_run_journal(run.journal_path)
+    records = read_run_journal(run.journal_path,
+                               started=bool((run.meta().get("start") or {}).get("values")))
     ckpt = run.read_json("checkpoint.json")
     trials = [r for r in records if isinstance(r, TrialRecord)]
     if not any(r.kind == Kind.VERIFY for r in trials) and not ckpt:
@@ -193,11 +194,15 @@ def plot_reward(data: RunData) -> Figure:
     if base and base[0].measured_reward is not None:
         r = float(base[0].measured_reward)
         ax.axhline(r, color="C2", ls="--", lw=1.2, label=f"baseline ({r:.4g})")
+    start = data.of_kind(Kind.START)
+    if start and start[0].measured_reward is not None:
+        r = float(start[0].measured_reward)
+        ax.axhline(r, color="C5", ls=":", lw=1.2, label=f"start ({r:.4g})")
     verify = data.of_kind(Kind.VERIFY)
     if verify and verify[-1].measured_reward is not None:
         r = float(verify[-1].measured_reward)
         ax.plot([len(learn) + 1], [r], "*", ms=14, color="C4", mec="k",
-                label=f"verification, recommended ({r:.4g})")
+                label=f"verification{_recommended(data, 'tuned')} ({r:.4g})")
     ax.set_xlabel("trial")
     ax.set_ylabel("reward (larger is better)")
     ax.set_title(_title(data, "reward per trial"))
@@ -335,16 +340,25 @@ def plot_phases(data: RunData, records: list[dict[str, Any]]) -> Figure:
     return fig
 
 
+def _recommended(data: RunData, kind: str) -> str:
+    """`` (recommended)`` after the label of the trial whose values the run recommends."""
+    return " (recommended)" if data.summary["run"].get("recommends") == kind else ""
+
+
 def response_trials(data: RunData) -> list[tuple[str, TrialRecord]]:
-    """(label, record) of the trials to compare: the baseline, and the verification trial
-    or, on a run that has none yet, its best learning trial."""
+    """(label, record) of the trials to compare: the baseline, the start (a run given
+    ``--start``), and the verification trial or, on a run that has none yet, its best
+    learning trial."""
     out: list[tuple[str, TrialRecord]] = []
     base = data.of_kind(Kind.BASELINE)
     if base:
-        out.append(("baseline", base[0]))
+        out.append((f"baseline{_recommended(data, 'baseline')}", base[0]))
+    start = data.of_kind(Kind.START)
+    if start:
+        out.append((f"start{_recommended(data, 'start')}", start[0]))
     verify = data.of_kind(Kind.VERIFY)
     if verify:
-        out.append(("verification (recommended)", verify[-1]))
+        out.append((f"verification{_recommended(data, 'tuned')}", verify[-1]))
     else:
         measured = [(r.measured_reward, r) for r in data.learn if r.measured_reward is not None]
         if measured:
@@ -363,11 +377,14 @@ def plot_response(data: RunData, traces: list[tuple[str, dict[str, np.ndarray]]]
     names = response_signals(data, traces)
     fig = _new_figure(8.0, 0.8 + 2.0 * len(names))
     axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
-    styles = [{"color": "C2", "ls": "--"}, {"color": "C0", "ls": "-"}]
+    # by the label's first word: the baseline dashed, the start dotted, the tuned solid
+    styles = {"baseline": {"color": "C2", "ls": "--"}, "start": {"color": "C5", "ls": ":"}}
+    tuned = {"color": "C0", "ls": "-"}
     for ax, name in zip(axes, names, strict=True):
-        for (label, sig), style in zip(traces, styles, strict=False):
+        for label, sig in traces:
             if name in sig and "t" in sig:
-                ax.plot(sig["t"], sig[name], lw=1.4, label=label, **style)
+                ax.plot(sig["t"], sig[name], lw=1.4, label=label,
+                        **styles.get(label.split()[0], tuned))
         ax.set_ylabel(_label(name, data.profile.signals[name].unit))
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize="x-small")
@@ -429,7 +446,8 @@ def _summary_rows(data: RunData) -> list[tuple[str, Any]]:
             ("machine", prof.machine), ("mode", run["mode"]), ("seed", run["seed"]),
             ("learner", run["learner"]), ("trials", run["trials"]),
             ("trial budget", meta.get("trials")), ("failed", run["failed"]),
-            ("state", state), ("values from before the run put back",
+            ("state", state), ("recommends", run.get("recommendation", "")),
+            ("values from before the run put back",
                                   "yes" if run["restored"] else "no"),
             ("convergence", run["convergence"]), ("profile hash", s["profile"]["hash"]),
             ("profile source", s["profile"]["source"]),
@@ -444,11 +462,14 @@ def _parameter_rows(data: RunData) -> list[tuple[Any, ...]]:
 
 
 def _measured_rows(data: RunData) -> list[tuple[Any, ...]]:
-    labels = {"recommended": "recommended (verification)", "best_trial": "best learning trial",
-              "baseline": "baseline"}
+    labels = {"recommended": "verification" + _recommended(data, "tuned"),
+              "best_trial": "best learning trial",
+              "baseline": "baseline" + _recommended(data, "baseline")}
+    if (data.meta.get("start") or {}).get("values"):
+        labels["start"] = "start (--start)" + _recommended(data, "start")
     rows: list[tuple[Any, ...]] = []
     for key, label in labels.items():
-        m = data.summary["measured"][key]
+        m = data.summary["measured"].get(key)
         if m is None:
             rows.append((label, "n/a", "", "not run", "", ""))
         else:
