@@ -119,6 +119,8 @@ def test_refusals(tmp_path: Path) -> None:
     data = yaml.safe_load(profile.text)
     data["learner"] = {"type": "carla"}
     data.pop("machine")
+    # the simulated process has no manual mode for the template's output bump
+    data.pop("identify")
     data["driver"] = {"sim": {"plant": "process", "options": {"model": "sopdt",
                                                               **PARAMETERS}}}
     path = tmp_path / "carla.yaml"
