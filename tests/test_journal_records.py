@@ -86,7 +86,7 @@ MALFORMED: dict[str, tuple[Edit, int, str]] = {
     "an unknown status": (lambda r: r.update(status="fine"), 5,
                           'status: expected one of ok, failed, aborted, got "fine"'),
     "an unknown kind": (lambda r: r.update(kind="rehearsal"), 5,
-                        'kind: expected one of before, baseline, learn, verify, restore, '
+                        'kind: expected one of before, baseline, start, learn, verify, restore, '
                         'got "rehearsal"'),
     "a learning trial told no reward": (lambda r: r.update(reward=None), 6,
                                         "reward: a learning trial's told reward is a "
@@ -143,7 +143,8 @@ def test_resume_and_export_refuse_it_in_one_line_and_change_nothing(
 
 
 def test_the_enums_are_the_strings_on_disk() -> None:
-    assert [str(k) for k in Kind] == ["before", "baseline", "learn", "verify", "restore"]
+    assert [str(k) for k in Kind] == ["before", "baseline", "start", "learn", "verify",
+                                    "restore"]
     assert [str(s) for s in Status] == ["ok", "failed", "aborted"]
     obj = {"kind": "restore", "written": {"kp": 1.0}, "status": "failed", "error": "lost",
            "verified": False, "unverified": ["kp"], "not_put_back": ["kp"], "attempt": 2,
