@@ -222,7 +222,7 @@ def test_a_start_line_in_a_run_given_no_start_is_refused(lag_profile: Path,
     journal = _with_line(run, 2, start)
     for command in ("export", "resume", "report"):
         code, out, err = invoke(command, str(run))
-        assert code == 2, (command, err)
+        assert code == 2 and out == "", (command, err)
         assert err == (f"carlatune: error: {journal}:3: journal out of sequence: a start "
                        "trial in a run given no start (meta.json has no 'start') (a line "
                        "deleted, repeated or moved?); the journal is the run's record and is "

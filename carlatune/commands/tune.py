@@ -36,8 +36,9 @@ def _options(f: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--start", "start_file", type=click.Path(path_type=Path,
                      dir_okay=False), default=None,
                      help="Start the search from a model file's rule gains (carlatune "
-                          "identify) or a gains file's values; the baseline trial still "
-                          "measures the baseline."),
+                          "identify) or a gains file's values, measured in a trial of "
+                          "their own after the baseline's and recommended if the search "
+                          "does not beat them."),
         click.option("--start-rule", type=click.Choice(START_RULES), default=None,
                      help="With a model file: the rule whose gains start the search "
                           "(default: the best predicted)."),

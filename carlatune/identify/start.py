@@ -6,8 +6,10 @@ one written by hand in the format of ``dry-run --model``), whose rules are appli
 profile being tuned (its parameters, clipped to its bounds, each predicted on its trial;
 ``--start-rule`` picks one, else the best predicted), or a gains file (a yaml export). The
 baseline trial still measures the profile's baseline, and what a run puts back on every
-way out is still what it read from the machine before its first write: the start only
-moves where the learner looks first.
+way out is still what it read from the machine before its first write. The start values
+are measured too, in a start trial right after the baseline (:mod:`carlatune.tuner`), and
+the gains file recommends them when the search does not beat them
+(:mod:`carlatune.recommendation`).
 """
 
 from __future__ import annotations
