@@ -19,6 +19,10 @@ def test_one_loop_against_its_optimum_rule_and_baseline() -> None:
     assert r["best_rule"] == "simc"
     assert len(r["tuned"]["3"]) == 2
     assert all(cost >= r["optimum"] * 0.999 for cost in r["tuned"]["3"])
+    # a run that kept the start or the baseline is scored at those very gains
+    for cost, kept in zip(r["tuned"]["3"], r["recommends"]["3"], strict=True):
+        assert kept in ("tuned", "start", "baseline")
+        assert kept == "tuned" or cost == r[{"start": "rule", "baseline": "baseline"}[kept]]
     text = tables(results, (3,), 2, "rule")
     assert "tuned from the rule: median cost over 2 seeds" in text
     assert "sopdt" in text

@@ -25,7 +25,8 @@ cost, minus the reward; each is compared, as a ratio, with
 
 ``--start rule`` starts each run from the best rule's gains (``run --start``) instead of
 the baseline, which the run measures in a start trial of its own. The tables give medians
-over the seeds.
+over the seeds, and how many seeds' runs kept the start or the baseline (their search did
+not beat it).
 """
 
 from __future__ import annotations
@@ -111,7 +112,9 @@ def optimum(profile: Any, model: Any, starts: Sequence[Mapping[str, float]]
 
 
 def tuned_cost(path: Path, profile: Any, model: Any, trials: int, seed: int,
-               start: str, out: Path) -> float:
+               start: str, out: Path) -> tuple[float, str]:
+    """The noise-free cost of what the run recommends, and which values those are
+    (tuned, start or baseline)."""
     from carlatune import session
     from carlatune.identify.predict import best_rule, rule_results
 
@@ -123,7 +126,7 @@ def tuned_cost(path: Path, profile: Any, model: Any, trials: int, seed: int,
     plan = session.plan(path, mode=session.DRY_RUN, trials=trials, seed=seed, out=out,
                         start_from=rule_start if start == "rule" else None)
     summary = session.execute(plan)
-    return _cost(profile, model, summary.recommended)
+    return _cost(profile, model, summary.recommended), summary.recommends
 
 
 def measure(names: Sequence[str], seeds: int, budgets: Sequence[int], start: str
@@ -147,14 +150,18 @@ def measure(names: Sequence[str], seeds: int, budgets: Sequence[int], start: str
             base_cost = _cost(profile, model, profile.baseline)
             opt_cost, opt_at = optimum(profile, model, [best.candidate, profile.baseline])
             tuned: dict[int, list[float]] = {}
+            kept: dict[int, list[str]] = {}
             for trials in budgets:
-                tuned[trials] = [tuned_cost(path, profile, model, trials, seed, start,
-                                            Path(tmp) / f"{name}-{trials}-{seed}")
-                                 for seed in range(seeds)]
+                runs = [tuned_cost(path, profile, model, trials, seed, start,
+                                   Path(tmp) / f"{name}-{trials}-{seed}")
+                        for seed in range(seeds)]
+                tuned[trials] = [cost for cost, _ in runs]
+                kept[trials] = [recommends for _, recommends in runs]
             results[name] = {"optimum": opt_cost, "optimum_at": opt_at,
                              "best_rule": best.rule, "rule": rule_cost,
                              "rule_at": best.candidate, "baseline": base_cost,
-                             "tuned": {str(k): v for k, v in tuned.items()}}
+                             "tuned": {str(k): v for k, v in tuned.items()},
+                             "recommends": {str(k): v for k, v in kept.items()}}
     return results
 
 
@@ -169,13 +176,16 @@ def tables(results: Mapping[str, Any], budgets: Sequence[int], seeds: int, start
     for n, r in results.items():
         for trials in budgets:
             med = statistics.median(r["tuned"][str(trials)])
+            kept = r["recommends"][str(trials)]
             rows.append([n, trials, med, med / r["optimum"], med / r["rule"],
                          med / r["baseline"],
-                         max(r["tuned"][str(trials)]) / r["rule"]])
+                         max(r["tuned"][str(trials)]) / r["rule"],
+                         f"{kept.count('start')}/{kept.count('baseline')}"])
     out.append(table(f"tuned from the {start}: median cost over {seeds} seeds, as a ratio "
-                     "(1 = equal; below 1: better)",
+                     "(1 = equal; below 1: better); kept: the seeds whose run recommends "
+                     "the start / the baseline",
                      ["loop", "trials", "tuned", "/optimum", "/best rule", "/baseline",
-                      "worst/best rule"], rows))
+                      "worst/best rule", "kept"], rows))
     return "\n\n".join(out)
 
 
