@@ -316,3 +316,26 @@ def test_an_unverified_run_recommends_the_learner_whatever_was_measured() -> Non
     choice = choose(None, -1.0, -0.5, verified=False, started=True)
     assert (choice.recommends, choice.reward) == (TUNED, None)
     assert choice.text == "tuned (the learner's recommendation, not verified)"
+
+
+@pytest.mark.parametrize("on_abort", ["continue", "stop"])
+def test_a_start_that_aborts_goes_on_unless_the_profile_stops_on_an_abort(
+        tmp_path: Path, on_abort: str) -> None:
+    """kp 20 takes the toy lag's level past an envelope at 0.93 that the baseline's kp 1
+    stays inside: the start trial aborts."""
+    profile = tmp_path / "lag.yaml"
+    profile.write_text(LAG_PROFILE.replace("  y: {}\n", "  y: {high: 0.93}\n")
+                       + f"safety:\n  on_abort: {on_abort}\n")
+    run = tmp_path / "run"
+    code, out, err = invoke("dry-run", str(profile), "--out", str(run), "-q", "--trials", "2",
+                            "--start", str(start_file(tmp_path, KP_HIGH)))
+    assert trial(run, "start")["status"] == "aborted"
+    assert kinds(run)[-1] == "restore"
+    if on_abort == "stop":
+        assert code == 5, err
+        assert "carlatune: error: the start trial aborted: " in err
+        assert "learn" not in kinds(run)
+    else:
+        assert code == 0, err
+        assert "the start trial aborted: " in out and "verify" in kinds(run)
+        assert gains(run)["run"]["recommends"] != START
