@@ -18,8 +18,9 @@ COMMANDS: Registry = {
     "resume": ("carlatune.commands.tune:resume",
                "Continue an interrupted run exactly where it stopped."),
     "identify": ("carlatune.commands.identify:identify",
-                 "Identify PROFILE's loop: one set-point step on the drive's own gains, "
-                 "recorded; a FOPDT, SOPDT or integrating model fitted to pv on u; the "
+                 "Identify PROFILE's loop: one set-point step on the drive's own gains "
+                 "(or, --bump, an output bump in manual mode), recorded; a FOPDT, SOPDT "
+                 "or integrating model fitted to pv on u; the "
                  "model file, and the gains of the SIMC, lambda and AMIGO rules with their "
                  "predicted reward."),
     "export": ("carlatune.commands.export:export_command",
