@@ -260,7 +260,8 @@ def test_a_value_that_does_not_read_back_is_a_safety_stop(
         return held
 
     monkeypatch.setattr(SimDriver, "_read_back", clamping)
-    applied = invoke("apply", str(run), "--yes")
+    # whichever values the gains file recommends (a 3-trial run may lose to its baseline)
+    applied = invoke("apply", str(run), "--yes", "--force")
     assert applied.code == 5, applied.err
     assert "do not read back: read back kp = 0.5 (wrote " in applied.err
     outcome = apply_lines(run)[-1]
