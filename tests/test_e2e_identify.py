@@ -26,10 +26,10 @@ pytestmark = pytest.mark.slow
 THIRDPARTY = Path(__file__).parent / "data" / "thirdparty"
 #: pid-loop-sim's process
 SIM = {"K": 2.0, "T1": 5.0, "T2": 1.0, "L": 0.5}
-#: machine seconds per wall second: the experiment's 52 machine seconds in 13 s. A drive on
+#: machine seconds per wall second: the experiment's 52 machine seconds in 26 s. A drive on
 #: the wall clock of a loaded computer lags by tens of milliseconds, tenths of a machine
 #: second at ten times real time, which a dead time of 0.5 s would show
-TIME_SCALE = 4.0
+TIME_SCALE = 2.0
 
 
 @pytest.mark.timeout(120)
