@@ -169,13 +169,16 @@ def test_the_json_summary_and_the_report_show_the_start(at_the_optimum: Path,
     assert "<td>recommends</td><td>start (the verification trial scored " in page
 
 
-def test_resume_after_a_crash_between_baseline_and_start_runs_the_start(
-        at_the_optimum: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("kept", [2, 4], ids=["killed-before-the-start", "killed-after-it"])
+def test_resume_runs_the_start_trial_once(at_the_optimum: Path, tmp_path: Path,
+                                         kept: int) -> None:
+    """Killed after the baseline trial's line (no start line) the resume runs the start
+    trial; killed after the start trial's it does not run it again. No checkpoint, no gains
+    file either way; the resumed run is the uninterrupted one."""
     run = tmp_path / "run"
     shutil.copytree(at_the_optimum, run)
     journal = run / "journal.jsonl"
-    # killed after the baseline trial's line: no start line, no checkpoint, no gains file
-    journal.write_text("".join(journal.read_text().splitlines(keepends=True)[:2]))
+    journal.write_text("".join(journal.read_text().splitlines(keepends=True)[:kept]))
     for name in ("checkpoint.json", "gains.yaml"):
         (run / name).unlink()
     code, _, err = invoke("resume", str(run), "--quiet")
@@ -183,19 +186,6 @@ def test_resume_after_a_crash_between_baseline_and_start_runs_the_start(
     assert kinds(run).count("start") == 1 and kinds(run).count("baseline") == 1
     assert strip(run) == strip(at_the_optimum)
     assert gains(run)["run"]["recommends"] == "start"
-
-
-def test_resume_after_the_start_trial_does_not_run_it_again(at_the_optimum: Path,
-                                                            tmp_path: Path) -> None:
-    run = tmp_path / "run"
-    shutil.copytree(at_the_optimum, run)
-    journal = run / "journal.jsonl"
-    journal.write_text("".join(journal.read_text().splitlines(keepends=True)[:4]))
-    for name in ("checkpoint.json", "gains.yaml"):
-        (run / name).unlink()
-    code, _, err = invoke("resume", str(run), "--quiet")
-    assert code == 0, err
-    assert strip(run) == strip(at_the_optimum)
 
 
 def _with_line(run: Path, at: int, line: dict[str, Any]) -> Path:
