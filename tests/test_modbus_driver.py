@@ -105,15 +105,20 @@ def test_exception_responses_say_what_to_check(served: ServedModbus, tmp_path: P
         "reading 'ghost' (input 100): Modbus exception 2 (illegal data address: the device "
         "has no register at that address): check the map's address and its base: addresses "
         "are 0-based, as on the wire (a manual's register 40001 or 1 is holding 0)")
-    # a unit the server does not have: pymodbus' server, as many gateways, answers 4
+    # a unit the server does not have: pymodbus' server answers as gateways do, 4 (3.16.1)
+    # or 11 (3.16.3); either way the message sends the user to the device id
     wrong = {**config, "device_id": 7, "retries": 2}
     with ModbusDriver.from_config(wrong, base_dir=tmp_path) as d:
         asked = len(served.requests)
         with pytest.raises(DriverError) as err:
             d.read(["y"])
         assert len(served.requests) == asked + 1  # an answer: not retried
-    assert "Modbus exception 4 (device failure" in str(err.value)
-    assert "check device_id (7): a gateway, or a server holding several units" in str(err.value)
+    message = str(err.value)
+    assert message.startswith("reading 'y' (input 0..1): Modbus exception ")
+    if "Modbus exception 4 " in message:
+        assert "check device_id (7): a gateway, or a server holding several units" in message
+    else:
+        assert message.endswith(exception_text(11, 7))
     assert exception_text(11, 3) == (
         "Modbus exception 11 (gateway target device failed to respond): check device_id (3), "
         "and that the device behind the gateway is powered and wired (serial line, baud "

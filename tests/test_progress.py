@@ -139,8 +139,9 @@ def test_the_line_fits_the_terminal(tmp_path: Path) -> None:
 
 
 def test_warnings_go_above_the_line(tmp_path: Path, warnings_to: Attach) -> None:
-    # y settles at kp/(1+kp): above 0.9 (kp > 9) the plant reads NaN and the trial fails
-    text = LAG_PROFILE.replace("plant: toy-lag", "plant: toy-lag\n    options: {fail_above: 0.9}"
+    # y settles at kp/(1+kp): above 0.6 (kp > 1.5; the baseline is 1) the plant reads NaN
+    # and the trial fails
+    text = LAG_PROFILE.replace("plant: toy-lag", "plant: toy-lag\n    options: {fail_above: 0.6}"
                                ) + "safety:\n  max_failures: 100\n"
     term = Terminal()
     handler = warnings_to(term)

@@ -181,7 +181,8 @@ def test_a_lock_that_is_not_a_regular_file_is_refused(tmp_path: Path, lag_profil
     else:
         lock.mkdir()
     journal = (run / "journal.jsonl").read_bytes()
-    for command in (("resume", str(run)), ("apply", str(run), "--yes")):
+    # --force: whichever values the short run's gains file recommends, apply gets to the lock
+    for command in (("resume", str(run)), ("apply", str(run), "--yes", "--force")):
         code, _, err = invoke(*command)
         assert code == 2, err
         assert err.startswith(f"carlatune: error: {lock}: ") and "refused" in err

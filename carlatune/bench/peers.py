@@ -55,6 +55,7 @@ learners do).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib.util
 import json
@@ -380,12 +381,25 @@ Job = tuple[str, ProblemRef, int, tuple[int, ...], float, Spec | None]
 Result = tuple[str, str, int, tuple[int, ...], Trace]
 
 
+def _one_blas_thread() -> contextlib.AbstractContextManager[object]:
+    """One BLAS thread for a job (threadpoolctl, which the peers extra brings): the worker
+    processes are the parallelism, and a multi-threaded BLAS may sum in another order from
+    run to run, so that a job would not give the same numbers on every executor (Ray's
+    workers run with one thread, a process pool's with the machine's)."""
+    if importlib.util.find_spec("threadpoolctl") is None:
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(1)
+
+
 def _job(job: Job) -> list[Result]:
     """One job's result; its trace carries the job's seconds."""
     label, ref, seed, budgets, aborts, spec = job
     start = time.perf_counter()
-    trace = run_peer(label, ref, seed, budgets, aborts) if label in PEERS else \
-        run_ours(label, ref, seed, budgets[0], aborts, spec)
+    with _one_blas_thread():
+        trace = run_peer(label, ref, seed, budgets, aborts) if label in PEERS else \
+            run_ours(label, ref, seed, budgets[0], aborts, spec)
     trace["seconds"] = time.perf_counter() - start
     return [(label, ref.label, seed, budgets, trace)]
 
