@@ -44,8 +44,8 @@ from carlatune import __version__
 from carlatune.errors import UsageError
 from carlatune.journal import Kind, RestoreRecord, Status, TrialRecord, read_run_journal
 from carlatune.profile import Profile, parse_profile, profile_hash
-from carlatune.recommendation import BASELINE, START, TUNED, choose
-from carlatune.rundir import RunDir
+from carlatune.recommendation import BASELINE, START, TUNED, choose, recommended_values
+from carlatune.rundir import RunDir, start_values
 from carlatune.yamlload import read_yaml
 
 FORMATS = ("yaml", "json", "csv", "st")
@@ -71,8 +71,7 @@ def gains(run: RunDir) -> dict[str, Any]:
     """The export as plain data."""
     profile = run_profile(run)
     meta = run.meta()
-    started = bool((meta.get("start") or {}).get("values"))
-    records = read_run_journal(run.journal_path, started=started)
+    records = read_run_journal(run.journal_path, started=start_values(meta) is not None)
     trials = [r for r in records if isinstance(r, TrialRecord)]
     learn = [r for r in trials if r.kind == Kind.LEARN]
     ckpt = run.read_json("checkpoint.json") or {}
@@ -104,9 +103,9 @@ def gains(run: RunDir) -> dict[str, Any]:
     recommends = choice.recommends
     start = ({name: float(start_rec.candidate[name]) for name in profile.parameters}
              if start_rec is not None else None)
-    values = ({name: float(baseline[name]) for name in profile.parameters}
-              if recommends == BASELINE else start
-              if recommends == START and start is not None else tuned)
+    values = recommended_values(
+        recommends, tuned, {name: float(baseline[name]) for name in profile.parameters},
+        start)
     restore = [r for r in records if isinstance(r, RestoreRecord)]
     writes = written(profile, values, baseline)
     state = run_state(profile, int(meta.get("trials", 0)), len(learn), bool(verify),

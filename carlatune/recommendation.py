@@ -15,6 +15,7 @@ start, as far as one trial of each can tell.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 TUNED, START, BASELINE = "tuned", "start", "baseline"
@@ -61,3 +62,15 @@ def choose(tuned: float | None, baseline: float | None, start: float | None, *,
     # max keeps the first of equals: the baseline, listed first
     name, reward = max(measured, key=lambda m: m[1])
     return Choice(name, why, reward)
+
+
+def recommended_values(recommends: str, tuned: Mapping[str, float],
+                       baseline: Mapping[str, float],
+                       start: Mapping[str, float] | None) -> dict[str, float]:
+    """The values that ``recommends`` names (the tuned ones where it names a start the run
+    did not measure)."""
+    if recommends == BASELINE:
+        return dict(baseline)
+    if recommends == START and start is not None:
+        return dict(start)
+    return dict(tuned)

@@ -46,7 +46,7 @@ from carlatune.journal import (
 from carlatune.learners import learner_class
 from carlatune.learners.base import Learner
 from carlatune.profile import Profile
-from carlatune.rundir import RunDir, atomic_write
+from carlatune.rundir import RunDir, atomic_write, start_values
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -106,7 +106,7 @@ def load_run(path: Path) -> RunData:
     run = RunDir.existing(path)
     profile = run_profile(run)
     records = read_run_journal(run.journal_path,
-                               started=bool((run.meta().get("start") or {}).get("values")))
+                               started=start_values(run.meta()) is not None)
     ckpt = run.read_json("checkpoint.json")
     trials = [r for r in records if isinstance(r, TrialRecord)]
     if not any(r.kind == Kind.VERIFY for r in trials) and not ckpt:
@@ -465,7 +465,7 @@ def _measured_rows(data: RunData) -> list[tuple[Any, ...]]:
     labels = {"recommended": "verification" + _recommended(data, "tuned"),
               "best_trial": "best learning trial",
               "baseline": "baseline" + _recommended(data, "baseline")}
-    if (data.meta.get("start") or {}).get("values"):
+    if start_values(data.meta) is not None:
         labels["start"] = "start (--start)" + _recommended(data, "start")
     rows: list[tuple[Any, ...]] = []
     for key, label in labels.items():

@@ -173,6 +173,13 @@ def dir_name(profile_name: str) -> str:
     return cut or "run"
 
 
+def start_values(meta: Mapping[str, Any]) -> dict[str, float] | None:
+    """The start values a run's meta.json records (``--start``; None: none): where the
+    learner starts, and what the start trial measures."""
+    values = (meta.get("start") or {}).get("values")
+    return {str(n): float(v) for n, v in values.items()} if values else None
+
+
 def default_path(profile_name: str, runs: Path = RUNS) -> Path:
     """``runs/<name>-<time>``, with ``-2``, ``-3``, ... while taken; always a folder
     directly inside ``runs``, whatever the name (:func:`dir_name`)."""

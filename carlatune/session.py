@@ -118,13 +118,6 @@ def build_learner(profile: Profile, seed: int, trials: int | None = None,
         raise UsageError(f"{profile.source}: learner: {err}") from err
 
 
-def start_values(meta: Mapping[str, Any]) -> dict[str, float] | None:
-    """The start values a run's meta.json records (``--start``; None: none): where the
-    learner starts, and what the start trial measures."""
-    values = (meta.get("start") or {}).get("values")
-    return {str(n): float(v) for n, v in values.items()} if values else None
-
-
 def default_run_dir(profile: Profile) -> Path:
     from carlatune.rundir import default_path
 
@@ -239,7 +232,7 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
 
 
 def execute(p: Plan, progress: ProgressFn | None = None) -> Summary:
-    from carlatune.rundir import RunDir
+    from carlatune.rundir import RunDir, start_values
     from carlatune.tuner import Tuner
 
     # the machine first: a second run on it is refused before it makes its run directory
@@ -261,7 +254,7 @@ def plan_resume(run_path: Path, address: Mapping[str, Any] | None = None, *,
     lock says it is held for."""
     from carlatune.journal import LEARN, TrialRecord, read_run_journal
     from carlatune.preflight import preflight
-    from carlatune.rundir import RunDir
+    from carlatune.rundir import RunDir, start_values
 
     run = RunDir.existing(run_path)
     meta = run.meta()
@@ -302,7 +295,7 @@ def _run_profile(run: RunDir, meta: Mapping[str, Any]) -> Profile:
 
 
 def execute_resume(p: Plan, progress: ProgressFn | None = None) -> Summary:
-    from carlatune.rundir import RunDir
+    from carlatune.rundir import RunDir, start_values
     from carlatune.tuner import Tuner
 
     run = RunDir.existing(p.run_path)

@@ -57,9 +57,7 @@ from carlatune.journal import (
 from carlatune.learners.base import Learner
 from carlatune.owner import Owner
 from carlatune.profile.model import Profile
-from carlatune.recommendation import BASELINE as RECOMMENDS_BASELINE
-from carlatune.recommendation import START as RECOMMENDS_START
-from carlatune.recommendation import Choice, choose
+from carlatune.recommendation import Choice, choose, recommended_values
 from carlatune.restore import Before, capture, put_back, put_back_text
 from carlatune.rundir import RunDir
 from carlatune.signals import Interrupted, shielded
@@ -125,12 +123,7 @@ class Summary:
     @property
     def recommended(self) -> dict[str, float]:
         """The values the run recommends: the tuned, start or baseline values."""
-        recommends = self.recommends
-        if recommends == RECOMMENDS_BASELINE:
-            return dict(self.baseline)
-        if recommends == RECOMMENDS_START and self.start is not None:
-            return dict(self.start)
-        return dict(self.best)
+        return recommended_values(self.recommends, self.best, self.baseline, self.start)
 
     def as_dict(self) -> dict[str, Any]:
         choice = self.choice
