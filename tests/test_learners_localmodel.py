@@ -6,6 +6,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from carlatune.learners import budget as budget_module
 from carlatune.learners import learner_from_state, make_learner
@@ -51,6 +53,25 @@ def test_a_fit_without_a_maximum_steps_up_its_gradient() -> None:
     assert step is not None
     assert np.linalg.norm(step) == pytest.approx(0.05)
     assert step[0] > 0 and step[1] > 0
+
+
+@given(scale=st.floats(1e-4, 1e4), shift=st.floats(-1e4, 1e4),
+       convex=st.booleans(), seed=st.integers(0, 2**16))
+@settings(max_examples=60, deadline=None)
+def test_the_step_does_not_depend_on_the_rewards_units(scale: float, shift: float,
+                                                       convex: bool, seed: int) -> None:
+    # the same trials, their rewards scaled and shifted: the same step, in both branches
+    # (with a maximum, and without one, where the step follows the gradient's direction)
+    xs = _points(neighbours_needed(2), (0.5, 0.5), 0.1, seed=seed)   # all of them neighbours
+    rs = xs[:, 0] ** 2 + 0.5 * xs[:, 1] if convex else _quadratic(xs)
+    base = quadratic_step(xs.tolist(), rs.tolist(), [0.5, 0.5], radius=0.3)
+    moved = quadratic_step(xs.tolist(), (scale * rs + shift).tolist(), [0.5, 0.5],
+                           radius=0.3)
+    assert base is not None and moved is not None
+    assert moved == pytest.approx(base, abs=1e-6)
+    if convex:
+        assert np.linalg.norm(base) == pytest.approx(
+            min(0.3, max(np.linalg.norm(xs - 0.5, axis=1))))
 
 
 def test_too_few_trials_flat_rewards_and_noise_propose_nothing() -> None:

@@ -3,11 +3,13 @@
 The trials told so far nearest a centre (the densities' modes) are fitted by least
 squares with a quadratic in unit coordinates, ``r ~ c + g.x + x'Hx/2``. Where ``H`` is
 negative definite the step is to the fitted maximum, else (a saddle or a valley: the fit
-has no maximum) along the fitted gradient; either way at most ``radius`` long and no
-longer than the farthest neighbour is from the centre (the fit says nothing beyond its
-points). A fit that explains less than ``MIN_FIT`` of the neighbours' spread (their
-coefficient of determination) proposes nothing: on a noisy reward the quadratic follows
-the noise, and the learner's densities are the better guide there.
+has no maximum) the whole limit along the fitted gradient's direction; the limit is
+``radius``, or the farthest neighbour's distance from the centre if that is shorter (the
+fit says nothing beyond its points). Either step is the same for rewards scaled by any
+positive factor or shifted by any constant. A fit that explains less than ``MIN_FIT`` of
+the neighbours' spread (their coefficient of determination) proposes nothing: on a noisy
+reward the quadratic follows the noise, and the learner's densities are the better guide
+there.
 """
 
 from __future__ import annotations
@@ -66,9 +68,17 @@ def quadratic_step(xs: Sequence[Sequence[float]], rewards: Sequence[float],
             h[i, i] = 2.0 * v
         else:
             h[i, j] = h[j, i] = v
-    step = -np.linalg.solve(h, g) if np.all(np.linalg.eigvalsh(h) < 0.0) else g
     limit = min(radius, reach)
-    length = float(np.linalg.norm(step))
-    if length > limit:
-        step = step * (limit / length)
-    return np.asarray(step, dtype=float)
+    if np.all(np.linalg.eigvalsh(h) < 0.0):
+        step = -np.linalg.solve(h, g)
+        length = float(np.linalg.norm(step))
+        if length > limit:
+            step = step * (limit / length)
+        return np.asarray(step, dtype=float)
+    # No maximum: the full limit along the gradient's direction. The gradient's own length
+    # is in reward units per unit coordinate, so stepping it would make the step depend on
+    # how the reward is scaled; its direction does not.
+    slope = float(np.linalg.norm(g))
+    if slope <= 0.0:
+        return None
+    return np.asarray(g * (limit / slope), dtype=float)
