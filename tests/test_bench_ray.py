@@ -34,9 +34,8 @@ HAVE_RAY = importlib.util.find_spec("ray") is not None
 needs_ray = pytest.mark.skipif(not HAVE_RAY, reason="the ray extra is not installed: "
                                "pip install 'carlatune[ray]'")
 
-#: a fixed function and a machine's dry runs (three parameters: ESCARLA too). Not rho12:
-#: NGOpt's cell there at 40 trials came back different on Ray in 2 of 7 runs
-#: (docs/performance.md, "On Ray")
+#: a fixed function of one parameter and a machine's dry runs (two: NGOpt's CMA-ES runs
+#: fcmaes in one dimension and pycma in two, and a worker runs both kinds of job)
 SMALL = ("--quick", "--skip-missing", "--only", "rho1", "--only", "double-integrator",
          "--json")
 #: waits of 0.5 s for the head to come up, counted (the machine's load varies)
@@ -118,16 +117,6 @@ def test_ray_gives_the_numbers_of_the_process_pool(ray_head: str) -> None:
     assert set(a["problems"]) == {"rho1", "double-integrator"}
     a["settings"].pop("ray")
     b["settings"].pop("ray")
-    # NGOpt told noisy: its cells came back different on Ray now and then, with the jobs'
-    # BLAS unthreaded too (docs/performance.md, "On Ray"); every other column's regrets
-    # are compared (their ratios are to the best peer, which may be NGOpt)
-    for run in (a, b):
-        for problem in run["problems"].values():
-            for rows in problem["budgets"].values():
-                rows.pop("NGOpt", None)
-                for row in rows.values():
-                    row.pop("ratio", None)
-                    row.pop("best_peer_final", None)
     assert without_times(b) == without_times(a)
 
 

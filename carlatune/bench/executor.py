@@ -1,9 +1,10 @@
 """Where a benchmark's jobs run: in this process, in a pool of worker processes on this
 computer, or as tasks on a Ray cluster (``--ray ADDRESS``, the optional ``ray`` extra).
 
-Jobs are meant as pure functions of their arguments, so that each way gives the same
-results, in the order of the jobs. One known exception: nevergrad's NGOpt told noisy, one
-of whose cells differs on Ray now and then (docs/performance.md, "On Ray").
+Jobs are pure functions of their arguments, so that each way gives the same results, in
+the order of the jobs, whichever worker ran which job before (a library's process-wide
+state that a job changes is put back by the job: ``_cma_configs_kept`` in
+``carlatune/bench/peers_nevergrad_gp.py``).
 """
 
 from __future__ import annotations

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import contextlib
 import warnings
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -50,6 +51,39 @@ NOISE_FREE = {"NGOpt-nf": "NGOpt"}
 GP_POINTS = 1000
 GP_REFIT = 20
 GP_INITIAL = 10
+
+
+@contextlib.contextmanager
+def _cma_configs_kept() -> Iterator[None]:
+    """Nevergrad's CMA-ES, in one dimension, switches its configuration to fcmaes by
+    setting ``fcmaes = True`` on that configuration, and the configuration is a module-wide
+    object (``DiagonalCMA`` in NGOpt's noisy chain): every later CMA-ES of that kind in the
+    process, in any dimension, would then run fcmaes instead of pycma. A job's numbers would
+    depend on whether its worker had run a one-parameter job before (so a process pool and
+    Ray gave different cells). Each call into nevergrad puts the flags back as they were;
+    inside a one-parameter run nevergrad sets it again on its next access, as it would."""
+    saved = [(c, c.fcmaes) for c in _shared_cma_configs()]
+    try:
+        yield
+    finally:
+        for config, fcmaes in saved:
+            config.fcmaes = fcmaes
+
+
+_SHARED_CMA: list[Any] = []
+
+
+def _shared_cma_configs() -> list[Any]:
+    """The module-wide CMA-ES configurations of nevergrad (its registry's and those its
+    optimizer module names, which its portfolios and chains hold)."""
+    if not _SHARED_CMA:
+        from nevergrad.optimization import optimizerlib
+
+        found = {id(o): o for o in (*optimizerlib.registry.values(),
+                                    *vars(optimizerlib).values())
+                 if isinstance(o, optimizerlib.ParametrizedCMA)}
+        _SHARED_CMA.extend(found.values())
+    return _SHARED_CMA
 
 
 class NevergradPeer:
@@ -77,7 +111,7 @@ class NevergradPeer:
 
         # only a noise-free NGOpt picks the metamodel; the noisy columns run unshimmed
         shim = contextlib.nullcontext() if self.noisy else metamodel_float()
-        with warnings.catch_warnings(), shim:
+        with warnings.catch_warnings(), shim, _cma_configs_kept():
             warnings.simplefilter("ignore")
             self.asked = self.opt.ask()
         return [float(v) for v in self.asked.value]
@@ -88,12 +122,12 @@ class NevergradPeer:
 
     def tell(self, x: list[float], reward: float | None) -> None:
         reward = self.failed.stand_in(reward)
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _cma_configs_kept():
             warnings.simplefilter("ignore")
             self.opt.tell(self.asked, -reward)
 
     def recommend(self) -> list[float]:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _cma_configs_kept():
             warnings.simplefilter("ignore")
             return [float(v) for v in np.clip(self.opt.recommend().value, 0.0, 1.0)]
 
