@@ -202,10 +202,15 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
         simulated = process_model.plant_config(parsed, profile)
     if mode == DRY_RUN:
         profile = without_owner(profile)
-    with referenced.recording() as files:
-        driver = build_driver(profile, mode, seed, simulated)
     from carlatune.preflight import preflight
 
+    with referenced.recording() as files:
+        if mode == DRY_RUN and profile.driver_kind != "sim":
+            # a dry run rehearses a run: the driver section it simulates past is checked as
+            # `run` would check it (its map or DBC file read, nothing opened), so that the
+            # rehearsal refuses what the run would, and the run directory keeps those files
+            preflight(profile, build_driver(profile, RUN, seed))
+        driver = build_driver(profile, mode, seed, simulated)
     preflight(profile, driver)
     start, started = None, None
     if start_from is not None:

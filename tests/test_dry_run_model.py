@@ -113,7 +113,12 @@ def test_a_model_file_is_read_and_its_errors_name_the_line(tmp_path: Path) -> No
 
 
 def _renamed_tank(directory: Path) -> Path:
-    """The tank profile as a drive with other register names would have it."""
+    """The tank profile and its register map as a drive with other register names would
+    have them (a dry run checks the map as a run would)."""
+    names = {"kp": "P_GAIN", "ki": "I_GAIN", "sp": "LVL_SP", "pv": "LVL"}
+    device = yaml.safe_load((TANK.parent / "tank.modbus.yaml").read_text())
+    device["channels"] = {names.get(k, k): v for k, v in device["channels"].items()}
+    (directory / "tank.modbus.yaml").write_text(yaml.safe_dump(device, sort_keys=False))
     data = yaml.safe_load(TANK.read_text())
     data["parameters"] = {"gain": {**data["parameters"]["kp"], "write": "P_GAIN"},
                           "reset_rate": {**data["parameters"]["ki"], "write": "I_GAIN"}}

@@ -114,13 +114,14 @@ def test_a_killed_dry_run_resumes_exports_and_reports_without_its_files(
     proc.wait()
     assert "restore" not in kinds(cut), "killed too late"
 
+    # the simulated machine, and the register map the dry run checked as a run would
     files = meta(cut)["files"]
-    assert set(files) == {"machine"}
-    machine = files["machine"]
-    assert machine["original"] == str((tmp_path / "mine" / "tank.yaml").absolute())
-    copy = (cut / machine["copy"]).read_bytes()
-    assert copy == (tmp_path / "mine" / "tank.yaml").read_bytes()
-    assert machine["sha256"] == hashlib.sha256(copy).hexdigest()
+    assert set(files) == {"machine", "driver.modbus.map"}
+    for key, name in (("machine", "tank.yaml"), ("driver.modbus.map", "tank.modbus.yaml")):
+        assert files[key]["original"] == str((tmp_path / "mine" / name).absolute())
+        copy = (cut / files[key]["copy"]).read_bytes()
+        assert copy == (tmp_path / "mine" / name).read_bytes()
+        assert files[key]["sha256"] == hashlib.sha256(copy).hexdigest()
     assert (cut / "profile.yaml").read_bytes() == profile.read_bytes()
 
     shutil.rmtree(tmp_path / "mine")
