@@ -302,11 +302,25 @@ def append(path: Path, record: dict[str, Any], *, durable: bool = True) -> None:
     """Append one whole line; ``durable`` fsyncs it before returning (the journal's lines
     must be; a report's statistics need not)."""
     line = json.dumps(_clean(record), sort_keys=True, allow_nan=False) + "\n"
-    with open(path, "a", encoding="utf-8") as fh:
+    with os.fdopen(_open_own(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT), "w",
+                   encoding="utf-8") as fh:
         fh.write(line)
         fh.flush()
         if durable:
             os.fsync(fh.fileno())
+
+
+def _open_own(path: Path, flags: int) -> int:
+    """A descriptor of the run's own file at ``path``, never of what a symlink there points
+    to: a record appended through one would land in a file outside the run (or a file of
+    another run), and the run's own record would miss it. A symlink is one line, exit 2."""
+    try:
+        return os.open(path, flags | os.O_NOFOLLOW, 0o666)
+    except OSError:
+        if path.is_symlink():
+            raise UsageError(f"{path}: a symlink, not the run's own file: refused (a run "
+                             "directory holds its records itself)") from None
+        raise
 
 
 def read_journal(path: Path, *, repair: bool = False, warn: bool = True
@@ -395,9 +409,10 @@ def _out_of_sequence(where: str, what: str) -> UsageError:
 
 def _numbered(path: Path, *, repair: bool, warn: bool) -> list[tuple[int, dict[str, Any]]]:
     """The whole records with their line numbers (from 1), as :func:`read_journal`."""
-    if not path.exists():
+    if not os.path.lexists(path):
         return []
-    raw = path.read_bytes()
+    with os.fdopen(_open_own(path, os.O_RDONLY), "rb") as fh:
+        raw = fh.read()
     records: list[tuple[int, dict[str, Any]]] = []
     good_bytes = 0
     lines = raw.split(b"\n")
@@ -419,7 +434,7 @@ def _numbered(path: Path, *, repair: bool, warn: bool) -> list[tuple[int, dict[s
                     log.warning("%s: dropping a torn last line (%d bytes): %s", path,
                                 len(line), err)
                 if repair:
-                    with open(path, "r+b") as fh:
+                    with os.fdopen(_open_own(path, os.O_RDWR), "r+b") as fh:
                         fh.truncate(good_bytes)
                         fh.flush()
                         os.fsync(fh.fileno())

@@ -283,6 +283,33 @@ def test_resume_report_and_export_refuse_it_in_one_line(
     assert not (run / "gains.yaml").exists() and not (run / "report").exists()
 
 
+@pytest.mark.parametrize("command", ["resume", "export", "report"])
+@pytest.mark.parametrize("target", ["another run's journal", "nothing"])
+def test_a_journal_that_is_a_symlink_is_refused_and_its_target_left_alone(
+        finished: Path, tmp_path: Path, command: str, target: str) -> None:
+    if command == "report":
+        pytest.importorskip("matplotlib")
+    run = tmp_path / "run"
+    shutil.copytree(finished, run)
+    other = tmp_path / "other.jsonl"
+    if target != "nothing":
+        shutil.copy(finished / "journal.jsonl", other)
+    journal = run / "journal.jsonl"
+    journal.unlink()
+    journal.symlink_to(other)
+    before = other.read_bytes() if other.exists() else None
+    for name in ("gains.yaml", "checkpoint.json"):
+        (run / name).unlink()
+    code, out, err = invoke(command, str(run))
+    assert code == 2, err
+    assert err == f"carlatune: error: {journal}: a symlink, not the run's own file: " \
+        "refused (a run directory holds its records itself)\n"
+    assert out == ""
+    assert (other.read_bytes() if other.exists() else None) == before
+    assert journal.is_symlink()
+    assert not (run / "gains.yaml").exists() and not (run / "report").exists()
+
+
 def test_a_torn_last_line_is_still_dropped_and_the_run_resumed(finished: Path,
                                                                tmp_path: Path) -> None:
     run = tmp_path / "run"
