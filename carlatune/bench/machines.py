@@ -31,7 +31,6 @@ import math
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,6 +38,7 @@ from typing import Any
 import click
 import numpy as np
 
+from carlatune.bench.executor import run_jobs
 from carlatune.bench.learners import table
 from carlatune.drivers.sim.driver import SimDriver
 from carlatune.drivers.sim.plant import Plant
@@ -586,11 +586,7 @@ def command(seeds: int | None, trials: int | None, only: tuple[str, ...], quick:
         sources = {n: str(variant(n, override, Path(tmp), plant))
                    if override is not None or plant is not None else None for n in names}
         jobs_list = [(n, s, per[n], sources[n]) for n in names for s in range(n_seeds)]
-        if jobs > 1:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                done = list(pool.map(_job, jobs_list))
-        else:
-            done = [_job(j) for j in jobs_list]
+        done = run_jobs(_job, jobs_list, jobs)
     results: dict[str, dict[str, Any]] = {}
     for n in names:
         runs = [r for r in done if r["profile"] == n]

@@ -16,13 +16,13 @@ from __future__ import annotations
 import json
 from collections import Counter
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import click
 import numpy as np
 
 from carlatune.bench.episode import run_episode
+from carlatune.bench.executor import run_jobs
 from carlatune.bench.machines import CORNER_TOLERANCE, EQUILIBRIA, corner
 from carlatune.drivers.sim.plant import make_plant
 from carlatune.learners import make_learner
@@ -90,11 +90,7 @@ def _job(args: tuple[int, int | None]) -> list[dict[str, Any]]:
 @click.option("--json", "as_json", is_flag=True, help="Every run's phases too, as JSON.")
 def main(seeds: int, trials: int | None, jobs: int, as_json: bool) -> None:
     args = [(s, trials) for s in range(seeds)]
-    if jobs == 1:
-        runs = [_job(a) for a in args]
-    else:
-        with ProcessPoolExecutor(jobs) as pool:
-            runs = list(pool.map(_job, args))
+    runs = run_jobs(_job, args, jobs)
     result = summary(runs)
     if as_json:
         click.echo(json.dumps({**result, "per run": runs}, indent=1))
