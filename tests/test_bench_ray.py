@@ -9,6 +9,7 @@ removed after the tests.
 from __future__ import annotations
 
 import importlib.util
+import io
 import json
 import math
 import os
@@ -27,8 +28,9 @@ from typing import Any
 import pytest
 from click.testing import CliRunner
 
-from carlatune.bench.executor import MISSING_RAY, Executor, run_jobs
+from carlatune.bench.executor import MISSING_RAY, Executor, JobsLine, run_jobs
 from carlatune.cli import main
+from carlatune.progress import CLEAR
 
 HAVE_RAY = importlib.util.find_spec("ray") is not None
 needs_ray = pytest.mark.skipif(not HAVE_RAY, reason="the ray extra is not installed: "
@@ -125,8 +127,10 @@ def test_ray_returns_the_results_in_job_order_and_puts_sigterm_back(ray_head: st
     before = signal.getsignal(signal.SIGTERM)
     # the largest first: they finish last, yet come back where their jobs stand
     jobs = [4000, 3, 3000, 1, 2000, 7, 1000, 0, 500, 2]
-    assert run_jobs(math.factorial, jobs, Executor(ray=ray_head)) == \
+    line = JobsLine(len(jobs), stream=io.StringIO(), enabled=True)
+    assert run_jobs(math.factorial, jobs, Executor(ray=ray_head), line) == \
         [math.factorial(n) for n in jobs]
+    assert line.done == len(jobs)
     assert signal.getsignal(signal.SIGTERM) is before
 
 
@@ -180,8 +184,19 @@ def test_without_ray_the_option_names_the_extra(monkeypatch: pytest.MonkeyPatch)
     assert result.output.strip().splitlines() == [f"carlatune: error: {MISSING_RAY}"]
 
 
-def test_without_ray_option_the_jobs_run_in_the_process_pool() -> None:
+@pytest.mark.parametrize("workers", [1, 2])
+def test_without_ray_option_the_jobs_run_in_the_process_pool(workers: int) -> None:
     jobs = [30, 1, 20, 2]
-    assert run_jobs(math.factorial, jobs, Executor(workers=2)) == \
+    stream = io.StringIO()
+    line = JobsLine(len(jobs), stream=stream, enabled=True, clock=iter(range(100)).__next__)
+    assert run_jobs(math.factorial, jobs, Executor(workers=workers), line) == \
         [math.factorial(n) for n in jobs]
-    assert run_jobs(math.factorial, jobs, 1) == [math.factorial(n) for n in jobs]
+    # a line redrawn per job done, then erased
+    drawn = stream.getvalue().split(CLEAR)
+    assert drawn[1:] == [f"jobs {k}/4, 0:0{k} elapsed" for k in range(1, 5)] + [""]
+
+
+def test_the_jobs_line_is_drawn_on_a_terminal_only() -> None:
+    stream = io.StringIO()   # not a terminal
+    assert run_jobs(math.factorial, [3, 4], 1, JobsLine(2, stream=stream)) == [6, 24]
+    assert stream.getvalue() == ""

@@ -13,14 +13,17 @@ import importlib
 import logging
 import signal
 import socket
+import sys
+import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TextIO
 
 import click
 
 from carlatune.errors import UsageError
+from carlatune.progress import CLEAR, clock_text
 
 MISSING_RAY = "--ray needs the ray extra: pip install 'carlatune[ray]'"
 #: seconds to wait for a cluster's port to answer before calling it unreachable: ray.init
@@ -52,17 +55,56 @@ class Executor:
         return f"Ray at {self.ray}"
 
 
-def run_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any],
-             where: int | Executor) -> list[Any]:
-    """``[fn(job) for job in jobs]``, run where ``where`` says (a number: that many local
-    worker processes)."""
+class JobsLine:
+    """A line on a terminal (stderr, as a run's progress line): jobs done of all, and the
+    time since the first. Nothing is drawn when the stream is not a terminal (a benchmark's
+    output is tables, often redirected), and the line is erased when the jobs are done."""
+
+    def __init__(self, total: int, *, stream: TextIO | None = None,
+                 enabled: bool | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.total = total
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = self.stream.isatty() if enabled is None else enabled
+        self.clock = clock
+        self.started = clock()
+        self.done = 0
+
+    def step(self) -> None:
+        self.done += 1
+        if self.enabled:
+            elapsed = clock_text(self.clock() - self.started)
+            self.stream.write(f"{CLEAR}jobs {self.done}/{self.total}, {elapsed} elapsed")
+            self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.done:
+            self.stream.write(CLEAR)
+            self.stream.flush()
+
+
+def run_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any], where: int | Executor,
+             line: JobsLine | None = None) -> list[Any]:
+    """``[fn(job) for job in jobs]``, in job order, run where ``where`` says (a number: that
+    many local worker processes); ``line`` (by default one on stderr) counts them done."""
     ex = where if isinstance(where, Executor) else Executor(workers=where)
-    if ex.ray is not None:
-        return _on_ray(fn, jobs, ex.ray, ex.workers)
-    if ex.workers <= 1:
-        return [fn(j) for j in jobs]
-    with ProcessPoolExecutor(max_workers=ex.workers) as pool:
-        return list(pool.map(fn, jobs, chunksize=1))
+    line = JobsLine(len(jobs)) if line is None else line
+    try:
+        if ex.ray is not None:
+            return _on_ray(fn, jobs, ex.ray, ex.workers, line)
+        if ex.workers <= 1:
+            out = []
+            for j in jobs:
+                out.append(fn(j))
+                line.step()
+            return out
+        with ProcessPoolExecutor(max_workers=ex.workers) as pool:
+            futures = [pool.submit(fn, j) for j in jobs]
+            for _ in as_completed(futures):
+                line.step()
+            return [f.result() for f in futures]
+    finally:
+        line.close()
 
 
 def _import_ray() -> Any:
@@ -109,7 +151,7 @@ def _call(fn: Callable[[Any], Any], job: Any, log_level: int) -> Any:
 
 
 def _on_ray(fn: Callable[[Any], Any], jobs: Sequence[Any], address: str,
-            workers: int) -> list[Any]:
+            workers: int, line: JobsLine) -> list[Any]:
     ray = _import_ray()
     probe(address)
     # ray.init installs its own SIGTERM handler in this process; the caller's is put back
@@ -124,8 +166,13 @@ def _on_ray(fn: Callable[[Any], Any], jobs: Sequence[Any], address: str,
             raise UsageError(f"--ray {address}: {_first_line(exc)}") from None
         task = ray.remote(_call)
         level = logging.getLogger("carlatune").level
+        refs = [task.remote(fn, job, level) for job in jobs]
+        waiting = list(refs)
+        while waiting:
+            _, waiting = ray.wait(waiting, num_returns=1)
+            line.step()
         # ray.get keeps the order of the references: the results come back in job order
-        return list(ray.get([task.remote(fn, job, level) for job in jobs]))
+        return list(ray.get(refs))
     finally:
         ray.shutdown()
         signal.signal(signal.SIGTERM, sigterm)
