@@ -200,16 +200,17 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
 
         parsed = process_model.parse_model(model)
         simulated = process_model.plant_config(parsed, profile)
-    if mode == DRY_RUN:
-        profile = without_owner(profile)
     from carlatune.preflight import preflight
 
     with referenced.recording() as files:
         if mode == DRY_RUN and profile.driver_kind != "sim":
             # a dry run rehearses a run: the driver section it simulates past is checked as
-            # `run` would check it (its map or DBC file read, nothing opened), so that the
-            # rehearsal refuses what the run would, and the run directory keeps those files
+            # `run` would check it, the ownership token's channel included (its map or DBC
+            # file read, nothing opened), so that the rehearsal refuses what the run
+            # would, and the run directory keeps those files
             preflight(profile, build_driver(profile, RUN, seed))
+        if mode == DRY_RUN:
+            profile = without_owner(profile)
         driver = build_driver(profile, mode, seed, simulated)
     preflight(profile, driver)
     start, started = None, None

@@ -54,6 +54,18 @@ def test_a_map_the_run_would_refuse_refuses_the_dry_run(
     assert validate.exit_code == 2 and culprit in validate.stderr
 
 
+def test_an_ownership_channel_the_map_lacks_refuses_the_dry_run(tmp_path: Path) -> None:
+    # a dry run simulates without the token, but the run would write it
+    profile = _copy(tmp_path)
+    text = profile.read_text()
+    assert "  # owner: owner " in text
+    profile.write_text(text.replace("  # owner: owner ", "  owner: spare   "))
+    code, err = _dry_run(profile, tmp_path / "run")
+    assert code == 2
+    assert "safety.owner: the machine has no input 'spare'" in err
+    assert not (tmp_path / "run").exists()
+
+
 def test_the_dry_runs_directory_keeps_the_map_it_checked(tmp_path: Path) -> None:
     profile = _copy(tmp_path)
     code, err = _dry_run(profile, tmp_path / "run")
