@@ -26,6 +26,15 @@ FLAGS: dict[str, dict[str, str]] = {
 }
 
 
+#: the address a dry run's check of a field-bus driver section builds the run's driver with
+#: (it opens nothing): where the machine is, is the run's to give (the profile, its map
+#: file, or the flags above), so a profile that leaves it to ``run --url`` rehearses too
+REHEARSAL: dict[str, dict[str, Any]] = {
+    "modbus": {"url": "tcp://127.0.0.1:502"},
+    "can": {"interface": "virtual", "channel": "rehearsal"},
+}
+
+
 def flag_of(key: str) -> str:
     for flags in FLAGS.values():
         if key in flags:
@@ -89,3 +98,9 @@ def addressed(profile: Profile, address: Mapping[str, Any] | None, *, dry_run: b
                          "plant is simulated")
     profile = override(profile, address)
     return profile, {k: profile.driver_config[k] for k in address}
+
+
+def rehearsed(profile: Profile) -> Profile:
+    """``profile`` with :data:`REHEARSAL`'s address for its driver kind (a kind without
+    one: as it is)."""
+    return override(profile, REHEARSAL.get(profile.driver_kind))

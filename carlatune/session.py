@@ -207,8 +207,11 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
             # a dry run rehearses a run: the driver section it simulates past is checked as
             # `run` would check it, the ownership token's channel included (its map or DBC
             # file read, nothing opened), so that the rehearsal refuses what the run
-            # would, and the run directory keeps those files
-            preflight(profile, build_driver(profile, RUN, seed))
+            # would, and the run directory keeps those files; all but the address, which
+            # the run may be given on its command line
+            from carlatune.address import rehearsed
+
+            preflight(profile, build_driver(rehearsed(profile), RUN, seed))
         if mode == DRY_RUN:
             profile = without_owner(profile)
         driver = build_driver(profile, mode, seed, simulated)

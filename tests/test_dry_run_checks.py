@@ -19,7 +19,7 @@ MAP = TEMPLATE.parent / "maps" / "pid-loop.modbus.yaml"
 
 def _copy(tmp_path: Path, edit: tuple[str, str] | None = None) -> Path:
     """The template profile and its map, copied as a user would, the map edited."""
-    (tmp_path / "maps").mkdir()
+    (tmp_path / "maps").mkdir(parents=True)
     text = MAP.read_text()
     if edit is not None:
         assert edit[0] in text
@@ -64,6 +64,19 @@ def test_an_ownership_channel_the_map_lacks_refuses_the_dry_run(tmp_path: Path) 
     assert code == 2
     assert "safety.owner: the machine has no input 'spare'" in err
     assert not (tmp_path / "run").exists()
+
+
+def test_a_profile_that_leaves_the_address_to_the_run_rehearses(tmp_path: Path) -> None:
+    # no url in the map nor the profile: `run --url` gives it, and the dry run opens nothing
+    profile = _copy(tmp_path, ("url: tcp://127.0.0.1:5020\n", ""))
+    code, err = _dry_run(profile, tmp_path / "run")
+    assert code == 0, err
+    # the channels are still checked
+    profile = _copy(tmp_path / "renamed", ("url: tcp://127.0.0.1:5020\n", ""))
+    text = (profile.parent / "maps" / MAP.name).read_text()
+    (profile.parent / "maps" / MAP.name).write_text(text.replace("  kd: {", "  kdd: {"))
+    code, err = _dry_run(profile, tmp_path / "refused")
+    assert code == 2 and "parameters.kd.write: the machine has no input 'kd'" in err
 
 
 def test_the_dry_runs_directory_keeps_the_map_it_checked(tmp_path: Path) -> None:
