@@ -40,7 +40,7 @@ from carlatune.drivers import referenced
 from carlatune.errors import CarlatuneError, SafetyStop, UsageError
 from carlatune.profile import Profile, load_profile, profile_hash
 from carlatune.profile.model import Bump, Excitation
-from carlatune.session import DRY_RUN, MachineLocking, build_driver, plant_seed
+from carlatune.session import DRY_RUN, MachineLocking, build_driver, check_bus_driver, plant_seed
 
 if TYPE_CHECKING:
     from carlatune.drivers.base import Driver
@@ -176,6 +176,7 @@ def plan(profile_ref: str | Path, *, mode: str, seed: int | None = None,
     seed = profile.seed if seed is None else seed
     simulated = plant_config(parsed, profile) if parsed is not None else None
     with referenced.recording() as files:
+        check_bus_driver(profile, mode, seed)
         driver = build_driver(profile, mode, seed, simulated)
     preflight(profile, driver)
     model_out = out if out is not None and out.suffix in (".yaml", ".yml") else None

@@ -101,6 +101,21 @@ def build_driver(profile: Profile, mode: str, seed: int,
         raise UsageError(f"{profile.source}: {err}") from err
 
 
+def check_bus_driver(profile: Profile, mode: str, seed: int) -> None:
+    """A dry run rehearses a run: the field-bus driver section it simulates past is checked
+    as ``run`` would check it (:func:`carlatune.preflight.preflight`, the ownership token's
+    channel included; the map or DBC file read, nothing opened), so that the rehearsal
+    refuses what the run would, and, called while :mod:`carlatune.drivers.referenced`
+    records, its run directory keeps those files. All but the address, which the run may
+    be given on its command line (:data:`carlatune.address.REHEARSAL`)."""
+    if mode != DRY_RUN or profile.driver_kind == "sim":
+        return
+    from carlatune.address import rehearsed
+    from carlatune.preflight import preflight
+
+    preflight(profile, build_driver(rehearsed(profile), RUN, seed))
+
+
 def build_learner(profile: Profile, seed: int, trials: int | None = None,
                   start: Mapping[str, float] | None = None) -> Learner:
     """The profile's learner, told what the loop knows (its hints): the baseline values
@@ -203,15 +218,7 @@ def plan(profile_ref: str | Path, *, mode: str, trials: int | None = None,
     from carlatune.preflight import preflight
 
     with referenced.recording() as files:
-        if mode == DRY_RUN and profile.driver_kind != "sim":
-            # a dry run rehearses a run: the driver section it simulates past is checked as
-            # `run` would check it, the ownership token's channel included (its map or DBC
-            # file read, nothing opened), so that the rehearsal refuses what the run
-            # would, and the run directory keeps those files; all but the address, which
-            # the run may be given on its command line
-            from carlatune.address import rehearsed
-
-            preflight(profile, build_driver(rehearsed(profile), RUN, seed))
+        check_bus_driver(profile, mode, seed)
         if mode == DRY_RUN:
             profile = without_owner(profile)
         driver = build_driver(profile, mode, seed, simulated)

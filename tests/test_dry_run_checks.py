@@ -54,6 +54,16 @@ def test_a_map_the_run_would_refuse_refuses_the_dry_run(
     assert validate.exit_code == 2 and culprit in validate.stderr
 
 
+def test_identify_dry_run_checks_the_map_too(tmp_path: Path) -> None:
+    profile = _copy(tmp_path, ("  kd: {table: holding, address: 4,",
+                               "  kdd: {table: holding, address: 4,"))
+    r = CliRunner().invoke(main, ["identify", str(profile), "--dry-run", "--out",
+                                  str(tmp_path / "run")])
+    assert r.exit_code == 2
+    assert "parameters.kd.write: the machine has no input 'kd'" in r.stderr
+    assert not (tmp_path / "run").exists()
+
+
 def test_an_ownership_channel_the_map_lacks_refuses_the_dry_run(tmp_path: Path) -> None:
     # a dry run simulates without the token, but the run would write it
     profile = _copy(tmp_path)
