@@ -34,6 +34,7 @@ of best posterior mean (the best told reward before the first model).
 from __future__ import annotations
 
 import contextlib
+import functools
 import warnings
 from collections.abc import Iterator
 from typing import Any
@@ -70,20 +71,16 @@ def _cma_configs_kept() -> Iterator[None]:
             config.fcmaes = fcmaes
 
 
-_SHARED_CMA: list[Any] = []
-
-
-def _shared_cma_configs() -> list[Any]:
+@functools.cache
+def _shared_cma_configs() -> tuple[Any, ...]:
     """The module-wide CMA-ES configurations of nevergrad (its registry's and those its
     optimizer module names, which its portfolios and chains hold)."""
-    if not _SHARED_CMA:
-        from nevergrad.optimization import optimizerlib
+    from nevergrad.optimization import optimizerlib
 
-        found = {id(o): o for o in (*optimizerlib.registry.values(),
-                                    *vars(optimizerlib).values())
-                 if isinstance(o, optimizerlib.ParametrizedCMA)}
-        _SHARED_CMA.extend(found.values())
-    return _SHARED_CMA
+    found = {id(o): o for o in (*optimizerlib.registry.values(),
+                                *vars(optimizerlib).values())
+             if isinstance(o, optimizerlib.ParametrizedCMA)}
+    return tuple(found.values())
 
 
 class NevergradPeer:
