@@ -52,6 +52,11 @@ NOISE_FREE = {"NGOpt-nf": "NGOpt"}
 GP_POINTS = 1000
 GP_REFIT = 20
 GP_INITIAL = 10
+#: what scipy's COBYLA warns of nevergrad's call (nevergrad 1.0.12, recastlib): ``tol=0``,
+#: which COBYLA replaces by 1e-6 (RHOEND), and, on a restart with the budget's last few
+#: evaluations, a ``maxiter`` below dimension + 2, which COBYLA raises to that (MAXFUN);
+#: nevergrad asks no more than its budget all the same
+COBYLA_RESTART = r"COBYLA: Invalid (MAXFUN|RHOEND)"
 
 
 @contextlib.contextmanager
@@ -91,6 +96,10 @@ class NevergradPeer:
                  budget: int, noisy: bool = True) -> None:
         self.failed = Worst()
         import nevergrad as ng
+
+        # Cobyla runs in nevergrad's own thread, whose warnings the calls' catch_warnings
+        # below misses whenever the thread warns between two calls: held back process-wide
+        warnings.filterwarnings("ignore", message=COBYLA_RESTART, category=UserWarning)
 
         init = np.full(dim, 0.5) if x0 is None else np.asarray(x0, dtype=float)
         param = ng.p.Array(init=init, lower=0.0, upper=1.0)
