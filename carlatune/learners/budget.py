@@ -100,9 +100,6 @@ BUDGET_OPTIONS: dict[str, Option] = {
                         "share of the initial density in the warm-start bell"),
     "warm_width": Option(0.05, positive, "a positive float",
                          "width of the warm-start bell, a fraction of the range"),
-    "warm_rest": Option(None, optional(positive), "null or a positive float",
-                        "width of a bell at the baseline the rest of the initial density is, "
-                        "a fraction of the range (null: the uniform)"),
     "warm_together": Option(True, boolean, "true or false",
                             "the agents draw from their warm-start bells together (one coin)"),
     "horizon": Option(20, count(2), "an integer >= 2", "rewards kept to standardize"),
@@ -113,9 +110,6 @@ BUDGET_OPTIONS: dict[str, Option] = {
                           not isinstance(v, bool) and 0 <= v <= 1, "a float in [0, 1]",
                           "share of the draws proposed by a local quadratic model of the "
                           "rewards around the densities' modes (0: none)"),
-    "model_linear": Option(False, boolean, "true or false",
-                           "before the quadratic has its trials, a linear fit's gradient "
-                           "proposes the model draws"),
 }
 #: a model draw's step limit, in spreading rates (the current lambda)
 MODEL_RADIUS = 5.0
@@ -195,9 +189,6 @@ class BudgetCARLA(BoxLearner):
             bell = _bell(self.centres, b, self.options["warm_width"])
             m = self.options["warm_mass"]
             warm = m * bell / bell.mean()
-            rest = self.options["warm_rest"]
-            if rest is not None:
-                f = _bell(self.centres, b, rest)
             f = (1.0 - m) * f / f.mean() + warm
         norm = f.mean()
         return np.asarray(f / norm), np.asarray(warm / norm)
@@ -236,7 +227,7 @@ class BudgetCARLA(BoxLearner):
         worst = min(r for _, r in self.seen)
         step = quadratic_step([x for x, _ in self.seen] + self.failed,
                               [r for _, r in self.seen] + [worst] * len(self.failed), mode,
-                              MODEL_RADIUS * lam, linear=self.options["model_linear"])
+                              MODEL_RADIUS * lam)
         if step is None:
             return None
         x = np.asarray(mode) + step + lam * self.rng.standard_normal(len(mode))

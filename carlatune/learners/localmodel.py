@@ -35,25 +35,16 @@ def neighbours_needed(dim: int) -> int:
     return PER_COEFFICIENT * coefficients(dim)
 
 
-def linear_neighbours_needed(dim: int) -> int:
-    """The trials a linear fit (constant and gradient) takes: 6 in 1-D, 9 in 2-D."""
-    return PER_COEFFICIENT * (1 + dim)
-
-
 def quadratic_step(xs: Sequence[Sequence[float]], rewards: Sequence[float],
-                   centre: Sequence[float], radius: float,
-                   linear: bool = False) -> NDArray[np.float64] | None:
+                   centre: Sequence[float], radius: float) -> NDArray[np.float64] | None:
     """The model's step from ``centre`` (unit coordinates), or None: fewer trials than
     :func:`neighbours_needed`, rewards all equal, or a fit below :data:`MIN_FIT` (one
     catastrophic trial among the neighbours is such a fit: the densities decide then)."""
     c = np.asarray(centre, dtype=float)
     dim = c.size
     k = neighbours_needed(dim)
-    quadratic = len(xs) >= k
-    if not quadratic:
-        if not linear or len(xs) < linear_neighbours_needed(dim):
-            return None
-        k = linear_neighbours_needed(dim)
+    if len(xs) < k:
+        return None
     pts = np.asarray(xs, dtype=float)
     ys = np.asarray(rewards, dtype=float)
     dist = np.linalg.norm(pts - c, axis=1)
@@ -64,7 +55,7 @@ def quadratic_step(xs: Sequence[Sequence[float]], rewards: Sequence[float],
     spread = float(y @ y)
     if spread <= 1e-300:
         return None
-    pairs = [(i, j) for i in range(dim) for j in range(i, dim)] if quadratic else []
+    pairs = [(i, j) for i in range(dim) for j in range(i, dim)]
     design = np.column_stack([np.ones(k), x] + [x[:, i] * x[:, j] for i, j in pairs])
     coef, *_ = np.linalg.lstsq(design, y, rcond=None)
     residual = y - design @ coef
@@ -78,7 +69,7 @@ def quadratic_step(xs: Sequence[Sequence[float]], rewards: Sequence[float],
         else:
             h[i, j] = h[j, i] = v
     limit = min(radius, reach)
-    if quadratic and np.all(np.linalg.eigvalsh(h) < 0.0):
+    if np.all(np.linalg.eigvalsh(h) < 0.0):
         step = -np.linalg.solve(h, g)
         length = float(np.linalg.norm(step))
         if length > limit:
