@@ -105,7 +105,7 @@ def test_the_noisy_columns_run_unshimmed(monkeypatch: pytest.MonkeyPatch) -> Non
         peer.tell(peer.ask(), 0.0)
     assert entered == []
     make_peer("NGOpt-nf", 2, 0, None, 10).ask()
-    assert entered == [True]
+    assert entered == [True, True]      # building the optimizer, and the ask
 
 
 def test_scalar_float_converts_one_element_arrays_only() -> None:

@@ -76,6 +76,29 @@ def _cma_configs_kept() -> Iterator[None]:
             config.fcmaes = fcmaes
 
 
+@contextlib.contextmanager
+def _pycma_seeded(seeds: Iterator[int]) -> Iterator[None]:
+    """pycma's ``fmin`` given a seed from ``seeds`` where its caller gives none. Nevergrad's
+    ``CmaFmin2`` (NGOpt's choice in two or more dimensions at a few hundred trials without
+    noise: a metamodel over it) calls ``cma.fmin`` without one, and pycma then seeds numpy's
+    global generator from the clock: no two runs of such a cell were the same."""
+    import cma
+
+    plain = cma.fmin
+
+    def fmin(*args: Any, options: dict[str, Any] | None = None, **kwargs: Any) -> Any:
+        given = dict(options or {})
+        if "seed" not in given:
+            given["seed"] = next(seeds)
+        return plain(*args, options=given, **kwargs)
+
+    cma.fmin = fmin
+    try:
+        yield
+    finally:
+        cma.fmin = plain
+
+
 @functools.cache
 def _shared_cma_configs() -> tuple[Any, ...]:
     """The module-wide CMA-ES configurations of nevergrad (its registry's and those its
@@ -101,25 +124,53 @@ class NevergradPeer:
         # below misses whenever the thread warns between two calls: held back process-wide
         warnings.filterwarnings("ignore", message=COBYLA_RESTART, category=UserWarning)
 
-        init = np.full(dim, 0.5) if x0 is None else np.asarray(x0, dtype=float)
-        param = ng.p.Array(init=init, lower=0.0, upper=1.0)
-        param.function.deterministic = not noisy
         self.noisy = noisy
-        param.random_state = np.random.RandomState(seed)
-        self.opt = ng.optimizers.registry[name](parametrization=param, budget=budget,
-                                                num_workers=1)
-        if x0 is not None:
-            self.opt.suggest(init)
         self.asked: Any = None
+        # the next candidate, asked at the end of the tell before (see tell)
+        self.next: Any = None
+        # pycma's seeds (never 0: pycma reads 0 as "from the clock")
+        seeds = np.random.RandomState(seed)
+        self.seeds = iter(lambda: int(seeds.randint(1, 2**31 - 1)), None)
+        # what numpy's global generator holds for this peer (see _call)
+        self.global_state = np.random.RandomState(seed + 1).get_state()
+        init = np.full(dim, 0.5) if x0 is None else np.asarray(x0, dtype=float)
+        with self._call():   # a parameter and an optimizer draw from the global generator
+            param = ng.p.Array(init=init, lower=0.0, upper=1.0)
+            param.function.deterministic = not noisy
+            param.random_state = np.random.RandomState(seed)
+            self.opt = ng.optimizers.registry[name](parametrization=param, budget=budget,
+                                                    num_workers=1)
+            if x0 is not None:
+                self.opt.suggest(init)
 
-    def ask(self) -> list[float]:
+    @contextlib.contextmanager
+    def _call(self) -> Iterator[None]:
+        """Around every call into nevergrad: its warnings held back, the metamodel's shim
+        (a noise-free NGOpt picks the metamodel; the noisy columns run unshimmed), the
+        module-wide CMA-ES configurations kept, pycma seeded, and numpy's global generator
+        this peer's own: nevergrad draws from it (a child parameter's generator, a
+        metamodel's inner optimizers, pycma), so a run would depend on what the worker ran
+        before. Its threads run only inside these calls (:meth:`tell`), so the swap holds
+        for them too."""
         from carlatune.bench.nevergrad_metamodel_shim import metamodel_float
 
-        # only a noise-free NGOpt picks the metamodel; the noisy columns run unshimmed
         shim = contextlib.nullcontext() if self.noisy else metamodel_float()
-        with warnings.catch_warnings(), shim, _cma_configs_kept():
-            warnings.simplefilter("ignore")
-            self.asked = self.opt.ask()
+        outer = np.random.get_state()
+        np.random.set_state(self.global_state)
+        try:
+            with warnings.catch_warnings(), shim, _cma_configs_kept(), \
+                    _pycma_seeded(self.seeds):
+                warnings.simplefilter("ignore")
+                yield
+        finally:
+            self.global_state = np.random.get_state()
+            np.random.set_state(outer)
+
+    def ask(self) -> list[float]:
+        if self.next is None:
+            with self._call():
+                self.next = self.opt.ask()
+        self.asked, self.next = self.next, None
         return [float(v) for v in self.asked.value]
 
     def picked(self) -> str:
@@ -127,14 +178,20 @@ class NevergradPeer:
         return str(getattr(self.opt, "optim", self.opt).name)
 
     def tell(self, x: list[float], reward: float | None) -> None:
+        """Told, and the next candidate asked at once. An optimizer nevergrad recasts
+        (Cobyla, pycma's fmin) runs in a thread of its own, which a tell only wakes: it
+        computes its next point while this thread goes on (the trial, the next job of the
+        worker, other code drawing from numpy's global generator), unless the next ask
+        waits for it here. After the budget's last tell that ask is one beyond it, so that
+        the thread ends (or waits) here too; it is never told, and a recommendation is of
+        told points only."""
         reward = self.failed.stand_in(reward)
-        with warnings.catch_warnings(), _cma_configs_kept():
-            warnings.simplefilter("ignore")
+        with self._call():
             self.opt.tell(self.asked, -reward)
+            self.next = self.opt.ask()
 
     def recommend(self) -> list[float]:
-        with warnings.catch_warnings(), _cma_configs_kept():
-            warnings.simplefilter("ignore")
+        with self._call():
             return [float(v) for v in np.clip(self.opt.recommend().value, 0.0, 1.0)]
 
 
