@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -19,6 +20,7 @@ from carlatune.bench.peers import (
 from carlatune.bench.peers_machines import REFERENCES, MachineEvaluator, reference_score
 from carlatune.cli import main
 from carlatune.profile import builtin_names, load_profile
+from carlatune.profile.load import builtin_dir
 
 
 def bench(*args: str) -> Any:
@@ -197,6 +199,113 @@ def test_only_refuses_an_unknown_problem_by_name() -> None:
     assert "--only: no problem 'linear-motr'" in res.stderr and "linear-motor" in res.stderr
     res = bench("--quick", "--skip-missing", "--no-machines", "--only", "linear-motor")
     assert res.exit_code == 2 and "nothing to run" in res.stderr
+
+
+def _noisy_double_integrator(tmp_path: Path) -> Path:
+    text = (builtin_dir() / "double-integrator.yaml").read_text()
+    assert "    plant: double-integrator\n" in text
+    text = text.replace("    plant: double-integrator\n", "    plant: double-integrator\n"
+                        "    options: {process_noise: 0.01}\n")
+    path = tmp_path / "noisy.yaml"
+    path.write_text(text.replace("name: double-integrator", "name: noisy-integrator"))
+    return path
+
+
+def test_a_profile_file_of_a_simulated_plant_is_a_machine_row(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--only FILE`` benchmarks one's own simulated profile: a machine row named by the
+    path as given, even with --no-machines, its learner and options in the profile column;
+    no known optimum (only the built-in machines have one)."""
+    have = peers.peers_available()
+    _noisy_double_integrator(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    res: Any = bench("--quick", "--skip-missing", "--jobs", "1", "--json", "--no-machines",
+                     "--only", "noisy.yaml", "--only", "rho1")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.output)
+    assert data["settings"]["machines"] == ["noisy.yaml"]
+    probs = data["problems"]
+    assert set(probs) == {"noisy.yaml", "rho1"}
+    expected = _expected_methods("double-integrator", have)
+    for budget in ("20", "40"):
+        assert set(probs["noisy.yaml"]["budgets"][budget]) == expected
+    row = probs["noisy.yaml"]
+    assert row["group"] == "machine" and row["range"]["reference"] is None
+    assert row["range"]["lo"] < row["range"]["hi"]
+
+
+def test_a_field_bus_profile_file_is_a_row_of_the_machine_it_dry_runs_against() -> None:
+    # the own loop's template: a Modbus profile whose `machine` is a simulated plant
+    path = str(builtin_dir() / "pid-loop.yaml")
+    res: Any = bench("--quick", "--skip-missing", "--jobs", "1", "--json", "--no-machines",
+                     "--only", path)
+    assert res.exit_code == 0, res.output
+    probs = json.loads(res.output)["problems"]
+    assert list(probs) == [path] and set(probs[path]["budgets"]["40"]) >= {"default"}
+
+
+def _own_loop(tmp_path: Path) -> Path:
+    """The own loop's template, copied with its map, for a drive nothing here simulates."""
+    text = (builtin_dir() / "pid-loop.yaml").read_text()
+    assert "\nmachine: pid-loop-sim" in text
+    (tmp_path / "maps").mkdir()
+    (tmp_path / "maps" / "pid-loop.modbus.yaml").write_text(
+        (builtin_dir() / "maps" / "pid-loop.modbus.yaml").read_text())
+    path = tmp_path / "my-loop.yaml"
+    path.write_text(text.replace("\nmachine: pid-loop-sim", "\nmachine: my-own-drive"))
+    return path
+
+
+def test_a_profile_file_runs_against_a_process_model(tmp_path: Path) -> None:
+    """``--model``: the own loop's profile, whose drive nothing simulates, benchmarked on
+    a model of its process, as ``dry-run --model`` rehearses it."""
+    path = str(_own_loop(tmp_path))
+    args = ("--quick", "--skip-missing", "--jobs", "1", "--json", "--no-machines",
+            "--no-ablations", "--only", path)
+    res: Any = bench(*args)
+    assert res.exit_code == 2 and "is not a simulated one" in res.stderr
+    slow: Any = bench(*args, "--model", "fopdt:K=2,T=5,L=0.5")
+    fast: Any = bench(*args, "--model", "fopdt:K=2,T=1,L=0.1")
+    assert slow.exit_code == 0 and fast.exit_code == 0, (slow.output, fast.output)
+    a, b = json.loads(slow.output), json.loads(fast.output)
+    assert a["settings"]["model"] == "fopdt:K=2,T=5,L=0.5"
+    assert list(a["problems"]) == [path] and a["problems"][path]["range"]["reference"] is None
+    # the model is what the trials ran on: another process, another range of rewards
+    assert a["problems"][path]["range"] != b["problems"][path]["range"]
+
+
+@pytest.mark.parametrize(("extra", "culprit"), [
+    (("--only", "rho1"), "--model: it simulates the loop of a profile file"),
+    (("--only", "FILE"), "nosie: unknown key"),
+])
+def test_a_model_without_a_file_or_a_bad_one_is_one_line(
+        tmp_path: Path, extra: tuple[str, str], culprit: str) -> None:
+    spec = "fopdt:K=2,T=5,L=0.5" if extra[1] == "rho1" else "fopdt:K=2,T=5,L=0.5,nosie=1"
+    only = [str(_own_loop(tmp_path)) if v == "FILE" else v for v in extra]
+    res: Any = bench("--quick", "--skip-missing", *only, "--model", spec)
+    assert res.exit_code == 2, res.output
+    lines = [line for line in res.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and culprit in lines[0], lines
+
+
+@pytest.mark.parametrize("case", ["missing", "no-plant", "broken"])
+def test_a_profile_file_that_cannot_be_a_row_is_one_line(tmp_path: Path, case: str) -> None:
+    path = tmp_path / f"{case}.yaml"
+    if case == "no-plant":
+        text = (builtin_dir() / "pid-loop.yaml").read_text()
+        assert "\nmachine: pid-loop-sim" in text
+        path.write_text(text.replace("\nmachine: pid-loop-sim", "\nmachine: my-own-drive"))
+        culprit = "'machine' ('my-own-drive') is not a simulated one"
+    elif case == "broken":
+        path.write_text("name: [unclosed\n")
+        culprit = str(path)
+    else:
+        culprit = f"--only: no profile file {str(path)!r}"
+    res: Any = bench("--quick", "--skip-missing", "--only", str(path))
+    assert res.exit_code == 2, res.output
+    lines = [line for line in res.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and culprit in lines[0], lines
+    assert "Budget" not in res.output
 
 
 @pytest.mark.parametrize("name", peers.simulated_profiles())

@@ -64,6 +64,7 @@ import time
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol
 
 import click
@@ -126,10 +127,20 @@ class ProblemRef:
     """Enough to rebuild a problem in a worker process."""
 
     family: str          # "fixed", "random" or "machine"
-    name: str            # rho1..., rho9..., or a profile name
+    name: str            # rho1..., rho9..., a profile name, or a profile file as given
     index: int = 0
     count: int = 0
     seed: int = 0
+    #: a machine row's profile file, its absolute path ("": the built-in profile ``name``)
+    source: str = ""
+    #: the process model a profile file's loop runs against, its ``driver.sim`` section as
+    #: JSON ("": the profile's own plant; a string, so that the reference stays hashable)
+    model: str = ""
+
+    @property
+    def profile(self) -> str:
+        """What :func:`carlatune.profile.load_profile` loads for a machine row."""
+        return self.source or self.name
 
     @property
     def label(self) -> str:
@@ -190,7 +201,8 @@ def evaluator(ref: ProblemRef, seed: int, aborts: float = 0.0) -> Evaluator:
     """The problem ``ref`` for ``seed``; on a test function, with ``aborts`` > 0, the
     trials in the lowest share ``aborts`` of its range fail."""
     if ref.family == "machine":
-        return MachineEvaluator(ref.name, seed)
+        return MachineEvaluator(ref.profile, seed,
+                                json.loads(ref.model) if ref.model else None)
     below = None
     if aborts > 0:
         lo, hi = function_range(ref)
@@ -410,14 +422,17 @@ FIXED_NAMES = ("rho1", "rho2", "rho3", "rho4", "rho5", "rho6", "rho7", "rho8")
 
 
 def problems(functions: int, seed: int, machines: Sequence[str],
-             with_functions: bool = True, only: Sequence[str] = ()) -> list[ProblemRef]:
-    """The problems of a run; ``only`` keeps those named (a function or a machine)."""
+             with_functions: bool = True, only: Sequence[str] = (),
+             files: Sequence[ProblemRef] = ()) -> list[ProblemRef]:
+    """The problems of a run; ``only`` keeps those named (a function or a machine).
+    ``files``: the machine rows of profile files (:func:`profile_files`)."""
     out: list[ProblemRef] = []
     if with_functions:
         out += [ProblemRef("fixed", n) for n in FIXED_NAMES]
         out += [ProblemRef("random", k, i, functions, seed) for k in RANDOM_KINDS
                 for i in range(functions)]
     out += [ProblemRef("machine", m) for m in machines]
+    out += files
     return [r for r in out if not only or r.name in only]
 
 
@@ -442,7 +457,7 @@ def has_own_learner(ref: ProblemRef, ours: Sequence[str] = ("default",)) -> bool
         return False
     from carlatune.profile import load_profile
 
-    spec = load_profile(ref.name).learner
+    spec = load_profile(ref.profile).learner
     return all((spec.type, dict(spec.options)) != OURS[m] for m in ours
                if m in OURS and m != "profile")
 
@@ -460,7 +475,7 @@ def dim_of(ref: ProblemRef) -> int:
         return 2 if ref.name == "rho12" else 1
     from carlatune.profile import load_profile
 
-    return len(load_profile(ref.name).bounds)
+    return len(load_profile(ref.profile).bounds)
 
 
 def _cost(job: Job) -> float:
@@ -475,11 +490,12 @@ def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int,
           machines: Sequence[str], ours: Sequence[str], peers: Sequence[str],
           machine_seeds: int | None = None, with_functions: bool = True,
           only: Sequence[str] = (), aborts: float = 0.0,
-          variants: Mapping[str, Spec] | None = None) -> dict[str, Any]:
+          variants: Mapping[str, Spec] | None = None,
+          files: Sequence[ProblemRef] = ()) -> dict[str, Any]:
     """Every method of ``ours`` (labels of :data:`OURS` or of ``variants``) and ``peers`` on
-    every problem, scored (:func:`summarize`)."""
+    every problem, scored (:func:`summarize`); ``files`` as :func:`problems` takes it."""
     variants = dict(variants or {})
-    refs = problems(functions, seed, machines, with_functions, only)
+    refs = problems(functions, seed, machines, with_functions, only, files)
     n_seeds = {ref.label: machine_seeds if ref.family == "machine" and machine_seeds
                else seeds for ref in refs}
     jobs: list[Job] = []
@@ -499,8 +515,9 @@ def bench(seeds: int, functions: int, budgets: Sequence[int], seed: int,
     references: dict[str, list[float]] = {}
     for ref in refs:
         if ref.family == "machine":
-            refs_scored = [reference_score(ref.name, s)
-                           for s in range(seed, seed + n_seeds[ref.label])]
+            # a known optimum is a built-in machine's (a file's plant may be none of them)
+            refs_scored = [] if ref.source else [
+                reference_score(ref.profile, s) for s in range(seed, seed + n_seeds[ref.label])]
             known = [v for v in refs_scored if v is not None]
             references[ref.label] = known
             ranges[ref.label] = machine_range(
@@ -652,6 +669,44 @@ def _known_problems() -> list[str]:
     return [*FIXED_NAMES, *RANDOM_KINDS, *simulated_profiles()]
 
 
+def _is_profile_file(name: str) -> bool:
+    # by its name alone, as a profile argument is told from a built-in name, but for a file
+    # of that name in the working directory: a file called rho1 there leaves rho1 the function
+    return Path(name).suffix in (".yaml", ".yml") or "/" in name
+
+
+def profile_files(only: Sequence[str], model: str | None = None) -> list[ProblemRef]:
+    """The machine rows of the ``--only`` names that are profile files, by the path as
+    given. Each must be a profile a dry run can drive (its own simulated plant, or the one
+    its ``machine`` names; with ``model``, a process model as ``dry-run --model`` takes it):
+    a benchmark's thousands of trials are all dry runs."""
+    from carlatune import process_model
+    from carlatune.profile import load_profile
+    from carlatune.session import DRY_RUN, build_driver
+
+    parsed = None if model is None else process_model.parse_model(model)
+    out: list[ProblemRef] = []
+    for given in only:
+        if not _is_profile_file(given) or any(r.name == given for r in out):
+            continue
+        path = Path(given)
+        if not path.is_file():
+            raise UsageError(f"--only: no profile file {given!r}")
+        profile = load_profile(path)
+        simulated = None if parsed is None else process_model.plant_config(parsed, profile)
+        try:
+            build_driver(profile, DRY_RUN, 0, simulated)   # built, not opened
+        except UsageError as err:
+            raise UsageError(f"--only: {err}") from None
+        out.append(ProblemRef("machine", given, source=str(path.resolve()),
+                              model="" if simulated is None
+                              else json.dumps(simulated, sort_keys=True)))
+    if model is not None and not out:
+        raise UsageError("--model: it simulates the loop of a profile file: name one with "
+                         "--only FILE")
+    return out
+
+
 @click.command("peers")
 @click.option("--seeds", type=click.IntRange(1), default=10, show_default=True,
               help="Seeds per problem and method.")
@@ -666,8 +721,14 @@ def _known_problems() -> list[str]:
               help="Worker processes (with --ray: the CPUs of a 'local' instance only).")
 @ray_option
 @click.option("--only", multiple=True, metavar="NAME",
-              help="Only this problem: a machine profile or a function, rho1-rho12 "
-              "(repeatable).")
+              help="Only this problem: a built-in machine profile, a function, "
+              "rho1-rho12, or a profile file a dry run can drive, which is a machine row "
+              "even with --no-machines (repeatable; on a cluster every node must have "
+              "the file at the same absolute path).")
+@click.option("--model", metavar="SPEC",
+              help="A process model (KIND:KEY=VALUE,... or a model file, as dry-run --model "
+              "takes it) the loops of the --only profile files run against instead of "
+              "their own plants.")
 @click.option("--no-functions", is_flag=True,
               help="Leave out the test functions rho1-rho12 (machines only).")
 @click.option("--machines/--no-machines", default=True, show_default=True,
@@ -687,7 +748,8 @@ def _known_problems() -> list[str]:
               "budgets 20 and 40, no ablations.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of tables.")
 def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: str,
-            jobs: int, ray_address: str | None, only: tuple[str, ...], no_functions: bool,
+            jobs: int, ray_address: str | None, only: tuple[str, ...], model: str | None,
+            no_functions: bool,
             machines: bool, ablations: bool, aborts: float, variant_texts: tuple[str, ...],
             skip_missing: bool, quick: bool, as_json: bool) -> None:
     """The default learner, CARLA+ and ESCARLA against Optuna (TPE, CMA-ES), pycma,
@@ -701,8 +763,9 @@ def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: 
         raise UsageError(f"--budgets: each budget must be at least 2, got {budgets!r}")
     with_functions = not no_functions
     known = _known_problems()
+    files = profile_files(only, model)
     for name in only:
-        if name not in known:
+        if name not in known and name not in [f.name for f in files]:
             raise UsageError(f"--only: no problem {name!r}{suggest(name, known)}; known: "
                              f"{', '.join(known)}")
     variants = parse_variants(variant_texts)
@@ -723,14 +786,16 @@ def command(seeds: int, machine_seeds: int, functions: int, seed: int, budgets: 
     with quiet_runs():
         results = bench(seeds, functions, bset, seed, where, machine_names, ours, peers,
                         machine_seeds=machine_seeds, with_functions=with_functions, only=only,
-                        aborts=aborts, variants=variants)
+                        aborts=aborts, variants=variants, files=files)
     if not results:
         raise UsageError("nothing to run: --only names no problem that "
                          "--no-functions/--no-machines leave in")
     settings = {"seed": seed, "seeds": seeds, "machine_seeds": machine_seeds,
                 "functions": functions if with_functions else 0, "budgets": list(bset),
                 "jobs": jobs, "ray": ray_address,
-                "machines": [m for m in machine_names if m in results],
+                "machines": [m for m in [*machine_names, *(f.name for f in files)]
+                             if m in results],
+                "model": model,
                 "peers": peers, "missing": missing, "aborts": aborts,
                 "variants": {k: {"kind": v[0], **v[1]} for k, v in variants.items()},
                 "seconds": round(time.perf_counter() - start, 1)}

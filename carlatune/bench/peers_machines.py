@@ -79,9 +79,12 @@ REFERENCES: dict[str, Reference] = {
 
 
 class MachineEvaluator:
-    """One machine for one seed: bounds, baseline, and the reward of a candidate."""
+    """One machine for one seed: bounds, baseline, and the reward of a candidate.
+    ``model``: the ``driver.sim`` section of a process model the profile's loop runs
+    against instead of its own plant (``bench peers --model``)."""
 
-    def __init__(self, profile_name: str, seed: int) -> None:
+    def __init__(self, profile_name: str, seed: int,
+                 model: Mapping[str, Any] | None = None) -> None:
         from carlatune.profile import load_profile
         from carlatune.session import DRY_RUN, build_driver
 
@@ -89,7 +92,7 @@ class MachineEvaluator:
         self.profile = load_profile(profile_name)
         self.bounds = dict(self.profile.bounds)
         self.baseline: dict[str, float] | None = dict(self.profile.baseline)
-        self.driver = build_driver(self.profile, DRY_RUN, seed)
+        self.driver = build_driver(self.profile, DRY_RUN, seed, model)
         self.driver.open()
         self.holding: dict[str, float] | None = None
         self.measured: list[float] = []
