@@ -150,8 +150,8 @@ class NevergradPeer:
         module-wide CMA-ES configurations kept, pycma seeded, and numpy's global generator
         this peer's own: nevergrad draws from it (a child parameter's generator, a
         metamodel's inner optimizers, pycma), so a run would depend on what the worker ran
-        before. Its threads run only inside these calls (:meth:`tell`), so the swap holds
-        for them too."""
+        before. The recast optimizer's thread runs only inside these calls (:meth:`tell`),
+        so the swap holds for it too."""
         from carlatune.bench.nevergrad_metamodel_shim import metamodel_float
 
         shim = contextlib.nullcontext() if self.noisy else metamodel_float()
@@ -184,7 +184,8 @@ class NevergradPeer:
         worker, other code drawing from numpy's global generator), unless the next ask
         waits for it here. After the budget's last tell that ask is one beyond it, so that
         the thread ends (or waits) here too; it is never told, and a recommendation is of
-        told points only."""
+        told points only. The metamodel's inner optimizers have threads of their own that
+        this does not reach (docs/performance.md, "The grid")."""
         reward = self.failed.stand_in(reward)
         with self._call():
             self.opt.tell(self.asked, -reward)
