@@ -120,8 +120,10 @@ class NevergradPeer:
         self.failed = Worst()
         import nevergrad as ng
 
-        # Cobyla runs in nevergrad's own thread, whose warnings the calls' catch_warnings
-        # below misses whenever the thread warns between two calls: held back process-wide
+        # Cobyla runs in nevergrad's own thread. The calls' catch_warnings (_call) covers it
+        # while one of them waits for it, as every tell now does; a warning from a thread
+        # running outside any call (one the peer does not wait for, or one left over when
+        # the peer is dropped) would reach stderr: held back process-wide
         warnings.filterwarnings("ignore", message=COBYLA_RESTART, category=UserWarning)
 
         self.noisy = noisy
