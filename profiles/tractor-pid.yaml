@@ -30,7 +30,12 @@ reward:
   terms:
     - {metric: final, signal: cost, weight: -1.0}
 learner:
-  type: carla-budget    # the default learner, its defaults (docs/algorithms.md)
+  type: carla-budget    # the default learner (docs/algorithms.md)
+  options:
+    # no search from the baseline: a turn's reward is noisy, so the search's best trial is
+    # the luckiest turn, and the densities settle around it instead of exploring the gains
+    # far from the nominal tuning (docs/machines/tractor.md)
+    local_start: false
 stop:
   trials: 200            # turns: the budget `carlatune bench machines` scores it at
 seed: 0

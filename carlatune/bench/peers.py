@@ -92,6 +92,7 @@ OURS: dict[str, tuple[str, dict[str, Any]]] = {
     # the spreading rate fixed at its initial value
     "-schedule": ("carla-budget", {"spread_end": 0.2}),
     "-clip": ("carla-budget", {"clip_outliers": None}),
+    "-local": ("carla-budget", {"local_start": False}),
     "CARLA+": ("carla", {}),
     "ESCARLA": ("escarla", {}),
     # a machine's own learner and options, where its profile sets other than the default's

@@ -4,7 +4,7 @@ One automaton per parameter, each a probability density over its range on a grid
 :data:`CELLS` equal cells (Howell's grid form: an ask is a search in a cumulative sum, a
 tell one vector update); every agent is told the same reward. A trial reinforces each
 agent's density around its action with a Gaussian bell (eq 2.7). Against the thesis's
-CARLA+ five things differ, each an option:
+CARLA+ six things differ, each an option:
 
 - Warm start (thesis 8.2, ``warm_start``, ``warm_mass``, ``warm_width``): the density
   starts as the uniform plus a bell of mass ``warm_mass`` at the loop's baseline
@@ -41,6 +41,14 @@ CARLA+ five things differ, each an option:
   its neighbours' spread (a noisy reward), or before there are enough trials for it, the
   draw is the densities' own. The policy stays the densities: the model only chooses where
   to look.
+- A search from the baseline first (``local_start``): until the model has its trials
+  (:func:`~carlatune.learners.localmodel.neighbours_needed`: 18 in 2-D, 30 in 3-D), the
+  asks come from a trust-region search (:mod:`carlatune.learners.localsearch`): the
+  baseline, a step along each coordinate, then steps up a linear fit's slope, halved when
+  one does not beat the best trial. A draw of the densities' uniform part costs a random
+  controller; these draws stay near the working one, or move from it as fast as the
+  reward rises. They are told and reinforce the densities like any other. A loop without
+  a baseline (the test functions) has no search.
 
 A failed trial (:meth:`BudgetCARLA.tell_failed`) has no reward: it does not enter the
 standardization window, and its action gets the strongest penalty a trial can get
@@ -64,7 +72,8 @@ from carlatune.learners.automaton import Window
 from carlatune.learners.base import Bounds, Candidate
 from carlatune.learners.box import BoxLearner
 from carlatune.learners.carla import FLAT_PEAK
-from carlatune.learners.localmodel import quadratic_step
+from carlatune.learners.localmodel import neighbours_needed, quadratic_step
+from carlatune.learners.localsearch import TrustRegion
 from carlatune.learners.options import (
     Option,
     boolean,
@@ -110,6 +119,9 @@ BUDGET_OPTIONS: dict[str, Option] = {
                           not isinstance(v, bool) and 0 <= v <= 1, "a float in [0, 1]",
                           "share of the draws proposed by a local quadratic model of the "
                           "rewards around the densities' modes (0: none)"),
+    "local_start": Option(True, boolean, "true or false",
+                          "until the model has its trials, a trust-region search from the "
+                          "baseline proposes the draws (a loop without a baseline: none)"),
 }
 #: a model draw's step limit, in spreading rates (the current lambda)
 MODEL_RADIUS = 5.0
@@ -154,6 +166,12 @@ class BudgetCARLA(BoxLearner):
         self.seen: list[tuple[list[float], float]] = []
         # the actions of failed trials, which the model fits as the worst reward told
         self.failed: list[list[float]] = []
+        self.local: TrustRegion | None = None
+        if self.options["local_start"] and self.baseline:
+            self.local = TrustRegion([
+                self.space.to_unit(i, self.baseline[n]) if n in self.baseline else 0.5
+                for i, n in enumerate(self.space.names)])
+        self.pending_local = False
 
     def check_options(self, given: Mapping[str, Any]) -> dict[str, Any]:
         out = super().check_options(given)
@@ -233,14 +251,25 @@ class BudgetCARLA(BoxLearner):
         x = np.asarray(mode) + step + lam * self.rng.standard_normal(len(mode))
         return [float(v) for v in np.clip(x, 0.0, 1.0)]
 
+    def _local_phase(self) -> bool:
+        return self.local is not None and \
+            len(self.seen) + len(self.failed) < neighbours_needed(len(self.space))
+
+    def _propose(self, unit: list[float]) -> None:
+        self.pending_unit = unit
+        self.pending = {n: self.space.from_unit(i, x)
+                        for i, (n, x) in enumerate(zip(self.space.names, unit, strict=True))}
+
     def ask(self) -> Candidate:
         share = self.options["model_share"]
+        if self.pending is None and self._local_phase():
+            assert self.local is not None
+            self._propose(self.local.propose())
+            self.pending_local = True
         if self.pending is None and share > 0 and self.rng.random() < share:
-            unit = self._model_draw()
-            if unit is not None:
-                self.pending_unit = unit
-                self.pending = {n: self.space.from_unit(i, x) for i, (n, x)
-                                in enumerate(zip(self.space.names, unit, strict=True))}
+            model = self._model_draw()
+            if model is not None:
+                self._propose(model)
         if self.pending is None:
             # the shared coin (drawn only where two or more agents have a warm bell, so that
             # any other run draws exactly what it would without the option)
@@ -252,9 +281,8 @@ class BudgetCARLA(BoxLearner):
                 cum = np.cumsum(f)
                 cell = int(np.searchsorted(cum, self.rng.random() * cum[-1], side="right"))
                 unit.append((min(cell, CELLS - 1) + self.rng.random()) / CELLS)
-            self.pending_unit = unit
-            self.pending = {n: self.space.from_unit(i, x)
-                            for i, (n, x) in enumerate(zip(self.space.names, unit, strict=True))}
+            self._propose(unit)
+        assert self.pending is not None
         return dict(self.pending)
 
     def signal(self, reward: float) -> float | None:
@@ -301,7 +329,11 @@ class BudgetCARLA(BoxLearner):
             self.dens[i] = np.asarray(f / norm)
             self.warm[i] = np.asarray(w / norm)
 
-    def _done(self) -> None:
+    def _done(self, reward: float | None) -> None:
+        if self.pending_local:
+            assert self.local is not None and self.pending_unit is not None
+            self.local.told(self.pending_unit, reward)
+        self.pending_local = False
         self.pending = None
         self.pending_unit = None
         self.trials += 1
@@ -316,7 +348,7 @@ class BudgetCARLA(BoxLearner):
         self.seen.append((list(self.pending_unit), value))
         if len(self.seen) > _KEEP:
             del self.seen[0]
-        self._done()
+        self._done(value)
 
     def tell_failed(self, candidate: Mapping[str, float]) -> None:
         """A trial without a reward: the standardization window does not see it (it has no
@@ -330,7 +362,7 @@ class BudgetCARLA(BoxLearner):
         self.failed.append(list(self.pending_unit))
         if len(self.failed) > _KEEP:
             del self.failed[0]
-        self._done()
+        self._done(None)
 
     # -- recommendation --------------------------------------------------------------------
 
@@ -382,7 +414,10 @@ class BudgetCARLA(BoxLearner):
                                  warm=[w.tolist() for w in self.warm],
                                  rewards=self.rewards.state_dict(),
                                  seen=[[list(x), r] for x, r in self.seen],
-                                 failed=[list(x) for x in self.failed])
+                                 failed=[list(x) for x in self.failed],
+                                 local=None if self.local is None
+                                 else self.local.state_dict(),
+                                 pending_local=self.pending_local)
 
     @classmethod
     def from_state(cls, state: Mapping[str, Any]) -> BudgetCARLA:
@@ -390,10 +425,16 @@ class BudgetCARLA(BoxLearner):
             # a checkpoint of a learner without model draws carries on without them, draw
             # for draw as it would have
             state = {**state, "options": {**state["options"], "model_share": 0.0}}
+        if "local_start" not in state["options"]:
+            # likewise a checkpoint from before the search from the baseline
+            state = {**state, "options": {**state["options"], "local_start": False}}
         learner = cls.restore_common(state, hints=state["hints"])
         learner.dens = [np.asarray(f, dtype=float) for f in state["densities"]]
         learner.warm = [np.asarray(w, dtype=float) for w in state["warm"]]
         learner.rewards = Window.from_state(state["rewards"])
         learner.seen = [([float(v) for v in x], float(r)) for x, r in state["seen"]]
         learner.failed = [[float(v) for v in x] for x in state.get("failed", [])]
+        local = state.get("local")
+        learner.local = None if local is None else TrustRegion.from_state(local)
+        learner.pending_local = bool(state.get("pending_local", False))
         return learner

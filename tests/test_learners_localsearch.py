@@ -1,0 +1,123 @@
+"""The trust-region search that proposes the default learner's first draws."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from carlatune.learners import learner_from_state, make_learner
+from carlatune.learners.base import Learner
+from carlatune.learners.budget import BudgetCARLA
+from carlatune.learners.localmodel import neighbours_needed
+from carlatune.learners.localsearch import RHO_START, TrustRegion
+
+BOUNDS = {"a": (0.0, 10.0), "b": (-1.0, 1.0)}
+
+
+def _reward(c: dict[str, float]) -> float:
+    # one smooth maximum at a = 6, b = 0.2, near the baseline below
+    return -((c["a"] - 6.0) / 10.0) ** 2 - 2.0 * ((c["b"] - 0.2) / 2.0) ** 2
+
+
+BASELINE = {"a": 5.0, "b": 0.0}
+
+
+def _run(learner: Learner, steps: int) -> list[float]:
+    out = []
+    for _ in range(steps):
+        c = learner.ask()
+        r = _reward(c)
+        learner.tell(c, r)
+        out.append(r)
+    return out
+
+
+def test_it_asks_the_start_then_one_probe_a_coordinate() -> None:
+    tr = TrustRegion([0.5, 0.9])
+    assert tr.propose() == [0.5, 0.9]
+    tr.told([0.5, 0.9], 1.0)
+    assert tr.propose() == pytest.approx([0.5 + RHO_START, 0.9])
+    tr.told(tr.propose(), 0.5)
+    # the second probe would leave the box upwards: it goes the other way
+    assert tr.propose() == pytest.approx([0.5, 0.9 - RHO_START])
+
+
+def test_it_steps_up_a_linear_slope_and_moves_its_centre() -> None:
+    tr = TrustRegion([0.2, 0.2])
+    for _ in range(8):
+        x = tr.propose()
+        tr.told(x, 3.0 * x[0] + x[1])
+    assert tr.centre[0] > 0.6 and tr.rho == RHO_START
+    assert tr.best == pytest.approx(3.0 * tr.centre[0] + tr.centre[1])
+
+
+def test_a_step_that_does_not_beat_the_best_halves_the_step() -> None:
+    tr = TrustRegion([0.5, 0.5])
+    for _ in range(3):
+        tr.told(tr.propose(), 0.0)       # the start and both probes: all level
+    tr.told(tr.propose(), -1.0)
+    assert tr.rho == pytest.approx(RHO_START / 2) and tr.centre == [0.5, 0.5]
+
+
+def test_a_failed_trial_is_never_the_best() -> None:
+    tr = TrustRegion([0.5])
+    tr.told(tr.propose(), 1.0)
+    tr.told(tr.propose(), None)
+    assert tr.centre == [0.5] and tr.points == [([0.5], 1.0)]
+
+
+def test_the_learners_first_draws_are_the_search_from_the_baseline() -> None:
+    learner = make_learner("carla-budget", BOUNDS, seed=1,
+                           hints={"trials": 60, "baseline": BASELINE})
+    assert learner.ask() == BASELINE
+    k = neighbours_needed(2)
+    asked = [BASELINE]
+    learner.tell(BASELINE, _reward(BASELINE))
+    for _ in range(k - 1):
+        c = learner.ask()
+        learner.tell(c, _reward(c))
+        asked.append(c)
+    # each within the first step of the path it took from the baseline
+    assert all(abs(c["a"] - 5.0) <= 10.0 * RHO_START * k for c in asked)
+    assert max(_reward(c) for c in asked) > _reward(BASELINE)
+
+
+def test_without_a_baseline_it_draws_what_the_densities_alone_draw() -> None:
+    on = make_learner("carla-budget", BOUNDS, seed=3, hints={"trials": 40})
+    off = make_learner("carla-budget", BOUNDS, seed=3, hints={"trials": 40},
+                       local_start=False)
+    assert _run(on, 40) == _run(off, 40)
+
+
+def test_it_pays_near_a_working_baseline() -> None:
+    """The regret of the first 30 trials, median over seeds, on a smooth reward whose
+    maximum is near the baseline: the search spends them near it."""
+    regret = {}
+    for flag in (True, False):
+        regret[flag] = float(np.median([
+            -sum(_run(make_learner("carla-budget", BOUNDS, seed=s, local_start=flag,
+                                   hints={"trials": 60, "baseline": BASELINE}), 30))
+            for s in range(8)]))
+    assert regret[True] < 0.5 * regret[False]
+
+
+def test_a_learner_in_its_search_survives_json_draw_for_draw() -> None:
+    learner = make_learner("carla-budget", BOUNDS, seed=4,
+                           hints={"trials": 80, "baseline": BASELINE})
+    _run(learner, 7)
+    copy = learner_from_state(json.loads(json.dumps(learner.state_dict(), sort_keys=True)))
+    assert _run(copy, 40) == _run(learner, 40)
+
+
+def test_a_checkpoint_from_before_the_search_carries_on_without_it() -> None:
+    learner = make_learner("carla-budget", BOUNDS, seed=5, local_start=False,
+                           hints={"trials": 80, "baseline": BASELINE})
+    _run(learner, 5)
+    state = learner.state_dict()
+    del state["options"]["local_start"]
+    del state["local"]
+    copy = learner_from_state(json.loads(json.dumps(state)))
+    assert isinstance(copy, BudgetCARLA) and copy.options["local_start"] is False
+    assert _run(copy, 20) == _run(learner, 20)
