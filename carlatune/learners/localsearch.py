@@ -48,6 +48,8 @@ class TrustRegion:
             return [float(v) for v in np.clip(x, 0.0, 1.0)]
         g = self._slope()
         if g is None:
+            # a flat fit (every nearby reward equal): a step along the first parameter,
+            # which the next fit sees
             x = c.copy()
             x[self.probes % self.dim] += self.rho
             return [float(v) for v in np.clip(x, 0.0, 1.0)]
