@@ -141,6 +141,10 @@ def test_values_the_device_refuses_fail_their_trials_and_the_run_goes_on(
     data["driver"]["modbus"]["map"] = str(tmp_path / "map.yaml")
     data["parameters"]["stroke"]["high"] = 2.0
     data.setdefault("safety", {})["max_failures"] = 50
+    # first draws from a uniform density, half of them in the refused half of the range
+    # (the default learner's search from the baseline would stay near 0.5 for its first
+    # trials, and whether it crossed 1.0 would hang on the served plant's timing)
+    data["learner"]["options"] = {"warm_start": False, "local_start": False}
     profile.write_text(yaml.safe_dump(data))
     with serving("linear-motor", "--modbus", url, "--time-scale", "20",
                  log=tmp_path / "serve.log"):
