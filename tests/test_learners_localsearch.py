@@ -6,12 +6,14 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from carlatune.learners import learner_from_state, make_learner
 from carlatune.learners.base import Learner
 from carlatune.learners.budget import BudgetCARLA
 from carlatune.learners.localmodel import neighbours_needed
-from carlatune.learners.localsearch import RHO_START, TrustRegion
+from carlatune.learners.localsearch import POLL_AFTER, RHO_MIN, RHO_START, TrustRegion
 
 BOUNDS = {"a": (0.0, 10.0), "b": (-1.0, 1.0)}
 
@@ -53,12 +55,102 @@ def test_it_steps_up_a_linear_slope_and_moves_its_centre() -> None:
     assert tr.best == pytest.approx(3.0 * tr.centre[0] + tr.centre[1])
 
 
+def _sloped() -> TrustRegion:
+    """A search past its probes whose slope points along the first parameter, up."""
+    tr = TrustRegion([0.5, 0.5])
+    for x, r in (([0.5, 0.5], 0.0), ([0.6, 0.5], 0.3), ([0.5, 0.6], 0.1)):
+        tr.points.append((x, r))
+    tr.best, tr.started, tr.probes, tr.centre = 0.3, True, 2, [0.6, 0.5]
+    return tr
+
+
 def test_a_step_that_does_not_beat_the_best_halves_the_step() -> None:
+    tr = _sloped()
+    tr.told(tr.propose(), -1.0)
+    assert tr.rho == pytest.approx(RHO_START / 2) and tr.centre == [0.6, 0.5]
+    assert tr.poll == [] and tr.fails == 1
+
+
+def _two_failed_steps() -> TrustRegion:
+    tr = _sloped()
+    for _ in range(POLL_AFTER):
+        tr.told(tr.propose(), -1.0)
+    return tr
+
+
+def test_a_flat_fit_polls_at_once() -> None:
     tr = TrustRegion([0.5, 0.5])
     for _ in range(3):
         tr.told(tr.propose(), 0.0)       # the start and both probes: all level
-    tr.told(tr.propose(), -1.0)
-    assert tr.rho == pytest.approx(RHO_START / 2) and tr.centre == [0.5, 0.5]
+    x = tr.propose()
+    assert tr.poll and tr.rho == RHO_START
+    assert sum(abs(a - b) > 1e-12 for a, b in zip(x, [0.5, 0.5], strict=True)) == 1
+
+
+def test_failed_steps_in_a_row_start_a_poll_of_the_coordinates() -> None:
+    tr = _two_failed_steps()
+    rho = RHO_START / 2 ** (POLL_AFTER - 1)
+    assert tr.rho == pytest.approx(rho) and tr.centre == [0.6, 0.5] and tr.poll
+    polled = []
+    for _ in range(4):
+        x = tr.propose()
+        polled.append(x)
+        tr.told(x, -1.0)
+    # rho either way along each parameter, one parameter's two moves after the other's
+    moves = [(i, round((p[i] - c) / rho)) for p in polled
+             for i, c in enumerate((0.6, 0.5)) if abs(p[i] - c) > 1e-12]
+    assert sorted(moves) == [(0, -1), (0, 1), (1, -1), (1, 1)]
+    assert moves[0][0] == moves[1][0]
+    # a poll in which no point beats the best halves the step
+    assert tr.rho == pytest.approx(rho / 2) and tr.poll == []
+
+
+def test_the_first_poll_point_that_beats_the_best_ends_the_poll() -> None:
+    tr = _two_failed_steps()
+    rho = tr.rho
+    x = tr.propose()
+    tr.told(x, 2.0)
+    assert tr.centre == x and tr.best == 2.0 and tr.poll == [] and tr.fails == 0
+    assert tr.rho == rho
+
+
+def test_a_step_the_box_clips_onto_a_measured_trial_is_not_asked_again() -> None:
+    """At a bound with the slope pointing out of the box, the step lands on the centre: the
+    search polls instead of measuring the centre over and over."""
+    tr = TrustRegion([0.0, 0.5])
+    asked = []
+    for _ in range(12):
+        x = tr.propose()
+        asked.append(x)
+        # rises towards a = 0 (out of the box) and peaks at b = 0.55
+        tr.told(x, -x[0] - (x[1] - 0.55) ** 2)
+    distinct = {tuple(round(v, 9) for v in x) for x in asked}
+    assert len(distinct) == len(asked)
+    assert all(0.0 <= v <= 1.0 for x in asked for v in x)
+    assert abs(tr.centre[1] - 0.55) < abs(0.5 - 0.55)
+
+
+@settings(max_examples=60, deadline=None)
+@given(start=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=3),
+       peak=st.lists(st.floats(-0.5, 1.5), min_size=3, max_size=3),
+       curve=st.lists(st.floats(0.1, 10.0), min_size=3, max_size=3))
+def test_the_search_stays_in_the_box_never_repeats_and_never_loses_its_best(
+        start: list[float], peak: list[float], curve: list[float]) -> None:
+    """It asks no trial twice until its step is below RHO_MIN; then it re-measures its best."""
+    tr = TrustRegion(start)
+    asked: list[tuple[float, ...]] = []
+    best = -np.inf
+    for _ in range(30):
+        x = tr.propose()
+        assert all(0.0 <= v <= 1.0 for v in x)
+        if tuple(x) in asked:
+            assert tr.rho < RHO_MIN and x == tr.centre
+        else:
+            asked.append(tuple(x))
+        r = -sum(c * (v - p) ** 2 for v, p, c in zip(x, peak, curve, strict=False))
+        tr.told(x, r)
+        best = max(best, r)
+        assert tr.best == best
 
 
 def test_a_failed_trial_is_never_the_best() -> None:

@@ -45,7 +45,8 @@ CARLA+ six things differ, each an option:
   (:func:`~carlatune.learners.localmodel.neighbours_needed`: 18 in 2-D, 30 in 3-D), the
   asks come from a trust-region search (:mod:`carlatune.learners.localsearch`): the
   baseline, a step along each coordinate, then steps up a linear fit's slope, halved when
-  one does not beat the best trial. A draw of the densities' uniform part costs a random
+  one does not beat the best trial, with a poll of the coordinates after two such steps in
+  a row. A draw of the densities' uniform part costs a random
   controller; these draws stay near the working one, or move from it as fast as the
   reward rises. They are told and reinforce the densities like any other. A loop without
   a baseline (the test functions) has no search.
