@@ -14,8 +14,9 @@ the densities like any other, so the policy follows them where they pay.
 Why both: a linear fit over trials a sixth of the range apart can point off a curved
 reward, and steps along it then fail however short (on an integrating loop the search
 re-asked one point for 20 trials); the coordinates find the way on. Polling after the
-first failed step costs the noise-free machines their cheap convergence by halving, which
-usually succeeds at the next step (docs/performance.md, "The search's poll").
+first failed step instead cost the noise-free machines the cheap convergence of halving:
+a poll spends up to two trials per parameter at the whole step, where halving spends one
+at half of it (docs/performance.md, "The search's poll").
 """
 
 from __future__ import annotations
