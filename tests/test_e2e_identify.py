@@ -30,6 +30,18 @@ SIM = {"K": 2.0, "T1": 5.0, "T2": 1.0, "L": 0.5}
 #: the wall clock of a loaded computer lags by tens of milliseconds, tenths of a machine
 #: second at ten times real time, which a dead time of 0.5 s would show
 TIME_SCALE = 2.0
+#: what that lag can make of the dead time: a twentieth of a wall second, in machine seconds
+LAG = 0.05 * TIME_SCALE
+
+
+def _near(identified: dict[str, float], true: dict[str, float]) -> None:
+    """Each identified parameter within 15 % of the true one; the dead time within 15 % and
+    the drive's wall-clock lag (the dry-run tests of identification hold it to 15 %
+    alone)."""
+    assert set(identified) == set(true)
+    for name, value in true.items():
+        slack = 0.15 * value + (LAG if name == "L" else 0.0)
+        assert abs(identified[name] - value) <= slack, (name, identified[name], value)
 
 
 @pytest.mark.timeout(120)
@@ -48,9 +60,11 @@ def test_identify_the_served_generic_plant_through_the_modbus_template(tmp_path:
     assert out.returncode == 0, out.stderr
     result = summary(out)
     assert result["kind"] == "sopdt"
-    assert result["parameters"] == pytest.approx(SIM, rel=0.15)
-    want = apply_rule("simc", "sopdt", SIM).parallel()
-    assert result["rules"]["simc"]["values"] == pytest.approx(want, rel=0.15)
+    _near(result["parameters"], SIM)
+    # the rule of the identified model, whose parameters the summary rounds (how near that
+    # model is: the line above)
+    want = apply_rule("simc", "sopdt", result["parameters"]).parallel()
+    assert result["rules"]["simc"]["values"] == pytest.approx(want, rel=1e-3)
     lines = journal(tmp_path / "id")
     assert [r["kind"] for r in lines] == ["before", "baseline", "restore"]
     assert dict(lines[0]["values"]) == {"kp": 1.0, "ki": pytest.approx(0.1), "kd": 0.0,
@@ -101,7 +115,7 @@ def test_a_bump_identifies_the_served_generic_plant_and_puts_its_mode_back(
     assert after == before
     result = summary(out)
     assert result["kind"] == "sopdt"
-    assert result["parameters"] == pytest.approx(SIM, rel=0.15)
+    _near(result["parameters"], SIM)
     assert result["held"]["u"] == pytest.approx(25.0, abs=0.3)
     lines = journal(tmp_path / "id")
     assert [r["kind"] for r in lines] == ["before", "baseline", "restore"]
@@ -131,7 +145,7 @@ def test_identify_a_third_party_drive(tmp_path: Path) -> None:
     loop = thirdparty_drive.Loop()
     true = {"K": loop.gain, "T": loop.time_constant, "L": loop.dead_time}
     assert result["kind"] == "fopdt"
-    assert result["parameters"] == pytest.approx(true, rel=0.15)
+    _near(result["parameters"], true)
     # the step: the profile's first (to 60 %) from the operator's 45 %, on the operator's
     # gains, which the drive holds again afterwards, with its set-point
     assert result["step"] == pytest.approx(15.0)
