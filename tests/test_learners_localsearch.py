@@ -213,3 +213,63 @@ def test_a_checkpoint_from_before_the_search_carries_on_without_it() -> None:
     copy = learner_from_state(json.loads(json.dumps(state)))
     assert isinstance(copy, BudgetCARLA) and copy.options["local_start"] is False
     assert _run(copy, 20) == _run(learner, 20)
+
+
+def _searched(seed: int, **options: object) -> BudgetCARLA:
+    """A learner just past its search's part of a run."""
+    learner = make_learner("carla-budget", BOUNDS, seed=seed,
+                           hints={"trials": 200, "baseline": BASELINE}, **options)
+    assert isinstance(learner, BudgetCARLA)
+    _run(learner, neighbours_needed(2))
+    return learner
+
+
+def test_after_its_search_the_warm_bell_is_at_the_searchs_best() -> None:
+    learner = _searched(6)
+    assert learner.local is not None and learner.handed
+    best = max(learner.seen, key=lambda t: t[1])[0]
+    # the baseline is at 0.5, 0.5 in unit coordinates; the search moved from it
+    assert learner.local.centre == best and max(abs(v - 0.5) for v in best) > 0.05
+    for i, at in enumerate(best):
+        warm = learner.warm[i]
+        assert abs(learner.centres[int(np.argmax(warm))] - at) <= 1.0 / len(warm)
+        assert warm.sum() / learner.dens[i].sum() == pytest.approx(
+            learner.options["warm_mass"])
+
+
+def test_after_its_search_the_densities_draw_its_best_together() -> None:
+    learner = _searched(7, model_share=0.0)
+    assert learner.local is not None
+    at = np.asarray(learner.local.centre)
+    near = 0
+    draws = 2000
+    for _ in range(draws):
+        learner.ask()
+        assert learner.pending_unit is not None
+        if np.max(np.abs(np.asarray(learner.pending_unit) - at)) < 3 * 0.05:
+            near += 1
+        learner.pending = learner.pending_unit = None
+    # the warm bell's share, drawn with both parameters near the search's best (drawn each
+    # alone, as many pairs would land there as the product of the marginals' shares)
+    assert near / draws >= 0.9 * learner.options["warm_mass"]
+
+
+def test_without_a_warm_start_nothing_is_handed_over() -> None:
+    learner = _searched(8, warm_start=False)
+    assert learner.handed and all(not w.any() for w in learner.warm)
+
+
+def test_a_checkpoint_from_before_the_hand_over_carries_on_without_it() -> None:
+    learner = make_learner("carla-budget", BOUNDS, seed=9,
+                           hints={"trials": 200, "baseline": BASELINE})
+    _run(learner, 5)
+    state = learner.state_dict()
+    del state["handed"]
+    old = learner_from_state(json.loads(json.dumps(state)))
+    new = learner_from_state(json.loads(json.dumps(learner.state_dict())))
+    assert isinstance(old, BudgetCARLA) and isinstance(learner, BudgetCARLA)
+    assert old.handed and not learner.handed
+    # as the learner would go on with the hand-over switched off, draw for draw
+    learner.handed = True
+    steps = neighbours_needed(2) + 20
+    assert _run(old, steps) == _run(learner, steps) != _run(new, steps)

@@ -48,8 +48,13 @@ CARLA+ six things differ, each an option:
   one does not beat the best trial, with a poll of the coordinates after two such steps in
   a row. A draw of the densities' uniform part costs a random
   controller; these draws stay near the working one, or move from it as fast as the
-  reward rises. They are told and reinforce the densities like any other. A loop without
-  a baseline (the test functions) has no search.
+  reward rises. They are told and reinforce the densities like any other. When the
+  search's part ends, its best trial is the known-good controller, and the warm-start
+  bell moves there (what is left of the baseline's bell goes, a bell of ``warm_mass`` and
+  ``warm_width`` at the search's best takes its share): each agent's density alone already
+  holds the search's trials, but drawn independently they pair one parameter's good value
+  with another's random one, where the shared coin draws the search's best together. A
+  loop without a baseline (the test functions) has no search.
 
 A failed trial (:meth:`BudgetCARLA.tell_failed`) has no reward: it does not enter the
 standardization window, and its action gets the strongest penalty a trial can get
@@ -173,6 +178,8 @@ class BudgetCARLA(BoxLearner):
                 self.space.to_unit(i, self.baseline[n]) if n in self.baseline else 0.5
                 for i, n in enumerate(self.space.names)])
         self.pending_local = False
+        #: whether the search's part is over and its best trial holds the warm bell
+        self.handed = False
 
     def check_options(self, given: Mapping[str, Any]) -> dict[str, Any]:
         out = super().check_options(given)
@@ -211,6 +218,24 @@ class BudgetCARLA(BoxLearner):
             f = (1.0 - m) * f / f.mean() + warm
         norm = f.mean()
         return np.asarray(f / norm), np.asarray(warm / norm)
+
+    def _hand_over(self) -> None:
+        """The warm-start bell moves from the baseline to the search's best trial: each
+        warm parameter's density becomes ``1 - warm_mass`` of what the trials made of it
+        (the baseline's bell, as they left it, taken out) plus ``warm_mass`` in a bell at the
+        search's best value."""
+        assert self.local is not None
+        m, width = self.options["warm_mass"], self.options["warm_width"]
+        for i, at in enumerate(self.local.centre):
+            if not self.warm[i].any():
+                continue
+            rest = np.maximum(self.dens[i] - self.warm[i], 0.0)
+            bell = _bell(self.centres, at, width)
+            warm = m * bell / bell.mean()
+            f = (1.0 - m) * rest / rest.mean() + warm
+            norm = f.mean()
+            self.dens[i] = np.asarray(f / norm)
+            self.warm[i] = np.asarray(warm / norm)
 
     # -- schedule --------------------------------------------------------------------------
 
@@ -338,6 +363,9 @@ class BudgetCARLA(BoxLearner):
         self.pending = None
         self.pending_unit = None
         self.trials += 1
+        if self.local is not None and not self.handed and not self._local_phase():
+            self.handed = True
+            self._hand_over()
 
     def tell(self, candidate: Mapping[str, float], reward: float) -> None:
         value = check_reward(self.kind, reward)
@@ -418,7 +446,8 @@ class BudgetCARLA(BoxLearner):
                                  failed=[list(x) for x in self.failed],
                                  local=None if self.local is None
                                  else self.local.state_dict(),
-                                 pending_local=self.pending_local)
+                                 pending_local=self.pending_local,
+                                 handed=self.handed)
 
     @classmethod
     def from_state(cls, state: Mapping[str, Any]) -> BudgetCARLA:
@@ -438,4 +467,6 @@ class BudgetCARLA(BoxLearner):
         local = state.get("local")
         learner.local = None if local is None else TrustRegion.from_state(local)
         learner.pending_local = bool(state.get("pending_local", False))
+        # a checkpoint from before the hand-over goes on without one, draw for draw
+        learner.handed = bool(state.get("handed", True))
         return learner
