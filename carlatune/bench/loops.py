@@ -23,6 +23,11 @@ cost, minus the reward; each is compared, as a ratio, with
   model (:mod:`carlatune.identify.rules`), clipped to the box;
 - the baseline.
 
+``--random N`` tunes a population of N loops drawn instead (:func:`random_loops`): the
+search's part of a run is nearly deterministic (the seeds move only the measurement
+noise), so the four loops above are about four paths of it, and a change to the search
+wants many loops to be told from its luck on one.
+
 ``--start rule`` starts each run from the best rule's gains (``run --start``) instead of
 the baseline, which the run measures in a start trial of its own. The tables give medians
 over the seeds, and how many seeds' runs kept the start or the baseline (their search did
@@ -44,8 +49,9 @@ from carlatune.bench.tables import table
 
 BUDGETS = (20, 50, 100)
 NOISE = 0.05
+Loop = tuple[str, dict[str, float], dict[str, float]]
 #: name -> (model, parameters, baseline gains)
-LOOPS: dict[str, tuple[str, dict[str, float], dict[str, float]]] = {
+LOOPS: dict[str, Loop] = {
     "fopdt-lag": ("fopdt", {"K": 2.0, "T": 10.0, "L": 1.0},
                   {"kp": 1.0, "ki": 0.1, "kd": 0.0}),
     "fopdt-delay": ("fopdt", {"K": 1.5, "T": 2.0, "L": 5.0},
@@ -57,13 +63,59 @@ LOOPS: dict[str, tuple[str, dict[str, float], dict[str, float]]] = {
 }
 
 
-def loop_profile(name: str, directory: Path) -> Path:
-    """The pid-loop-sim profile with the loop's process and baseline."""
+#: the population's kinds, in turn
+RANDOM_KINDS = ("fopdt", "sopdt", "integrating")
+#: the baseline's closed-loop time, in multiples of the lambda rule's default (the dominant
+#: lag, or 3 L for an integrating process): a working loop, slower than the process
+SLOW = 1.5
+
+
+def random_loops(count: int, seed: int = 0) -> dict[str, Loop]:
+    """``count`` loops, the kinds in turn, their parameters drawn log-uniformly where a
+    set-point step of the trial (20 s up, 20 s back) can settle: FOPDT K 0.5-3, T 2-8 s,
+    L 0.1-1 times T (at most 5 s); SOPDT K 0.5-3, T1 2-8 s, T2 0.1-0.5 times T1, L 0.2-2 s;
+    integrating K 0.02-0.1 /s, L 0.5-2 s. The baseline is the lambda rule's PI at a
+    closed-loop time :data:`SLOW` times its default, clipped to the pid-loop-sim box."""
+    import numpy as np
+
+    from carlatune.identify.rules import lambda_rule
+
+    rng = np.random.default_rng(seed)
+
+    def logu(lo: float, hi: float) -> float:
+        return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+
+    out: dict[str, Loop] = {}
+    for i in range(count):
+        kind = RANDOM_KINDS[i % len(RANDOM_KINDS)]
+        if kind == "fopdt":
+            T = logu(2.0, 8.0)
+            p = {"K": logu(0.5, 3.0), "T": T, "L": min(5.0, T * logu(0.1, 1.0))}
+            lam = SLOW * p["T"]
+        elif kind == "sopdt":
+            T1 = logu(2.0, 8.0)
+            p = {"K": logu(0.5, 3.0), "T1": T1, "T2": T1 * logu(0.1, 0.5),
+                 "L": logu(0.2, 2.0)}
+            lam = SLOW * T1
+        else:
+            p = {"K": logu(0.02, 0.1), "L": logu(0.5, 2.0)}
+            lam = SLOW * 3.0 * p["L"]
+        gains = lambda_rule(kind, p, p["L"], lam).parallel()
+        baseline = {"kp": min(5.0, max(0.2, round(gains["kp"], 4))),
+                    "ki": min(1.0, max(0.0, round(gains["ki"], 4))), "kd": 0.0}
+        params = {k: round(v, 4) for k, v in p.items()}
+        out[f"r{i}-{kind}"] = (kind, params, baseline)
+    return out
+
+
+def loop_profile(name: str, directory: Path, loop: Loop | None = None) -> Path:
+    """The pid-loop-sim profile with the loop's process and baseline (``loop``: this one
+    instead of :data:`LOOPS`'s)."""
     import yaml
 
     from carlatune.profile import load_profile
 
-    kind, parameters, baseline = LOOPS[name]
+    kind, parameters, baseline = loop or LOOPS[name]
     data = yaml.safe_load(load_profile("pid-loop-sim").text)
     options = data["driver"]["sim"]["options"]
     for key in ("K", "T", "T1", "T2", "L"):
@@ -129,8 +181,11 @@ def tuned_cost(path: Path, profile: Any, model: Any, trials: int, seed: int,
     return _cost(profile, model, summary.recommended), summary.recommends
 
 
-def measure(names: Sequence[str], seeds: int, budgets: Sequence[int], start: str
-            ) -> dict[str, Any]:
+def measure(names: Sequence[str], seeds: int, budgets: Sequence[int], start: str,
+            loops: Mapping[str, Loop] | None = None) -> dict[str, Any]:
+    """Every loop of ``names`` (from ``loops``, else :data:`LOOPS`): its optimum, best rule,
+    baseline, and the runs' costs."""
+    specs = loops or LOOPS
     from carlatune.bench.quiet import quiet_runs
     from carlatune.identify.predict import best_rule, rule_results
     from carlatune.process_model import ProcessModel
@@ -139,8 +194,8 @@ def measure(names: Sequence[str], seeds: int, budgets: Sequence[int], start: str
     results: dict[str, Any] = {}
     with quiet_runs(), tempfile.TemporaryDirectory() as tmp:
         for name in names:
-            kind, parameters, _ = LOOPS[name]
-            path = loop_profile(name, Path(tmp))
+            kind, parameters, _ = specs[name]
+            path = loop_profile(name, Path(tmp), specs[name])
             profile = load_profile(path)
             model = ProcessModel(kind, dict(parameters))
             rules = rule_results(profile, model)
@@ -157,7 +212,8 @@ def measure(names: Sequence[str], seeds: int, budgets: Sequence[int], start: str
                         for seed in range(seeds)]
                 tuned[trials] = [cost for cost, _ in runs]
                 kept[trials] = [recommends for _, recommends in runs]
-            results[name] = {"optimum": opt_cost, "optimum_at": opt_at,
+            results[name] = {"model": kind, "parameters": dict(parameters),
+                             "optimum": opt_cost, "optimum_at": opt_at,
                              "best_rule": best.rule, "rule": rule_cost,
                              "rule_at": best.candidate, "baseline": base_cost,
                              "tuned": {str(k): v for k, v in tuned.items()},
@@ -189,6 +245,26 @@ def tables(results: Mapping[str, Any], budgets: Sequence[int], seeds: int, start
     return "\n\n".join(out)
 
 
+def population_table(results: Mapping[str, Any], budgets: Sequence[int]) -> str:
+    """Over the loops, each loop's median cost as a ratio to its optimum: the median and
+    the worst loop, how many loops are within 5 % of their optimum and how many are
+    below their best rule."""
+    import numpy as np
+
+    rows = []
+    for trials in budgets:
+        opt = [statistics.median(r["tuned"][str(trials)]) / r["optimum"]
+               for r in results.values()]
+        rule = [statistics.median(r["tuned"][str(trials)]) / r["rule"]
+                for r in results.values()]
+        rows.append([trials, len(opt), float(np.median(opt)),
+                     float(np.percentile(opt, 90)), max(opt),
+                     sum(v <= 1.05 for v in opt), sum(v < 1.0 for v in rule)])
+    return table("the population: each loop's median cost over its seeds as a ratio to its "
+                 "optimum", ["trials", "loops", "median", "90th pct", "worst",
+                             "within 5 %", "below rule"], rows)
+
+
 @click.command("loops")
 @click.option("--seeds", type=click.IntRange(1), default=10, show_default=True)
 @click.option("--budgets", default=",".join(map(str, BUDGETS)), show_default=True,
@@ -197,9 +273,14 @@ def tables(results: Mapping[str, Any], budgets: Sequence[int], seeds: int, start
               help="Only these loops (repeatable).")
 @click.option("--start", type=click.Choice(["baseline", "rule"]), default="baseline",
               show_default=True, help="Where each run's search starts.")
+@click.option("--random", "population", type=click.IntRange(1), default=None,
+              metavar="N", help="A population of N random loops instead of the four "
+              "(FOPDT, SOPDT and integrating in turn; a summary table over them).")
+@click.option("--random-seed", type=click.IntRange(0), default=0, show_default=True,
+              help="The seed the population is drawn with.")
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
 def command(seeds: int, budgets: str, only: tuple[str, ...], start: str,
-            as_json: bool) -> None:
+            population: int | None, random_seed: int, as_json: bool) -> None:
     """Tuning generic loops against the optimum of their criterion, the best rule and the
     baseline."""
     from carlatune.errors import UsageError
@@ -210,8 +291,13 @@ def command(seeds: int, budgets: str, only: tuple[str, ...], start: str,
         raise UsageError(f"--budgets: {budgets!r} is not a list of integers") from None
     if not chosen or min(chosen) < 1:
         raise UsageError(f"--budgets: {budgets!r}: each at least 1")
-    results = measure(only or tuple(LOOPS), seeds, chosen, start)
+    if population is not None and only:
+        raise UsageError("--only names one of the four loops; it does not go with --random")
+    loops = random_loops(population, random_seed) if population is not None else LOOPS
+    results = measure(only or tuple(loops), seeds, chosen, start, loops)
     if as_json:
         click.echo(json.dumps(results))
     else:
         click.echo(tables(results, chosen, seeds, start))
+        if population is not None:
+            click.echo("\n" + population_table(results, chosen))
