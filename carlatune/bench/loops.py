@@ -75,7 +75,9 @@ def random_loops(count: int, seed: int = 0) -> dict[str, Loop]:
     set-point step of the trial (20 s up, 20 s back) can settle: FOPDT K 0.5-3, T 2-8 s,
     L 0.1-1 times T (at most 5 s); SOPDT K 0.5-3, T1 2-8 s, T2 0.1-0.5 times T1, L 0.2-2 s;
     integrating K 0.02-0.1 /s, L 0.5-2 s. The baseline is the lambda rule's PI at a
-    closed-loop time :data:`SLOW` times its default, clipped to the pid-loop-sim box."""
+    closed-loop time :data:`SLOW` times its default; a loop whose baseline the
+    pid-loop-sim box (``kp`` 0.2-5, ``ki`` 0-1) does not hold is drawn again, as its
+    engineer would have given it a box that does."""
     import numpy as np
 
     from carlatune.identify.rules import lambda_rule
@@ -86,7 +88,8 @@ def random_loops(count: int, seed: int = 0) -> dict[str, Loop]:
         return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
 
     out: dict[str, Loop] = {}
-    for i in range(count):
+    while len(out) < count:
+        i = len(out)
         kind = RANDOM_KINDS[i % len(RANDOM_KINDS)]
         if kind == "fopdt":
             T = logu(2.0, 8.0)
@@ -101,8 +104,9 @@ def random_loops(count: int, seed: int = 0) -> dict[str, Loop]:
             p = {"K": logu(0.02, 0.1), "L": logu(0.5, 2.0)}
             lam = SLOW * 3.0 * p["L"]
         gains = lambda_rule(kind, p, p["L"], lam).parallel()
-        baseline = {"kp": min(5.0, max(0.2, round(gains["kp"], 4))),
-                    "ki": min(1.0, max(0.0, round(gains["ki"], 4))), "kd": 0.0}
+        baseline = {"kp": round(gains["kp"], 4), "ki": round(gains["ki"], 4), "kd": 0.0}
+        if not (0.2 <= baseline["kp"] <= 5.0 and 0.0 < baseline["ki"] <= 1.0):
+            continue
         params = {k: round(v, 4) for k, v in p.items()}
         out[f"r{i}-{kind}"] = (kind, params, baseline)
     return out
