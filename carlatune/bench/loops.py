@@ -189,11 +189,12 @@ def measure(names: Sequence[str], seeds: int, budgets: Sequence[int], start: str
             loops: Mapping[str, Loop] | None = None) -> dict[str, Any]:
     """Every loop of ``names`` (from ``loops``, else :data:`LOOPS`): its optimum, best rule,
     baseline, and the runs' costs."""
-    specs = loops or LOOPS
     from carlatune.bench.quiet import quiet_runs
     from carlatune.identify.predict import best_rule, rule_results
     from carlatune.process_model import ProcessModel
     from carlatune.profile import load_profile
+
+    specs = loops or LOOPS
 
     results: dict[str, Any] = {}
     with quiet_runs(), tempfile.TemporaryDirectory() as tmp:
