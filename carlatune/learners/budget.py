@@ -207,15 +207,21 @@ class BudgetCARLA(BoxLearner):
 
     def _initial(self, i: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Parameter ``i``'s initial density (mean 1) and its warm-start bell's part."""
-        f, warm = np.ones(CELLS), np.zeros(CELLS)
         base = self.baseline
         name = self.space.names[i]
         if self.options["warm_start"] and base is not None and name in base:
             b = min(1.0, max(0.0, self.space.to_unit(i, float(base[name]))))
-            bell = _bell(self.centres, b, self.options["warm_width"])
-            m = self.options["warm_mass"]
-            warm = m * bell / bell.mean()
-            f = (1.0 - m) * f / f.mean() + warm
+            return self._with_warm_bell(np.ones(CELLS), b)
+        return np.ones(CELLS), np.zeros(CELLS)
+
+    def _with_warm_bell(self, rest: NDArray[np.float64], at: float
+                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """A density (mean 1) of ``1 - warm_mass`` of ``rest`` and ``warm_mass`` in a bell of
+        ``warm_width`` at ``at``, and that bell's part."""
+        m = self.options["warm_mass"]
+        bell = _bell(self.centres, at, self.options["warm_width"])
+        warm = m * bell / bell.mean()
+        f = (1.0 - m) * rest / rest.mean() + warm
         norm = f.mean()
         return np.asarray(f / norm), np.asarray(warm / norm)
 
@@ -225,17 +231,10 @@ class BudgetCARLA(BoxLearner):
         (the baseline's bell, as they left it, taken out) plus ``warm_mass`` in a bell at the
         search's best value."""
         assert self.local is not None
-        m, width = self.options["warm_mass"], self.options["warm_width"]
         for i, at in enumerate(self.local.centre):
-            if not self.warm[i].any():
-                continue
-            rest = np.maximum(self.dens[i] - self.warm[i], 0.0)
-            bell = _bell(self.centres, at, width)
-            warm = m * bell / bell.mean()
-            f = (1.0 - m) * rest / rest.mean() + warm
-            norm = f.mean()
-            self.dens[i] = np.asarray(f / norm)
-            self.warm[i] = np.asarray(warm / norm)
+            if self.warm[i].any():
+                rest = np.maximum(self.dens[i] - self.warm[i], 0.0)
+                self.dens[i], self.warm[i] = self._with_warm_bell(rest, at)
 
     # -- schedule --------------------------------------------------------------------------
 
